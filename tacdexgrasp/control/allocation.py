@@ -1,0 +1,364 @@
+"""Force-allocation problem and solution values, shared by the SOCP and pyramid allocators.
+
+The problem (paper, Sec. "Second-Order Cone Programming with Tactile Feedback"): find local
+contact forces f_i = (f_n, f_d, f_c) [N] minimising
+
+    ||sum_i B_i f_i - G~||^2 + beta1 ||f - f_prev||^2 + beta2 ||f||^2
+
+subject to ||(f_d, f_c)|| <= mu~ f_n and gamma_low_i <= f_n <= gamma_up, where B_i = [n d c]
+is the world-from-local basis of contact i and G~ [N] the support the grasp must supply
+(pointing up). Building a problem is separate from solving it: an `AllocationProblem` can be
+inspected, saved and replayed without a solver.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+MAX_CONTACTS = 5
+"""Most contacts an allocation problem may have (four fingers plus a spare)."""
+
+ORTHONORMAL_TOL = 1e-6
+"""Tolerance on |B^T B - I| and det(B) - 1 when checking a contact basis."""
+
+DEFAULT_GAMMA_UP = 2.5
+"""Paper's upper bound on the normal force [N] (LEAP hand limit)."""
+
+DEFAULT_BETA1 = 0.05
+"""Default smoothness weight beta1 (dimensionless; both terms are in N^2)."""
+
+DEFAULT_BETA2 = 0.01
+"""Default force-penalty weight beta2 (dimensionless)."""
+
+
+def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """Float copy of `value` with `shape`, read-only; ValueError naming `name` otherwise."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be numeric, got {value!r}") from exc
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (no NaN/inf), got {arr.tolist()}")
+    arr.setflags(write=False)
+    return arr
+
+
+def _finite_scalar(value, name: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a real number, got {value!r}") from exc
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be finite, got {x}")
+    return x
+
+
+@dataclass(frozen=True, eq=False)
+class AllocationProblem:
+    """One force-allocation problem (the SOCP of the paper, before any solver sees it).
+
+    bases: (m, 3, 3) world-from-local matrices [n d c] per contact (orthonormal, n = d x c).
+    mu: estimated friction coefficient mu~ (> 0).
+    gravity_support: (3,) [N] G~, the world force the grasp must supply (pointing up).
+    f_prev: (m, 3) [N] previous local targets (f_n, f_d, f_c), for the smoothness term.
+    gamma_low: (m,) [N] per-contact lower bounds on f_n (>= 0; a scalar is broadcast).
+        gamma_low_i > gamma_up is representable but infeasible: the solvers report it.
+    gamma_up: [N] upper bound on every f_n (> 0).
+    beta1, beta2: weights (>= 0) of the smoothness and force-penalty terms.
+
+    Arrays are copied and made read-only. Equality compares values exactly.
+    """
+
+    bases: np.ndarray
+    mu: float
+    gravity_support: np.ndarray
+    f_prev: np.ndarray
+    gamma_low: np.ndarray
+    gamma_up: float = DEFAULT_GAMMA_UP
+    beta1: float = DEFAULT_BETA1
+    beta2: float = DEFAULT_BETA2
+
+    def __post_init__(self) -> None:
+        try:
+            bases = np.array(self.bases, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"bases must be numeric (m, 3, 3), got {self.bases!r}") from exc
+        if bases.ndim != 3 or bases.shape[1:] != (3, 3):
+            raise ValueError(f"bases must have shape (m, 3, 3), got {bases.shape}")
+        m = bases.shape[0]
+        if not 1 <= m <= MAX_CONTACTS:
+            raise ValueError(f"number of contacts must be in 1..{MAX_CONTACTS}, got {m}")
+        bases = _frozen_array(bases, "bases", (m, 3, 3))
+        gram_err = np.abs(np.einsum("kji,kjl->kil", bases, bases) - np.eye(3)).max(axis=(1, 2))
+        dets = np.linalg.det(bases)
+        bad = np.flatnonzero((gram_err > ORTHONORMAL_TOL) | (np.abs(dets - 1.0) > ORTHONORMAL_TOL))
+        if bad.size:
+            raise ValueError(
+                f"bases of contacts {bad.tolist()} are not right-handed orthonormal [n d c] "
+                f"(|B^T B - I| = {gram_err[bad].tolist()}, det = {dets[bad].tolist()})"
+            )
+        mu = _finite_scalar(self.mu, "mu")
+        if mu <= 0.0:
+            raise ValueError(f"mu must be > 0, got {mu}")
+        gamma_up = _finite_scalar(self.gamma_up, "gamma_up")
+        if gamma_up <= 0.0:
+            raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up}")
+        gl = np.array(self.gamma_low, dtype=float)
+        if gl.ndim == 0:
+            gl = np.full(m, float(gl))
+        gamma_low = _frozen_array(gl, "gamma_low", (m,))
+        if np.any(gamma_low < 0.0):
+            raise ValueError(f"gamma_low must be >= 0 [N], got {gamma_low.tolist()}")
+        beta1 = _finite_scalar(self.beta1, "beta1")
+        beta2 = _finite_scalar(self.beta2, "beta2")
+        if beta1 < 0.0 or beta2 < 0.0:
+            raise ValueError(f"beta1 and beta2 must be >= 0, got {beta1}, {beta2}")
+        sets = {
+            "bases": bases,
+            "mu": mu,
+            "gravity_support": _frozen_array(self.gravity_support, "gravity_support", (3,)),
+            "f_prev": _frozen_array(self.f_prev, "f_prev", (m, 3)),
+            "gamma_low": gamma_low,
+            "gamma_up": gamma_up,
+            "beta1": beta1,
+            "beta2": beta2,
+        }
+        for key, value in sets.items():
+            object.__setattr__(self, key, value)
+
+    # ---- construction helpers -------------------------------------------------------------
+
+    @classmethod
+    def from_contacts(
+        cls,
+        contacts,
+        mu: float,
+        gravity_support,
+        f_prev=None,
+        gamma_low=0.0,
+        gamma_up: float = DEFAULT_GAMMA_UP,
+        beta1: float = DEFAULT_BETA1,
+        beta2: float = DEFAULT_BETA2,
+    ) -> AllocationProblem:
+        """Problem from a sequence of `contact.Contact` (their `basis`); f_prev None = zeros."""
+        bases = np.array([c.basis for c in contacts], dtype=float).reshape(-1, 3, 3)
+        if f_prev is None:
+            f_prev = np.zeros((bases.shape[0], 3))
+        return cls(bases, mu, gravity_support, f_prev, gamma_low, gamma_up, beta1, beta2)
+
+    # ---- views of the problem -------------------------------------------------------------
+
+    @property
+    def n_contacts(self) -> int:
+        """Number of contacts m."""
+        return int(self.bases.shape[0])
+
+    def grasp_matrix(self) -> np.ndarray:
+        """(3, 3m) map from stacked local forces to the net world force [B_1 ... B_m]."""
+        return self.bases.transpose(1, 0, 2).reshape(3, 3 * self.n_contacts)
+
+    def quadratic(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """(H, g, c) with objective(f) = 0.5 f^T H f + g^T f + c, f stacked (3m,) [N].
+
+        H = 2 (B^T B + (beta1 + beta2) I), g = -2 (B^T G~ + beta1 f_prev),
+        c = |G~|^2 + beta1 |f_prev|^2.
+        """
+        B = self.grasp_matrix()
+        fp = self.f_prev.reshape(-1)
+        H = 2.0 * (B.T @ B)
+        H[np.diag_indices_from(H)] += 2.0 * (self.beta1 + self.beta2)
+        g = -2.0 * (B.T @ self.gravity_support + self.beta1 * fp)
+        c = float(self.gravity_support @ self.gravity_support + self.beta1 * (fp @ fp))
+        return H, g, c
+
+    def world_forces(self, forces_local) -> np.ndarray:
+        """(m, 3) world forces [N] from (m, 3) local forces (f_n, f_d, f_c)."""
+        return np.einsum("kij,kj->ki", self.bases, np.asarray(forces_local, float))
+
+    def balance_residual(self, forces_local) -> np.ndarray:
+        """(3,) [N] sum_i B_i f_i - G~."""
+        return self.world_forces(forces_local).sum(axis=0) - self.gravity_support
+
+    def objective(self, forces_local) -> float:
+        """The paper's objective E_eq + beta1 E_smt + beta2 E_pen [N^2] at `forces_local`."""
+        f = np.asarray(forces_local, float)
+        r = self.balance_residual(f)
+        return float(
+            r @ r + self.beta1 * np.sum((f - self.f_prev) ** 2) + self.beta2 * np.sum(f**2)
+        )
+
+    def cone_violation(self, forces_local) -> np.ndarray:
+        """(m,) [N] ||(f_d, f_c)|| - mu f_n per contact (<= 0 inside the cone)."""
+        f = np.asarray(forces_local, float)
+        return np.hypot(f[:, 1], f[:, 2]) - self.mu * f[:, 0]
+
+    def bound_violation(self, forces_local) -> np.ndarray:
+        """(m,) [N] how far each f_n lies outside [gamma_low_i, gamma_up] (0 inside)."""
+        fn = np.asarray(forces_local, float)[:, 0]
+        return np.maximum.reduce([self.gamma_low - fn, fn - self.gamma_up, np.zeros_like(fn)])
+
+    # ---- equality and persistence ---------------------------------------------------------
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, AllocationProblem):
+            return NotImplemented
+        return all(np.array_equal(getattr(self, k), getattr(other, k)) for k in _FIELDS)
+
+    __hash__ = None  # mutable-looking array fields: values are compared, not hashed
+
+    def to_dict(self) -> dict:
+        """Plain-Python form (lists and floats), suitable for JSON."""
+        return {k: np.asarray(getattr(self, k)).tolist() for k in _FIELDS}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> AllocationProblem:
+        """Inverse of `to_dict`; raises ValueError naming missing keys."""
+        missing = [k for k in _FIELDS if k not in data]
+        if missing:
+            raise ValueError(f"allocation problem data lacks {missing}; expected keys {_FIELDS}")
+        return cls(**{k: data[k] for k in _FIELDS})
+
+    def save(self, path) -> Path:
+        """Write to `path`: ``.json`` as text, anything else as ``.npz`` (exact floats)."""
+        path = Path(path)
+        if path.suffix.lower() == ".json":
+            path.write_text(json.dumps(self.to_dict(), indent=1))
+        else:
+            if path.suffix.lower() != ".npz":
+                path = path.with_name(path.name + ".npz")
+            np.savez(path, **{k: np.asarray(getattr(self, k)) for k in _FIELDS})
+        return path
+
+    @classmethod
+    def load(cls, path) -> AllocationProblem:
+        """Read a problem written by `save` (``.json`` or ``.npz``)."""
+        path = Path(path)
+        if path.suffix.lower() == ".json":
+            return cls.from_dict(json.loads(path.read_text()))
+        with np.load(path) as data:
+            return cls.from_dict({k: data[k] for k in data.files})
+
+
+_FIELDS = ("bases", "mu", "gravity_support", "f_prev", "gamma_low", "gamma_up", "beta1", "beta2")
+
+
+@dataclass(frozen=True, eq=False)
+class AllocationSolution:
+    """Target contact forces from an allocator.
+
+    forces_local: (m, 3) [N] (f_n, f_d, f_c) per contact.
+    forces_world: (m, 3) [N] the same forces in the world frame.
+    status: solver status name ("Solved", ...).
+    balance_residual: (3,) [N] sum_i B_i f_i - G~; balance_residual_norm its norm [N].
+    iterations: solver iterations (-1 where the backend does not report them).
+    build_time_s: [s] assembling/updating the solver data; solve_time_s: [s] the solve.
+    objective: the paper's objective at the solution [N^2].
+    """
+
+    forces_local: np.ndarray
+    forces_world: np.ndarray
+    status: str
+    balance_residual: np.ndarray
+    balance_residual_norm: float
+    iterations: int
+    build_time_s: float
+    solve_time_s: float
+    objective: float
+
+    @property
+    def normal_forces(self) -> np.ndarray:
+        """(m,) [N] target normal forces f_n."""
+        return self.forces_local[:, 0]
+
+    @property
+    def total_time_s(self) -> float:
+        """[s] build plus solve."""
+        return self.build_time_s + self.solve_time_s
+
+    @classmethod
+    def from_forces(
+        cls,
+        problem: AllocationProblem,
+        forces_local: np.ndarray,
+        status: str,
+        iterations: int,
+        build_time_s: float,
+        solve_time_s: float,
+    ) -> AllocationSolution:
+        """Fill the derived fields (world forces, residual, objective) from local forces."""
+        f = np.array(forces_local, dtype=float).reshape(problem.n_contacts, 3)
+        world = problem.world_forces(f)
+        residual = world.sum(axis=0) - problem.gravity_support
+        flat, prev = f.ravel(), problem.f_prev.ravel()
+        diff = flat - prev
+        objective = residual @ residual + problem.beta1 * (diff @ diff)
+        objective += problem.beta2 * (flat @ flat)
+        return cls(
+            forces_local=f,
+            forces_world=world,
+            status=status,
+            balance_residual=residual,
+            balance_residual_norm=float(np.sqrt(residual @ residual)),
+            iterations=int(iterations),
+            build_time_s=float(build_time_s),
+            solve_time_s=float(solve_time_s),
+            objective=float(objective),
+        )
+
+
+class AllocationError(RuntimeError):
+    """An allocator could not produce finite, solved targets; carries the problem.
+
+    problem: the `AllocationProblem` that failed (replay it with `AllocationProblem.load`).
+    status: solver status name, or a short reason ("non-finite output", "build failed").
+    """
+
+    def __init__(self, message: str, problem: AllocationProblem, status: str = "") -> None:
+        super().__init__(message)
+        self.problem = problem
+        self.status = status
+
+    def save(self, path) -> Path:
+        """Write the failing problem to `path` (``.json`` or ``.npz``); returns the path."""
+        return self.problem.save(path)
+
+
+def tighten_lower_bounds(
+    measured_tangential,
+    mu: float,
+    gamma_up: float,
+    gamma_low_base=0.0,
+    margin: float = 0.01,
+) -> np.ndarray:
+    """Paper's adaptive lower bound gamma_low_i = |f_t,i measured| / mu~ [N], kept feasible.
+
+    measured_tangential: (m,) [N] measured tangential magnitudes |(f_d, f_c)| (sign ignored).
+    mu: estimated friction coefficient mu~ (> 0).
+    gamma_up: [N] upper normal bound; the result is clipped to gamma_up - margin so that the
+        interval [gamma_low, gamma_up] stays non-empty.
+    gamma_low_base: [N] scalar or (m,) floor (the paper's static gamma_low, 0 N).
+    margin: [N] gap kept below gamma_up (> 0, < gamma_up).
+
+    A non-finite measurement gives the base value for that contact (no tightening), so the
+    result is always finite and in [0, gamma_up - margin].
+    """
+    mu = _finite_scalar(mu, "mu")
+    if mu <= 0.0:
+        raise ValueError(f"mu must be > 0, got {mu}")
+    gamma_up = _finite_scalar(gamma_up, "gamma_up")
+    margin = _finite_scalar(margin, "margin")
+    if not 0.0 < margin < gamma_up:
+        raise ValueError(f"need 0 < margin < gamma_up, got margin={margin}, gamma_up={gamma_up}")
+    ft = np.abs(np.atleast_1d(np.asarray(measured_tangential, dtype=float)))
+    base = np.broadcast_to(np.asarray(gamma_low_base, dtype=float), ft.shape)
+    if not np.all(np.isfinite(base)):
+        raise ValueError(f"gamma_low_base must be finite, got {gamma_low_base!r}")
+    tight = np.where(np.isfinite(ft), ft / mu, 0.0)
+    return np.clip(np.maximum(tight, base), 0.0, gamma_up - margin)

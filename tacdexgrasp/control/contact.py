@@ -1,0 +1,60 @@
+"""Contact state: one fingertip contact expressed in the world frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangents (d, c) with normal = d x c, for a unit `normal`."""
+    n = np.asarray(normal, dtype=float)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    d = np.cross(helper, n)
+    d /= np.linalg.norm(d)
+    c = np.cross(n, d)
+    return d, c
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A fingertip contact.
+
+    finger: finger name (see types.FINGERS).
+    position: (3,) [m] centre of pressure in the world.
+    normal: (3,) unit inward normal (from the finger into the object), world.
+    d, c: (3,) unit tangents with normal = d x c, world.
+    force_world: (3,) [N] measured force the finger applies to the object, world.
+    """
+
+    finger: str
+    position: np.ndarray
+    normal: np.ndarray
+    d: np.ndarray
+    c: np.ndarray
+    force_world: np.ndarray
+
+    @property
+    def basis(self) -> np.ndarray:
+        """(3, 3) world-from-local matrix [n d c] (the paper's J_i^T)."""
+        return np.column_stack((self.normal, self.d, self.c))
+
+    @property
+    def force_local(self) -> np.ndarray:
+        """Measured force as (f_n, f_d, f_c) [N]."""
+        return self.basis.T @ self.force_world
+
+    @property
+    def tangential_magnitude(self) -> float:
+        """|f_t| [N]."""
+        f = self.force_local
+        return float(np.hypot(f[1], f[2]))
+
+    @classmethod
+    def from_normal(cls, finger: str, position, normal, force_world) -> Contact:
+        """Build a contact with a tangent basis chosen from the normal."""
+        n = np.asarray(normal, dtype=float)
+        n = n / np.linalg.norm(n)
+        d, c = tangent_basis(n)
+        return cls(finger, np.asarray(position, float), n, d, c, np.asarray(force_world, float))

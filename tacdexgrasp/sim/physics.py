@@ -1,0 +1,37 @@
+"""Physics settings shared by every scene, method and object.
+
+One place for the solver options and the contact parameters, so that a test of the contact
+model checks exactly what the rig runs.
+"""
+
+from __future__ import annotations
+
+import mujoco
+
+TIMESTEP = 1e-3
+"""Physics step [s] (1 kHz)."""
+
+IMPRATIO = 10.0
+"""Ratio of frictional to normal constraint impedance; reduces creep of held objects."""
+
+NOSLIP_ITERATIONS = 10
+"""Post-solve no-slip iterations: a held object stays put, too small a squeeze still slips."""
+
+HAND_FRICTION = 0.1
+"""Friction of hand, pad and table geoms. MuJoCo takes the larger friction of the two
+geoms in contact, so every contact with an object uses the object's own coefficient."""
+
+CONTACT_CONDIM = 3
+"""Point contacts with a Coulomb (elliptic) cone: slip starts when |f_t| / f_n reaches mu."""
+
+
+def apply_options(spec: mujoco.MjSpec) -> None:
+    """Set the solver options on a scene spec."""
+    opt = spec.option
+    opt.timestep = TIMESTEP
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    opt.impratio = IMPRATIO
+    opt.noslip_iterations = NOSLIP_ITERATIONS
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    opt.gravity = (0.0, 0.0, -9.81)

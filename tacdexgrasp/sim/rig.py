@@ -1,0 +1,260 @@
+"""The simulated rig: MuJoCo physics behind the hardware interfaces.
+
+One `SimRig` owns the model and data. Its `hand`, `sensors` and `wrist` implement the
+interfaces in `tacdexgrasp.hardware`; disturbances (mass, pushes, friction) act on the object.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import mujoco
+import numpy as np
+
+from tacdexgrasp.leap_hand import JOINT_NAMES, N_JOINTS
+from tacdexgrasp.sim.object_builder import add_object
+from tacdexgrasp.sim.object_state import ObjectHandle
+from tacdexgrasp.sim.objects import ObjectSpec, get_object
+from tacdexgrasp.sim.scene import ACCEL_SENSOR, TABLE_TOP_Z, build_scene
+from tacdexgrasp.sim.servo import ServoConfig
+from tacdexgrasp.sim.tactile import TactileConfig, TactileStream
+from tacdexgrasp.trajectories import Hold, Pose, Trajectory, Waypoints
+from tacdexgrasp.types import GRAVITY, JointState, TactileFrame, WristState
+
+log = logging.getLogger("tacdexgrasp.sim")
+
+DEFAULT_WRIST_POSE = Pose(np.array([-0.06, 0.0, 0.25]), np.eye(3))
+"""Where the hand starts: above the table, palm facing down [m]."""
+
+
+class SimHand:
+    """The LEAP hand's servos (implements hardware.Hand)."""
+
+    def __init__(self, rig: SimRig):
+        self._rig = rig
+        m = rig.model
+        self._qadr = np.array([m.joint(n).qposadr[0] for n in JOINT_NAMES])
+        self._vadr = np.array([m.joint(n).dofadr[0] for n in JOINT_NAMES])
+        self._act = np.array([m.actuator(f"{n}_servo").id for n in JOINT_NAMES])
+        self.lower = np.array([m.joint(n).range[0] for n in JOINT_NAMES])
+        self.upper = np.array([m.joint(n).range[1] for n in JOINT_NAMES])
+        self._target = np.clip(np.zeros(N_JOINTS), self.lower, self.upper)
+        self.refused = 0
+        self._apply()
+
+    def joint_state(self) -> JointState:
+        d = self._rig.data
+        return JointState(
+            float(d.time),
+            d.qpos[self._qadr].copy(),
+            d.qvel[self._vadr].copy(),
+            d.actuator_force[self._act].copy(),
+        )
+
+    @property
+    def target(self) -> np.ndarray:
+        return self._target.copy()
+
+    def command(self, q_target) -> bool:
+        q = np.asarray(q_target, dtype=float)
+        if q.shape != (N_JOINTS,):
+            raise ValueError(f"joint targets must have shape ({N_JOINTS},), got {q.shape}")
+        if not np.all(np.isfinite(q)):
+            self.refused += 1
+            log.warning("refused non-finite joint targets; holding the last safe target")
+            return False
+        self._target = np.clip(q, self.lower, self.upper)
+        self._apply()
+        return True
+
+    def _apply(self) -> None:
+        self._rig.data.ctrl[self._act] = self._target
+
+    def set_configuration(self, q) -> None:
+        """Teleport the joints to q and hold it (scene setup only, before contact)."""
+        q = np.clip(np.asarray(q, float), self.lower, self.upper)
+        self._rig.data.qpos[self._qadr] = q
+        self._rig.data.qvel[self._vadr] = 0.0
+        self.command(q)
+
+
+class SimWrist:
+    """The 6-DoF mount standing in for the arm (implements hardware.Wrist).
+
+    It follows a trajectory without blocking: the rig moves the mount every physics step.
+    """
+
+    def __init__(self, rig: SimRig, start: Pose, max_speed: float = 0.3, max_rate: float = 1.5):
+        self._rig = rig
+        self.max_speed, self.max_rate = max_speed, max_rate  # [m/s], [rad/s]
+        m = rig.model
+        self._mocap = m.body("wrist_target").mocapid[0]
+        self._palm = m.body("palm").id
+        self._free_v = m.joint("wrist_free").dofadr[0]
+        self._accel = m.sensor(ACCEL_SENSOR).adr[0]
+        self._trajectory: Trajectory = Hold(start, 0.0)
+        self._t0 = 0.0
+        self._quat = np.zeros(4)
+
+    def follow(self, trajectory: Trajectory) -> None:
+        """Start following `trajectory` now."""
+        self._trajectory = trajectory
+        self._t0 = self._rig.data.time
+
+    def command_pose(self, position, rotation) -> None:
+        """Move to a pose at the mount's speed limits."""
+        start = self.commanded_pose()
+        goal = Pose(np.asarray(position, float), np.asarray(rotation, float))
+        distance = np.linalg.norm(goal.position - start.position)
+        angle = np.linalg.norm(
+            mujoco_rotvec(start.rotation.T @ goal.rotation)
+        )
+        duration = max(1.875 * distance / self.max_speed, 1.875 * angle / self.max_rate, 0.05)
+        self.follow(Waypoints([start, goal], [duration]))
+
+    def commanded_pose(self) -> Pose:
+        return self._trajectory.pose(self._rig.data.time - self._t0)
+
+    @property
+    def busy(self) -> bool:
+        """True while a trajectory is being followed."""
+        return self._rig.data.time - self._t0 < self._trajectory.duration
+
+    def update_mount(self) -> None:
+        """Move the mount to the commanded pose at the current time."""
+        pose = self.commanded_pose()
+        d = self._rig.data
+        d.mocap_pos[self._mocap] = pose.position
+        mujoco.mju_mat2Quat(self._quat, pose.rotation.reshape(9))
+        d.mocap_quat[self._mocap] = self._quat
+
+    def state(self) -> WristState:
+        d = self._rig.data
+        acc = d.sensordata[self._accel : self._accel + 3] - np.array([0.0, 0.0, GRAVITY])
+        R = d.xmat[self._palm].reshape(3, 3).copy()
+        return WristState(
+            float(d.time),
+            d.xpos[self._palm].copy(),
+            R,
+            d.qvel[self._free_v : self._free_v + 3].copy(),
+            acc.copy(),
+            R @ d.qvel[self._free_v + 3 : self._free_v + 6],
+        )
+
+
+def mujoco_rotvec(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of a rotation matrix [rad]."""
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.asarray(R, float).reshape(9))
+    vel = np.zeros(3)
+    mujoco.mju_quat2Vel(vel, quat, 1.0)
+    return vel
+
+
+class SimRig:
+    """Physics, hand, sensors, wrist and object of one simulated episode.
+
+    obj: an ObjectSpec, a built-in name or an object file, or None for an empty table.
+    object_position: where the object's bottom rests on the table [m]; object_yaw [rad].
+    """
+
+    def __init__(
+        self,
+        obj: ObjectSpec | str | None = None,
+        object_position=(0.0, 0.0, TABLE_TOP_Z),
+        object_yaw: float = 0.0,
+        wrist_pose: Pose = DEFAULT_WRIST_POSE,
+        servo: ServoConfig | None = None,
+        tactile: TactileConfig | None = None,
+        seed: int = 0,
+    ):
+        self.servo = servo or ServoConfig()
+        self.tactile_config = tactile or TactileConfig()
+        self.object_spec = get_object(obj) if isinstance(obj, str) else obj
+        position = np.asarray(object_position, float)
+
+        def place(spec):
+            if self.object_spec is not None:
+                add_object(spec, self.object_spec, position, object_yaw)
+
+        self.spec = build_scene(self.servo, wrist_pose.position, wrist_pose.rotation, place)
+        self.model = self.spec.compile()
+        self.data = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, self.data)
+        self.object = (
+            ObjectHandle(self.model, self.data, self.object_spec) if self.object_spec else None
+        )
+        self.hand = SimHand(self)
+        self.wrist = SimWrist(self, wrist_pose)
+        self.sensors = TactileStream(self.model, self.tactile_config, seed=seed)
+        self._push_force = np.zeros(3)
+        self._push_until = -1.0
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s]."""
+        return float(self.data.time)
+
+    @property
+    def timestep(self) -> float:
+        return float(self.model.opt.timestep)
+
+    def step(self, n: int = 1) -> None:
+        """Advance physics by n steps, moving the mount and sampling the sensors on time."""
+        m, d = self.model, self.data
+        for _ in range(n):
+            self.wrist.update_mount()
+            if self.object is not None:
+                active = d.time < self._push_until
+                self.object.apply_force(d, self._push_force if active else np.zeros(3))
+            mujoco.mj_step(m, d)
+            if self.sensors.due(d.time):
+                self.sensors.sample(m, d)
+
+    def step_until_frame(self, max_steps: int = 10_000) -> TactileFrame | None:
+        """Step until a new tactile frame has been delivered; return it."""
+        last = self.sensors.latest()
+        seq = last.sequence if last else -1
+        for _ in range(max_steps):
+            self.step()
+            frame = self.sensors.latest()
+            if frame is not None and frame.sequence != seq:
+                return frame
+        return self.sensors.latest()
+
+    def step_for(self, duration: float) -> None:
+        """Advance physics by `duration` [s]."""
+        self.step(max(int(round(duration / self.timestep)), 0))
+
+    # Disturbances -------------------------------------------------------------------------
+    def _require_object(self) -> ObjectHandle:
+        if self.object is None:
+            raise RuntimeError("this rig has no object")
+        return self.object
+
+    def add_mass(self, dm: float, offset=(0.0, 0.0, 0.0)) -> None:
+        """Add `dm` [kg] to the object (e.g. rice poured into the cup), at `offset` [m]."""
+        if not np.isfinite(dm) or dm <= 0:
+            raise ValueError(f"added mass must be a positive number of kg, got {dm!r}")
+        self._require_object().add_mass(self.model, dm, offset)
+
+    def push(self, force, duration: float) -> None:
+        """Apply an external force (3,) [N] to the object for `duration` [s] from now."""
+        force = np.asarray(force, float)
+        if force.shape != (3,) or not np.all(np.isfinite(force)):
+            raise ValueError(f"push force must be 3 finite numbers [N], got {force!r}")
+        if not duration > 0:
+            raise ValueError(f"push duration must be > 0 s, got {duration!r}")
+        self._require_object()
+        self._push_force = force
+        self._push_until = self.time + duration
+
+    def set_friction(self, mu: float) -> None:
+        """Use friction coefficient `mu` for the object from now on."""
+        if not np.isfinite(mu) or not 0 < mu <= 3:
+            raise ValueError(f"friction must be in (0, 3], got {mu!r}")
+        self._require_object().set_friction(self.model, mu)
+
+    def object_mass(self) -> float:
+        """True current object mass [kg]."""
+        return float(self._require_object().mass(self.model))

@@ -1,0 +1,201 @@
+"""Tac3D-style tactile synthesis from MuJoCo contacts.
+
+Each fingertip pad is a grid of taxels over its 20 x 20 mm sensing face. Every contact that
+touches the sensing face spreads its force over the taxels around it (a Gaussian patch,
+normalised so that the taxels sum exactly to the contact force). Contacts on other parts of
+the finger, or outside the face, are not sensed, as on the real sensor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from tacdexgrasp.leap_hand import PAD_LINKS, PAD_SIZE
+from tacdexgrasp.types import FINGERS, PadReading, TactileFrame
+
+
+EDGE_TOLERANCE = 5e-4
+"""Contacts this close outside the sensing face's edge [m] still count (MuJoCo puts box
+contacts exactly on the edge)."""
+
+
+@dataclass(frozen=True)
+class TactileConfig:
+    """Sensor model.
+
+    rows, cols: taxel grid; rate_hz: frame rate [Hz]; latency_frames: frames between
+    sampling and delivery; noise_std: Gaussian noise per taxel force component [N];
+    dropout: probability that a frame is lost; spread: std of the pressure patch around
+    each contact point [m]; face_depth: how far behind or ahead of the face a contact
+    still counts as on it [m]; max_normal_angle: largest angle between a contact normal
+    and the pad normal that is sensed [rad].
+    """
+
+    rows: int = 10
+    cols: int = 10
+    rate_hz: float = 30.0
+    latency_frames: int = 1
+    noise_std: float = 0.002
+    dropout: float = 0.0
+    spread: float = 0.0015
+    face_depth: float = 0.003
+    max_normal_angle: float = 1.2
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.rows, int) and isinstance(self.cols, int)):
+            raise ValueError("TactileConfig.rows and cols must be integers")
+        if not (2 <= self.rows <= 64 and 2 <= self.cols <= 64):
+            raise ValueError(f"taxel grid must be 2..64 per side, got {self.rows}x{self.cols}")
+        if not 0 < self.rate_hz <= 1000:
+            raise ValueError(f"rate_hz must be in (0, 1000], got {self.rate_hz}")
+        if self.latency_frames < 0:
+            raise ValueError("latency_frames must be >= 0")
+        if self.noise_std < 0 or not 0 <= self.dropout < 1:
+            raise ValueError("noise_std must be >= 0 and dropout in [0, 1)")
+
+    def taxel_positions(self) -> np.ndarray:
+        """(rows, cols, 2) taxel centres in the pad plane [m]."""
+        half = PAD_SIZE / 2
+        xs = -half + (np.arange(self.rows) + 0.5) * PAD_SIZE / self.rows
+        ys = -half + (np.arange(self.cols) + 0.5) * PAD_SIZE / self.cols
+        return np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)
+
+
+@dataclass(frozen=True)
+class PadContact:
+    """One simulator contact on a sensing face: point and force on the object, world."""
+
+    finger: str
+    position: np.ndarray
+    force_on_object: np.ndarray
+    normal: np.ndarray
+
+
+class TaxelSynthesizer:
+    """Turns the contacts of a MuJoCo state into pad readings (no noise, no latency)."""
+
+    def __init__(self, model: mujoco.MjModel, config: TactileConfig):
+        self.config = config
+        self._pad_body = {f: model.body(PAD_LINKS[f]).id for f in FINGERS}
+        self._pad_geom = {model.geom(f"{f}_pad_geom").id: f for f in FINGERS}
+        self._positions = config.taxel_positions()
+        self._force = np.zeros(6)
+
+    def pad_contacts(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[PadContact]:
+        """Every contact touching a pad geom, with the force the pad applies [N]."""
+        out = []
+        for i in range(data.ncon):
+            con = data.contact[i]
+            g1, g2 = int(con.geom[0]), int(con.geom[1])
+            if g1 in self._pad_geom:
+                finger, sign = self._pad_geom[g1], 1.0
+            elif g2 in self._pad_geom:
+                finger, sign = self._pad_geom[g2], -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(model, data, i, self._force)
+            frame = con.frame.reshape(3, 3)
+            # frame rows: normal (geom1 -> geom2), tangents; the force acts on geom2.
+            force_on_geom2 = frame.T @ self._force[:3]
+            normal = sign * frame[0]
+            out.append(PadContact(finger, con.pos.copy(), sign * force_on_geom2, normal))
+        return out
+
+    def readings(self, model, data, contacts: list[PadContact] | None = None) -> dict:
+        """Noise-free PadReading per finger from the current state."""
+        if contacts is None:
+            contacts = self.pad_contacts(model, data)
+        cfg = self.config
+        cos_max = np.cos(cfg.max_normal_angle)
+        half = PAD_SIZE / 2 + EDGE_TOLERANCE
+        out = {}
+        for finger in FINGERS:
+            body = self._pad_body[finger]
+            R = data.xmat[body].reshape(3, 3)  # world-from-sensor
+            origin = data.xpos[body]
+            taxels = np.zeros((cfg.rows, cfg.cols, 3))
+            normal_sum = np.zeros(3)
+            for c in contacts:
+                if c.finger != finger:
+                    continue
+                local = R.T @ (c.position - origin)
+                n_local = R.T @ c.normal
+                on_face = (
+                    abs(local[0]) <= half
+                    and abs(local[1]) <= half
+                    and abs(local[2]) <= cfg.face_depth
+                    and n_local[2] >= cos_max
+                )
+                if not on_face:
+                    continue
+                weights = self._patch(local[:2])
+                # taxels report the force of the object on the sensor
+                taxels -= weights[..., None] * (R.T @ c.force_on_object)
+                normal_sum += n_local * max(float(n_local @ (R.T @ c.force_on_object)), 0.0)
+            norm = np.linalg.norm(normal_sum)
+            normal = normal_sum / norm if norm > 1e-9 else None
+            out[finger] = PadReading(finger, taxels, self._positions, normal)
+        return out
+
+    def _patch(self, centre: np.ndarray) -> np.ndarray:
+        d2 = np.sum((self._positions - centre) ** 2, axis=-1)
+        w = np.exp(-0.5 * d2 / self.config.spread**2)
+        return w / w.sum()
+
+
+class TactileStream:
+    """Sensor timing on top of the synthesizer: frame rate, latency, noise and dropout."""
+
+    def __init__(self, model: mujoco.MjModel, config: TactileConfig, seed: int = 0):
+        self.config = config
+        self.synth = TaxelSynthesizer(model, config)
+        self._rng = np.random.default_rng(seed)
+        self._pending: list[TactileFrame] = []
+        self._latest: TactileFrame | None = None
+        self._sequence = 0
+        self.next_sample_time = 0.0
+
+    @property
+    def period(self) -> float:
+        """Frame period [s]."""
+        return 1.0 / self.config.rate_hz
+
+    def due(self, time: float) -> bool:
+        """Whether a frame is to be sampled at simulation time `time` [s]."""
+        return time + 1e-9 >= self.next_sample_time
+
+    def sample(self, model, data) -> None:
+        """Sample the pads now; the frame is delivered `latency_frames` samples later."""
+        self.next_sample_time += self.period
+        if self.next_sample_time < data.time:
+            self.next_sample_time = data.time + self.period
+        readings = self.synth.readings(model, data)
+        if self.config.noise_std > 0:
+            readings = {
+                f: PadReading(
+                    f,
+                    r.taxel_forces
+                    + self._rng.normal(0.0, self.config.noise_std, r.taxel_forces.shape),
+                    r.taxel_positions,
+                    r.normal,
+                )
+                for f, r in readings.items()
+            }
+        self._sequence += 1
+        self._pending.append(TactileFrame(float(data.time), self._sequence, readings))
+        while len(self._pending) > self.config.latency_frames:
+            frame = self._pending.pop(0)
+            if self._rng.random() >= self.config.dropout:
+                self._latest = frame
+
+    def latest(self) -> TactileFrame | None:
+        """The newest delivered frame (None before the first)."""
+        return self._latest
+
+    def reset(self) -> None:
+        self._pending.clear()
+        self._latest = None
+        self.next_sample_time = 0.0

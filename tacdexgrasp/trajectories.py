@@ -1,0 +1,164 @@
+"""Wrist trajectories: approach, lift, transport, shaking and tracing letters in the air.
+
+A trajectory maps time since its start [s] to a wrist pose (position [m], world-from-palm
+rotation). It is hardware-neutral: the simulated mount and a real arm follow the same ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A wrist pose: position (3,) [m] and rotation (3, 3) world-from-palm."""
+
+    position: np.ndarray
+    rotation: np.ndarray
+
+
+class Trajectory:
+    """Base class: `pose(t)` for t in [0, duration] (held at the end)."""
+
+    duration: float = 0.0
+
+    def pose(self, t: float) -> Pose:
+        raise NotImplementedError
+
+    def velocity(self, t: float, h: float = 1e-3) -> np.ndarray:
+        """Linear velocity at t [m/s] (central difference)."""
+        return (self.pose(t + h).position - self.pose(t - h).position) / (2 * h)
+
+    def acceleration(self, t: float, h: float = 1e-3) -> np.ndarray:
+        """Linear acceleration at t [m/s^2] (central difference)."""
+        p0, p1, p2 = (self.pose(t + k * h).position for k in (-1, 0, 1))
+        return (p0 - 2 * p1 + p2) / (h * h)
+
+
+def min_jerk(s: float) -> float:
+    """Minimum-jerk profile: 0 at s = 0, 1 at s = 1, zero velocity and acceleration at both."""
+    s = min(max(s, 0.0), 1.0)
+    return s**3 * (10 - 15 * s + 6 * s * s)
+
+
+class Waypoints(Trajectory):
+    """Min-jerk segments through poses; `durations[i]` [s] is the time from pose i to i+1."""
+
+    def __init__(self, poses: list[Pose], durations: list[float]):
+        if len(poses) < 2 or len(durations) != len(poses) - 1:
+            raise ValueError("need at least two poses and one duration per segment")
+        if any(not d > 0 for d in durations):
+            raise ValueError(f"segment durations must be > 0 s, got {durations}")
+        self.poses = poses
+        self.times = np.concatenate(([0.0], np.cumsum(durations)))
+        self.duration = float(self.times[-1])
+        self._slerps = [
+            Slerp([0.0, 1.0], Rotation.from_matrix([a.rotation, b.rotation]))
+            for a, b in zip(poses[:-1], poses[1:], strict=True)
+        ]
+
+    def pose(self, t: float) -> Pose:
+        t = min(max(t, 0.0), self.duration)
+        i = int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.poses) - 2))
+        s = min_jerk((t - self.times[i]) / (self.times[i + 1] - self.times[i]))
+        a, b = self.poses[i], self.poses[i + 1]
+        position = a.position + s * (b.position - a.position)
+        return Pose(position, self._slerps[i]([s]).as_matrix()[0])
+
+
+class Hold(Trajectory):
+    """Stay at one pose for `duration` [s]."""
+
+    def __init__(self, pose: Pose, duration: float):
+        self._pose = pose
+        self.duration = float(duration)
+
+    def pose(self, t: float) -> Pose:
+        return self._pose
+
+
+class Shake(Trajectory):
+    """Sinusoidal shaking about a pose: amplitude [m] along unit `axis`, frequency [Hz].
+
+    The amplitude ramps up and down over `ramp` [s] so that the motion starts and ends at rest.
+    """
+
+    def __init__(self, centre: Pose, amplitude: float, frequency: float, duration: float,
+                 axis=(0.0, 0.0, 1.0), ramp: float = 0.3):  # fmt: skip
+        self.centre = centre
+        self.amplitude, self.frequency = float(amplitude), float(frequency)
+        self.duration, self.ramp = float(duration), float(ramp)
+        axis = np.asarray(axis, float)
+        self.axis = axis / np.linalg.norm(axis)
+
+    def pose(self, t: float) -> Pose:
+        t = min(max(t, 0.0), self.duration)
+        envelope = min_jerk(min(t, self.duration - t) / self.ramp) if self.ramp > 0 else 1.0
+        offset = self.amplitude * envelope * np.sin(2 * np.pi * self.frequency * t)
+        return Pose(self.centre.position + offset * self.axis, self.centre.rotation)
+
+
+class Sequence(Trajectory):
+    """Trajectories one after another."""
+
+    def __init__(self, parts: list[Trajectory]):
+        if not parts:
+            raise ValueError("a sequence needs at least one trajectory")
+        self.parts = parts
+        self.starts = np.concatenate(([0.0], np.cumsum([p.duration for p in parts])))
+        self.duration = float(self.starts[-1])
+
+    def pose(self, t: float) -> Pose:
+        t = min(max(t, 0.0), self.duration)
+        i = int(np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.parts) - 1))
+        return self.parts[i].pose(t - self.starts[i])
+
+
+# Letter strokes in a unit box (x to the right, z up), traced as one polyline each.
+LETTER_STROKES: dict[str, list[tuple[float, float]]] = {
+    "A": [(0.0, 0.0), (0.5, 1.0), (1.0, 0.0), (0.75, 0.5), (0.25, 0.5)],
+    "R": [(0.0, 0.0), (0.0, 1.0), (0.7, 1.0), (0.9, 0.85), (0.9, 0.65), (0.7, 0.5),
+          (0.0, 0.5), (0.9, 0.0)],
+}  # fmt: skip
+
+
+def lift(start: Pose, height: float = 0.10, duration: float = 1.5) -> Waypoints:
+    """Straight up by `height` [m]."""
+    top = Pose(start.position + np.array([0.0, 0.0, height]), start.rotation)
+    return Waypoints([start, top], [duration])
+
+
+def approach(start: Pose, target: Pose, clearance: float = 0.08, duration: float = 2.0):
+    """Move above the target by `clearance` [m], then straight down onto it."""
+    above = Pose(target.position + np.array([0.0, 0.0, clearance]), target.rotation)
+    return Waypoints([start, above, target], [duration * 0.6, duration * 0.4])
+
+
+def transport_path(start: Pose, distance: float = 0.15, duration: float = 5.0) -> Waypoints:
+    """A gentle horizontal carry: out along +x, sideways along +y and back, ending at rest."""
+    p = start.position
+    pts = [p, p + [distance, 0, 0.02], p + [distance, distance * 0.6, 0.0], p + [0, 0, 0.02], p]
+    poses = [Pose(np.asarray(q, float), start.rotation) for q in pts]
+    return Waypoints(poses, [duration / 4] * 4)
+
+
+def letters(start: Pose, text: str = "AR", size: float = 0.10, stroke_speed: float = 0.25,
+            gap: float = 0.03) -> Waypoints:  # fmt: skip
+    """Trace capital letters in the vertical x-z plane at `stroke_speed` [m/s] per segment."""
+    poses = [start]
+    origin = start.position.copy()
+    for letter in text.upper():
+        if letter not in LETTER_STROKES:
+            raise ValueError(f"no strokes for letter {letter!r}; known: {''.join(LETTER_STROKES)}")
+        for u, v in LETTER_STROKES[letter]:
+            poses.append(Pose(origin + np.array([u * size, 0.0, v * size]), start.rotation))
+        origin = origin + np.array([size + gap, 0.0, 0.0])
+    poses.append(start)
+    durations = [
+        max(np.linalg.norm(b.position - a.position) / stroke_speed, 0.05)
+        for a, b in zip(poses[:-1], poses[1:], strict=True)
+    ]
+    return Waypoints(poses, durations)

@@ -145,7 +145,7 @@ def transport_path(start: Pose, distance: float = 0.15, duration: float = 5.0) -
     return Waypoints(poses, [duration / 4] * 4)
 
 
-def letters(start: Pose, text: str = "AR", size: float = 0.10, stroke_speed: float = 0.25,
+def letters(start: Pose, text: str = "AR", size: float = 0.10, stroke_speed: float = 0.15,
             gap: float = 0.03) -> Waypoints:  # fmt: skip
     """Trace capital letters in the vertical x-z plane at `stroke_speed` [m/s] per segment."""
     poses = [start]
@@ -158,7 +158,7 @@ def letters(start: Pose, text: str = "AR", size: float = 0.10, stroke_speed: flo
         origin = origin + np.array([size + gap, 0.0, 0.0])
     poses.append(start)
     durations = [
-        max(np.linalg.norm(b.position - a.position) / stroke_speed, 0.05)
+        max(np.linalg.norm(b.position - a.position) / stroke_speed, 0.3)
         for a, b in zip(poses[:-1], poses[1:], strict=True)
     ]
     return Waypoints(poses, durations)

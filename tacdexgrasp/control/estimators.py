@@ -96,6 +96,11 @@ class FrictionEstimator:
         self.rejected = self.skipped = 0
         self.last_observation = None
 
+    def resize(self, window: int) -> None:
+        """Change the window length [samples], keeping the most recent observations."""
+        self.window = _check_window(window)
+        self._obs = deque(self._obs, maxlen=self.window)
+
     @property
     def mu(self) -> float:
         """Current estimate mu~ (>= mu_init)."""
@@ -173,6 +178,11 @@ class WeightEstimator:
         self._obs.clear()
         self.rejected = self.skipped = 0
         self.last_observation = None
+
+    def resize(self, window: int) -> None:
+        """Change the window length [samples], keeping the most recent observations."""
+        self.window = _check_window(window)
+        self._obs = deque(self._obs, maxlen=self.window)
 
     @property
     def mass(self) -> float:
@@ -257,6 +267,8 @@ class GraspEstimator:
         self.friction.reset()
         self.weight.reset()
 
-    def update(self, contacts: Sequence[Contact], acceleration=(0.0, 0.0, 0.0)) -> tuple[bool, bool]:
+    def update(
+        self, contacts: Sequence[Contact], acceleration=(0.0, 0.0, 0.0)
+    ) -> tuple[bool, bool]:
         """Update both; returns (friction sample used, weight sample used)."""
         return self.friction.update(contacts), self.weight.update(contacts, acceleration)

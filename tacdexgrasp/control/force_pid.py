@@ -1,7 +1,10 @@
 """Joint-space contact-force PID (paper, Sec. III-C): joint position targets from force errors.
 
-    tau    = J(q)^T (f~ - f_real)                      [N*m]
-    q_cmd  = q + kp tau + ki int(tau dt) + kd d(tau)/dt  [rad]
+    tau    = J(q)^T (f~ - f_real)                         [N*m]
+    q_cmd  = base + kp tau + ki int(tau dt) + kd d(tau)/dt  [rad]
+
+with base = q, the measured joints, as in the paper (`base="measured"`), or the previous
+command (`base="command"`).
 
 J is the stacked (3m, n_joints) world-frame fingertip position Jacobian [m/rad] and the
 forces are stacked world forces the fingers apply to the object [N], so moving a fingertip
@@ -14,6 +17,18 @@ whose command saturated in the error's direction), the per-tick step limit
 |q_cmd - q_cmd_prev| <= max_step [rad] and the joint limits. Per-finger integrators reset
 when a finger loses contact (`active` mask; `finger_joints` says which joints each finger
 drives). Inactive fingers' joints hold their last command.
+
+Gains and stability (quasi-static position servos of stiffness K [N*m/rad] on every joint, a
+rigid contact pinning the tip, square J): with base="measured" each tick gives
+f' = K (kp e + ki S'), e = f~ - f, S' = S + e dt, stable iff K kp < 1 and
+K (kp + ki dt / 2) < 1; the integral holds the servo's deflection K^-1 J^T f. Softer contacts
+lower the loop gain (slower, never less stable in the scalar case).
+
+Caveat of the measured base: a deflection that no regulated error integrates (tangential load
+with normal_only, or any load with zero error) is re-based every tick, so the command creeps
+by K^-1 J^T f_t per tick under a persistent tangential load. base="command" avoids that
+creep: the command itself holds the deflection and kp acts as an integral gain (stable for
+K kp < 2, deadbeat at 1; ki is then usually 0).
 
 Never NaN: if any input used this tick is non-finite (or dt <= 0) the previous command is
 held unchanged, no state is updated and the returned `PIDCommand.held` is True.
@@ -59,12 +74,15 @@ class ForcePID:
 
     n_joints: number of hand joints. kp [rad/(N*m)], ki [rad/(N*m*s)], kd [rad*s/(N*m)]:
         scalar or (n_joints,) gains (>= 0). Defaults suit a position-servoed finger of joint
-        stiffness ~1-5 N*m/rad on ~1000 N/m contacts at 30 Hz; tune on the hand.
+        stiffness up to ~5 N*m/rad at 30 Hz with base="measured" (see stability in the
+        module doc); tune on the hand.
     q_min, q_max: (n_joints,) [rad] joint limits. max_step: [rad] per-tick command change.
     integral_limit: [N*m*s] clamp of each joint's int(tau dt).
     dt: [s] default tick period (tactile rate). derivative_filter: [0, 1) first-order
         smoothing of d(tau)/dt (0 = raw finite difference).
-    normal_only: regulate only the normal component of each contact's error.
+    normal_only: regulate only the normal component of each contact's error (paper).
+    base: "measured" (q_cmd built on the measured q, paper) or "command" (on the last
+        command; see module doc for the trade-off).
     finger_joints: joint indices driven by each contact/finger, in contact order; None means
         one group (integrators reset only when no contact is active).
     """
@@ -74,8 +92,8 @@ class ForcePID:
         n_joints: int,
         q_min,
         q_max,
-        kp=0.3,
-        ki=6.0,
+        kp=0.05,
+        ki=5.0,
         kd=0.0,
         max_step: float = 0.05,
         integral_limit: float = 0.1,
@@ -83,6 +101,7 @@ class ForcePID:
         derivative_filter: float = 0.0,
         normal_only: bool = True,
         finger_joints: Sequence[Sequence[int]] | None = None,
+        base: str = "measured",
     ) -> None:
         if int(n_joints) != n_joints or n_joints < 1:
             raise ValueError(f"n_joints must be a positive integer, got {n_joints!r}")
@@ -91,7 +110,9 @@ class ForcePID:
         self.q_max = _vector(q_max, n, "q_max")
         if np.any(self.q_min > self.q_max):
             raise ValueError("q_min must be <= q_max for every joint")
-        self.kp, self.ki, self.kd = (_vector(g, n, name) for g, name in ((kp, "kp"), (ki, "ki"), (kd, "kd")))
+        self.kp, self.ki, self.kd = (
+            _vector(g, n, name) for g, name in ((kp, "kp"), (ki, "ki"), (kd, "kd"))
+        )
         if np.any(self.kp < 0) or np.any(self.ki < 0) or np.any(self.kd < 0):
             raise ValueError("PID gains must be >= 0")
         for value, name in ((max_step, "max_step"), (integral_limit, "integral_limit"), (dt, "dt")):
@@ -104,6 +125,9 @@ class ForcePID:
         self.dt = float(dt)
         self.derivative_filter = float(derivative_filter)
         self.normal_only = bool(normal_only)
+        if base not in ("measured", "command"):
+            raise ValueError(f"base must be 'measured' or 'command', got {base!r}")
+        self.base = base
         if finger_joints is not None:
             groups = [np.asarray(g, dtype=int) for g in finger_joints]
             for g in groups:
@@ -160,6 +184,16 @@ class ForcePID:
 
     # ---- the tick -------------------------------------------------------------------------
 
+    @staticmethod
+    def _shaped(value, shape: tuple[int, ...], name: str) -> np.ndarray:
+        """Float array of `shape` (-1 = any); ValueError naming the input otherwise."""
+        try:
+            arr = np.asarray(value, dtype=float)
+            return arr.reshape(shape)
+        except (TypeError, ValueError) as exc:
+            got = np.shape(value) if not isinstance(value, (str, bytes)) else type(value)
+            raise ValueError(f"{name} must have shape {shape}, got {got}") from exc
+
     def step(
         self,
         q,
@@ -175,27 +209,29 @@ class ForcePID:
         q: (n,) [rad] measured joints. jacobian: (3m, n) [m/rad] stacked world fingertip
         Jacobian. f_target, f_real: (m, 3) [N] target and measured world forces on the object.
         normals: (m, 3) inward unit normals (needed when normal_only). active: (m,) bool
-        contacts in touch (None = all); inactive contacts contribute no error, their fingers'
-        integrators reset and their joints hold the last command. dt: [s] (None = self.dt).
+        contacts in touch (None = all); inactive contacts contribute no error (their values
+        may be NaN), their fingers' integrators reset and their joints hold the last command.
+        dt: [s] (None = self.dt).
+
+        Wrong shapes or a missing `normals` raise ValueError (a caller bug); non-finite values
+        in what this tick uses, or dt <= 0, hold the last command (`held`, `reason`).
         """
         n = self.n_joints
-        try:
-            q = np.asarray(q, dtype=float).reshape(n)
-            J = np.asarray(jacobian, dtype=float)
-            ft = np.asarray(f_target, dtype=float).reshape(-1, 3)
-            fr = np.asarray(f_real, dtype=float).reshape(-1, 3)
-            m = ft.shape[0]
-            J = J.reshape(3 * m, n)
-            if fr.shape != (m, 3):
-                raise ValueError("f_real shape")
-            act = np.ones(m, dtype=bool) if active is None else np.asarray(active, bool).reshape(m)
-            nrm = None
-            if self.normal_only:
-                if normals is None:
-                    raise ValueError("normals are required with normal_only=True")
-                nrm = np.asarray(normals, dtype=float).reshape(m, 3)
-        except (TypeError, ValueError) as exc:
-            return self._hold(q if isinstance(q, np.ndarray) else None, f"bad input: {exc}")
+        q = self._shaped(q, (n,), "q")
+        ft = self._shaped(f_target, (-1, 3), "f_target")
+        m = ft.shape[0]
+        fr = self._shaped(f_real, (m, 3), "f_real")
+        J = self._shaped(jacobian, (3 * m, n), "jacobian")
+        act = np.ones(m, dtype=bool)
+        if active is not None:
+            act = np.asarray(active).astype(bool).reshape(-1)
+            if act.shape != (m,):
+                raise ValueError(f"active must have shape ({m},), got {act.shape}")
+        nrm = None
+        if self.normal_only:
+            if normals is None:
+                raise ValueError("normals (m, 3) are required with normal_only=True")
+            nrm = self._shaped(normals, (m, 3), "normals")
         dt = self.dt if dt is None else float(dt)
         if not (math.isfinite(dt) and dt > 0.0):
             return self._hold(q, f"bad dt {dt!r}")
@@ -227,14 +263,15 @@ class ForcePID:
 
         integral = np.clip(self.integral + tau * dt, -self.integral_limit, self.integral_limit)
         integral = np.where(joints_on, integral, 0.0)
-        q_raw = q + self.kp * tau + self.ki * integral + self.kd * self._dtau
+        q_base = q if self.base == "measured" else self.q_cmd_prev
+        q_raw = q_base + self.kp * tau + self.ki * integral + self.kd * self._dtau
         q_raw = np.where(joints_on, q_raw, self.q_cmd_prev)
 
         lo = np.maximum(self.q_cmd_prev - self.max_step, self.q_min)
         hi = np.minimum(self.q_cmd_prev + self.max_step, self.q_max)
         q_cmd = np.clip(q_raw, lo, hi)
         clipped_up, clipped_down = q_raw > hi, q_raw < lo
-        at_limit = ((q_raw > self.q_max) | (q_raw < self.q_min)) & (clipped_up | clipped_down)
+        at_limit = (clipped_up & (hi >= self.q_max)) | (clipped_down & (lo <= self.q_min))
         step_limited = (clipped_up | clipped_down) & ~at_limit
         # anti-windup: keep the old integral where the command saturated in tau's direction
         freeze = (clipped_up & (tau > 0)) | (clipped_down & (tau < 0))

@@ -116,7 +116,9 @@ class PyramidAllocator:
                 warnings.simplefilter("ignore")
                 result = qpsolvers.solve_problem(qp, solver=self.solver, **self.solver_options)
         except Exception as exc:
-            raise AllocationError(f"{self.solver} failed: {exc!r}", problem, "solver failure") from exc
+            raise AllocationError(
+                f"{self.solver} failed: {exc!r}", problem, "solver failure"
+            ) from exc
         t2 = time.perf_counter()
         status = str(result.extras.get("status", "Solved" if result.found else "NotSolved"))
         if not result.found or result.x is None:
@@ -129,4 +131,6 @@ class PyramidAllocator:
         x = np.asarray(result.x, dtype=float)
         if x.shape != (3 * m,) or not np.all(np.isfinite(x)):
             raise AllocationError("pyramid QP returned non-finite forces", problem, "non-finite")
-        return AllocationSolution.from_forces(problem, x.reshape(m, 3), status, -1, t1 - t0, t2 - t1)
+        return AllocationSolution.from_forces(
+            problem, x.reshape(m, 3), status, -1, t1 - t0, t2 - t1
+        )

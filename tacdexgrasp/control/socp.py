@@ -65,6 +65,7 @@ class _Structure:
         self.p_take = rows * n + cols  # flat index into the dense (n, n) Hessian
         self.p_indices = rows.astype(np.int64)
         self.p_indptr = np.concatenate(([0], np.cumsum(np.arange(1, n + 1)))).astype(np.int64)
+        self.p_diag = self.p_indptr[1:] - 1  # the diagonal closes each column
         # A: per contact, column f_n holds rows (2i lower, 2i+1 upper, 2m+3i cone),
         # columns f_d, f_c one cone row each. Values: -1, +1, -mu, -1, -1.
         a_indices, a_data, a_counts = [], [], []
@@ -84,15 +85,20 @@ class _Structure:
         self.cone_dims = (("nonneg", 2 * m),) + (("soc", 3),) * m
 
     def values(self, problem: AllocationProblem):
-        """(P data, q, A data, b, constant) for `problem`."""
-        H, q, constant = problem.quadratic()
-        p_data = H.ravel()[self.p_take]
+        """(P data, q, A data, b) for `problem` (hot path; equals `problem.quadratic()`)."""
+        B = problem.bases.transpose(1, 0, 2).reshape(3, self.n)
+        p_data = (B.T @ B).ravel()[self.p_take]
+        p_data[self.p_diag] += problem.beta1 + problem.beta2
+        p_data *= 2.0
+        q = problem.gravity_support @ B
+        q += problem.beta1 * problem.f_prev.ravel()
+        q *= -2.0
         a_data = self.a_template.copy()
         a_data[self.a_mu_pos] = -problem.mu
         b = np.zeros(self.n_rows)
         b[0 : 2 * self.m : 2] = -problem.gamma_low
         b[1 : 2 * self.m : 2] = problem.gamma_up
-        return p_data, q, a_data, b, constant
+        return p_data, q, a_data, b
 
     def matrices(self, p_data: np.ndarray, a_data: np.ndarray):
         """CSC P and A with the fixed patterns (explicit zeros kept)."""
@@ -113,8 +119,9 @@ def _structure(m: int) -> _Structure:
 def conic_program(problem: AllocationProblem) -> ConicProgram:
     """The Clarabel data (P, q, A, b, cones) the SOCP allocator would solve for `problem`."""
     st = _structure(problem.n_contacts)
-    p_data, q, a_data, b, constant = st.values(problem)
+    p_data, q, a_data, b = st.values(problem)
     P, A = st.matrices(p_data, a_data)
+    constant = problem.quadratic()[2]
     return ConicProgram(P=P, q=q, A=A, b=b, cone_dims=st.cone_dims, constant=constant)
 
 
@@ -150,7 +157,8 @@ class SocpAllocator:
         self._settings = clarabel.DefaultSettings()
         for key, value in self.settings_dict.items():
             if not hasattr(self._settings, key):
-                raise ValueError(f"unknown Clarabel setting {key!r}")
+                valid = ", ".join(k for k in dir(self._settings) if not k.startswith("_"))
+                raise ValueError(f"unknown Clarabel setting {key!r}; valid settings: {valid}")
             setattr(self._settings, key, value)
         self._accepted = {"Solved", "AlmostSolved"} if accept_almost_solved else {"Solved"}
         self._solvers: dict[int, Any] = {}
@@ -173,7 +181,7 @@ class SocpAllocator:
             raise AllocationError(f"unsupported contact count {m}", problem, "bad problem")
         t0 = time.perf_counter()
         st = _structure(m)
-        p_data, q, a_data, b, _ = st.values(problem)
+        p_data, q, a_data, b = st.values(problem)
         try:
             solver = self._solvers.get(m) if self.reuse else None
             if solver is None:

@@ -1,0 +1,121 @@
+"""The `tacdexgrasp` command: console, headless runs, the paper's bench, benchmarks, replay.
+
+    tacdexgrasp console            # the operator console on the simulated hand
+    tacdexgrasp run --object bottle --method tacdexgrasp --json
+    tacdexgrasp bench --seeds 5 --workers 2
+    tacdexgrasp perf sim|socp|console|record [--json]
+    tacdexgrasp replay recordings/FILE.rrd
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def _print(result: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(result, indent=2, default=float))
+        return
+    for key, value in result.items():
+        if isinstance(value, float):
+            print(f"{key:>32}: {value:.4g}")
+        else:
+            print(f"{key:>32}: {value}")
+
+
+def cmd_perf(args: argparse.Namespace) -> int:
+    if args.what == "socp":
+        from tacdexgrasp.perf.socp_bench import run_socp_bench
+
+        result = run_socp_bench(n_solves=args.n)
+        try:
+            from tacdexgrasp.perf.tick_bench import run_tick_bench
+        except ImportError:
+            pass
+        else:
+            result.update(run_tick_bench())
+    elif args.what == "sim":
+        from tacdexgrasp.perf.sim_bench import run_sim_bench
+
+        result = run_sim_bench(seconds=args.seconds)
+    else:
+        print(f"perf {args.what}: not available yet", file=sys.stderr)
+        return 2
+    _print(result, args.json)
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from tacdexgrasp.control.params import ControllerParams
+    from tacdexgrasp.episode import Episode, EpisodeConfig
+
+    params = ControllerParams.load(args.params) if args.params else ControllerParams()
+    grasp = None
+    if args.grasp:
+        from tacdexgrasp.planning.grasp_file import load_grasp
+
+        grasp = load_grasp(args.grasp)
+    config = EpisodeConfig(
+        object=args.object, method=args.method, scenario=args.scenario, seed=args.seed,
+        vary_object=args.seed > 0, params=params, external_grasp=grasp,
+    )  # fmt: skip
+    result = Episode(config).run()
+    summary = result.summary()
+    _print(summary, args.json)
+    return 0 if result.success or not args.strict else 1
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from tacdexgrasp.bench import run_bench
+
+    summary = run_bench(args.out, seeds=args.seeds, workers=args.workers)
+    _print(summary, args.json)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="tacdexgrasp", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    from tacdexgrasp.control.registry import METHODS
+    from tacdexgrasp.scenarios import SCENARIOS
+
+    run = sub.add_parser("run", help="run one episode headless and print its metrics")
+    run.add_argument("--object", default="white_box", help="built-in name or object file")
+    run.add_argument("--method", default="tacdexgrasp", choices=list(METHODS))
+    run.add_argument("--scenario", default="transport", choices=list(SCENARIOS))
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--params", help="controller preset file (.json or .toml)")
+    run.add_argument("--grasp", help="grasp from an external planner (JSON, see README)")
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument("--strict", action="store_true", help="exit 1 when the episode fails")
+    run.set_defaults(func=cmd_run)
+
+    bench = sub.add_parser("bench", help="reproduce the paper's Tables I and II")
+    bench.add_argument("--out", default="bench_out", help="folder for tables and plots")
+    bench.add_argument("--seeds", type=int, default=5, help="seeds per method and object")
+    bench.add_argument("--workers", type=int, default=2, help="parallel worker processes")
+    bench.add_argument("--json", action="store_true")
+    bench.set_defaults(func=cmd_bench)
+
+    perf = sub.add_parser("perf", help="benchmarks that print their figures")
+    perf.add_argument("what", choices=["sim", "socp", "console", "record"])
+    perf.add_argument("--json", action="store_true", help="print one JSON object")
+    perf.add_argument("--n", type=int, default=10_000, help="solves for `perf socp`")
+    perf.add_argument("--seconds", type=float, default=5.0, help="simulated time for `perf sim`")
+    perf.set_defaults(func=cmd_perf)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"tacdexgrasp {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,46 @@
+"""The grasping stage of Algorithm 1: close the fingers not yet in contact."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tacdexgrasp.leap_hand import FINGER_JOINTS
+
+
+class ContactClosing:
+    """Moves each finger from the pregrasp along dq_grasp until its pad senses contact.
+
+    A finger not in contact advances dq_grasp / n1 per step; one in contact stays. The
+    stage ends when every used finger is in contact, or after n1 (1 + overshoot) steps, a
+    finger being allowed to close up to (1 + overshoot) dq_grasp to find the surface.
+    """
+
+    def __init__(self, q_pregrasp, dq_grasp, fingers, n1: int, overshoot: float, lower, upper):
+        self.q_pregrasp = np.asarray(q_pregrasp, float).copy()
+        self.dq_grasp = np.asarray(dq_grasp, float).copy()
+        self.fingers = tuple(fingers)
+        self.n1 = int(n1)
+        self.max_progress = 1.0 + float(overshoot)
+        self.lower, self.upper = lower, upper
+        self.progress = {f: 0.0 for f in self.fingers}
+        self.steps = 0
+        self.touched: set[str] = set()
+        self.done = False
+
+    def step(self, in_contact: set[str]) -> np.ndarray:
+        """Advance the fingers not in `in_contact`; return the joint targets [rad]."""
+        self.steps += 1
+        self.touched |= in_contact & set(self.fingers)
+        for f in self.fingers:
+            if f not in in_contact:
+                self.progress[f] = min(self.progress[f] + 1.0 / self.n1, self.max_progress)
+        all_in = all(f in in_contact for f in self.fingers)
+        self.done = all_in or self.steps >= int(np.ceil(self.n1 * self.max_progress))
+        return self.target()
+
+    def target(self) -> np.ndarray:
+        q = self.q_pregrasp.copy()
+        for f, s in self.progress.items():
+            idx = list(FINGER_JOINTS[f])
+            q[idx] += s * self.dq_grasp[idx]
+        return np.clip(q, self.lower, self.upper)

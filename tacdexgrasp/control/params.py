@@ -1,0 +1,98 @@
+"""Controller parameters: one frozen value shared by every method and object."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+
+import tomllib
+
+ALLOCATORS = ("socp", "pyramid")
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Weights, limits, estimator windows and gains of the grasp controller.
+
+    beta1, beta2: SOCP smoothness and force-penalty weights. gamma_up [N]: largest commanded
+    normal force (the LEAP hand's limit). gamma_low [N]: static lower normal bound.
+    mu_init, mass_init [kg]: initial estimates (the paper's 0.4 and 20 g, also floors).
+    mu_window, weight_window: sliding-window lengths [ticks]. contact_threshold [N]: normal
+    force above which a pad counts as in contact. kp [rad/(N*m)], ki [rad/(N*m*s)],
+    kd [rad*s/(N*m)]: force-PID gains. max_step [rad]: joint target change per tick.
+    n1: closing steps of the grasping stage. closing_overshoot: how far beyond the planned
+    grasp (in units of dq_grasp) a finger keeps closing while it finds no contact.
+    allocator: "socp" (exact cone) or "pyramid" (linearised cone, for comparison).
+    """
+
+    beta1: float = 0.05
+    beta2: float = 0.01
+    gamma_up: float = 2.5
+    gamma_low: float = 0.0
+    mu_init: float = 0.4
+    mass_init: float = 0.020
+    mu_window: int = 60
+    weight_window: int = 10
+    contact_threshold: float = 0.05
+    kp: float = 0.3
+    ki: float = 0.0
+    kd: float = 0.0
+    max_step: float = 0.05
+    n1: int = 20
+    closing_overshoot: float = 1.0
+    allocator: str = "socp"
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "allocator":
+                if value not in ALLOCATORS:
+                    raise ValueError(f"allocator must be one of {ALLOCATORS}, got {value!r}")
+                continue
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"{f.name} must be a finite number >= 0, got {value!r}")
+        for name in ("mu_window", "weight_window", "n1"):
+            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if self.mu_init <= 0 or self.gamma_up <= 0 or self.max_step <= 0:
+            raise ValueError("mu_init, gamma_up and max_step must be > 0")
+        if self.gamma_low >= self.gamma_up:
+            raise ValueError(f"gamma_low ({self.gamma_low}) must be below gamma_up")
+
+    def with_changes(self, **changes) -> ControllerParams:
+        """A copy with some fields changed; unknown names list the valid ones."""
+        valid = {f.name for f in fields(self)}
+        unknown = set(changes) - valid
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {sorted(unknown)}; valid: {sorted(valid)}")
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ControllerParams:
+        return cls().with_changes(**data)
+
+    def save(self, path) -> Path:
+        """Write a preset as JSON."""
+        path = Path(path)
+        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        return path
+
+    @classmethod
+    def load(cls, path) -> ControllerParams:
+        """Read a preset from a .json or .toml file (missing fields keep their defaults)."""
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"preset file not found: {path}")
+        text = path.read_text()
+        try:
+            data = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
+        except (ValueError, tomllib.TOMLDecodeError) as exc:
+            raise ValueError(f"preset {path} is not valid {path.suffix[1:]}: {exc}") from exc
+        if not isinstance(data, dict):
+            raise ValueError(f"preset {path} must hold a table of parameters")
+        return cls.from_dict(data)

@@ -1,0 +1,73 @@
+"""From a tactile frame and the hand's kinematics to world-frame contacts and Jacobians."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tacdexgrasp.control.contact import Contact, tangent_basis
+from tacdexgrasp.kinematics import HandKinematics
+from tacdexgrasp.types import FINGERS, TactileFrame, WristState
+
+
+@dataclass(frozen=True)
+class ContactSet:
+    """The fingers in contact at one tick.
+
+    contacts: one Contact per finger in contact, in FINGERS order.
+    jacobians: (m, 3, 16) world-frame Jacobians of each contact point [m/rad].
+    rejected: fingers whose reading was unusable (non-finite), with the reason.
+    """
+
+    contacts: tuple[Contact, ...]
+    jacobians: np.ndarray
+    rejected: dict[str, str]
+
+    @property
+    def fingers(self) -> tuple[str, ...]:
+        return tuple(c.finger for c in self.contacts)
+
+    def __len__(self) -> int:
+        return len(self.contacts)
+
+
+def contacts_from_frame(
+    frame: TactileFrame,
+    kin: HandKinematics,
+    wrist: WristState,
+    threshold: float = 0.05,
+) -> ContactSet:
+    """Contacts whose sensed normal force exceeds `threshold` [N].
+
+    `kin` must already be updated at the measured joint angles. Readings with non-finite
+    values are rejected (listed in `rejected`), never passed on.
+    """
+    contacts, jacobians, rejected = [], [], {}
+    R_wp, p_wp = wrist.rotation, wrist.position
+    for finger in FINGERS:
+        reading = frame.pads.get(finger)
+        if reading is None:
+            continue
+        resultant = reading.resultant
+        if not np.all(np.isfinite(resultant)):
+            rejected[finger] = "non-finite taxel forces"
+            continue
+        if reading.normal_force < threshold:
+            continue
+        pad = kin.pad_pose(finger)
+        cop = reading.center_of_pressure()
+        cop = np.zeros(2) if cop is None else cop
+        point_palm = pad.to_palm(np.array([cop[0], cop[1], 0.0]))
+        normal_sensor = reading.normal
+        if normal_sensor is None or not np.all(np.isfinite(normal_sensor)):
+            normal_sensor = np.array([0.0, 0.0, 1.0])
+        R_ws = R_wp @ pad.rotation
+        normal = R_ws @ normal_sensor
+        normal /= np.linalg.norm(normal)
+        d, c = tangent_basis(normal)
+        force = -(R_ws @ resultant)  # the finger's force on the object
+        contacts.append(Contact(finger, R_wp @ point_palm + p_wp, normal, d, c, force))
+        jacobians.append(R_wp @ kin.point_jacobian(finger, point_palm))
+    J = np.array(jacobians) if jacobians else np.zeros((0, 3, 16))
+    return ContactSet(tuple(contacts), J, rejected)

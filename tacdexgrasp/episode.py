@@ -1,0 +1,353 @@
+"""Algorithm 1 on the simulated rig: predict, grasp, transport, as a tick-driven stage machine.
+
+`Episode` owns the rig, the method and the stage. Every `tick()` advances physics to the
+next tactile frame and runs the current stage's logic once; the console calls it in its
+loop, `run()` drives a whole headless episode and returns its metrics.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from tacdexgrasp.control.method import Observation, TickReport
+from tacdexgrasp.control.params import ControllerParams
+from tacdexgrasp.control.registry import make_method
+from tacdexgrasp.control.tactile_contacts import contacts_from_frame
+from tacdexgrasp.kinematics import HandKinematics
+from tacdexgrasp.metrics import EpisodeResult, MetricsTracker, SuccessCriteria
+from tacdexgrasp.planning.grasp_planner import GraspPlan, GraspPlanningError, PlannerOptions
+from tacdexgrasp.prediction import predict_grasp
+from tacdexgrasp.scenarios import Scenario, get_scenario
+from tacdexgrasp.sim.contact_truth import HandObjectForces
+from tacdexgrasp.sim.objects import ObjectSpec, get_object, vary
+from tacdexgrasp.sim.rig import SimRig
+from tacdexgrasp.sim.servo import ServoConfig
+from tacdexgrasp.sim.tactile import TactileConfig
+from tacdexgrasp.tick_record import TickRecord
+from tacdexgrasp.trajectories import Hold, Pose, approach
+from tacdexgrasp.types import FINGERS
+
+
+class Stage(str, Enum):
+    """Stages of an episode (Algorithm 1 plus the operator's release and E-stop)."""
+
+    IDLE = "idle"
+    PREDICTED = "predicted"
+    APPROACH = "approach"
+    CLOSING = "closing"
+    GRASPED = "grasped"
+    TRANSPORT = "transport"
+    DONE = "done"
+    RELEASE = "release"
+    ESTOP = "estop"
+    FAILED = "failed"
+
+
+LEGAL: dict[str, frozenset[Stage]] = {
+    "predict": frozenset({Stage.IDLE, Stage.PREDICTED, Stage.FAILED}),
+    "grasp": frozenset({Stage.PREDICTED}),
+    "transport": frozenset({Stage.GRASPED}),
+    "release": frozenset({Stage.GRASPED, Stage.TRANSPORT, Stage.DONE}),
+}
+"""From which stages each operator action is allowed."""
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Everything that defines one episode.
+
+    object: built-in name, object file path, or ObjectSpec. seed: varies the object pose
+    (yaw, position by a few mm) and, with `vary_object`, its mass and friction by a few %.
+    """
+
+    object: str | ObjectSpec = "white_box"
+    method: str = "tacdexgrasp"
+    scenario: str = "transport"
+    seed: int = 0
+    vary_object: bool = False
+    params: ControllerParams = field(default_factory=ControllerParams)
+    servo: ServoConfig = field(default_factory=ServoConfig)
+    tactile: TactileConfig = field(default_factory=TactileConfig)
+    planner: PlannerOptions = field(default_factory=PlannerOptions)
+    criteria: SuccessCriteria = field(default_factory=SuccessCriteria)
+    external_grasp: GraspPlan | None = None
+
+
+class StageError(RuntimeError):
+    """An operator action that the current stage does not allow."""
+
+
+class Episode:
+    """One grasp on the simulated rig (see module doc)."""
+
+    def __init__(self, config: EpisodeConfig):
+        self.config = config
+        spec = config.object if isinstance(config.object, ObjectSpec) else get_object(config.object)
+        rng = np.random.default_rng(config.seed)
+        if config.vary_object:
+            spec = vary(spec, rng)
+        self.object_spec = spec
+        yaw = float(rng.uniform(-0.15, 0.15)) if config.seed else 0.0
+        offset = rng.uniform(-0.005, 0.005, size=2) if config.seed else np.zeros(2)
+        self.rig = SimRig(
+            spec, (offset[0], offset[1], 0.0), yaw, servo=config.servo, tactile=config.tactile,
+            seed=config.seed,
+        )  # fmt: skip
+        self.kin = HandKinematics()
+        self.method = make_method(config.method, config.params, self.rig.hand.lower,
+                                  self.rig.hand.upper)  # fmt: skip
+        self.scenario: Scenario = get_scenario(config.scenario)
+        self.truth = HandObjectForces(self.rig.model, self.rig.object)
+        self.metrics = MetricsTracker(config.criteria, spec)
+        self.stage = Stage.IDLE
+        self.plan: GraspPlan | None = config.external_grasp
+        if self.plan is not None:
+            self.stage = Stage.PREDICTED
+        self.failure: str = ""
+        self.tick_count = 0
+        self.last_report = TickReport(self.rig.hand.target)
+        self.last_record: TickRecord | None = None
+        self._events: list[str] = []
+        self._stage_t0 = 0.0
+        self._transport_t0 = 0.0
+        self._pending_events: list = []
+        self._trajectory = None
+        self._estop = False
+
+    # -- operator actions ---------------------------------------------------------------
+    def _require(self, action: str) -> None:
+        if self._estop:
+            raise StageError(f"{action}: the E-stop is latched; re-arm first")
+        if self.stage not in LEGAL[action]:
+            allowed = ", ".join(s.value for s in LEGAL[action])
+            raise StageError(f"{action} is not allowed in stage {self.stage.value!r} (only in {allowed})")
+
+    def can(self, action: str) -> bool:
+        """Whether `action` ("predict", "grasp", "transport", "release") is legal now."""
+        return not self._estop and self.stage in LEGAL.get(action, frozenset())
+
+    def predict(self) -> GraspPlan | None:
+        """Prediction stage: capture a segmented point cloud and plan a grasp from it."""
+        self._require("predict")
+        try:
+            self.plan = predict_grasp(self.rig, self.kin, self.config.planner)
+        except GraspPlanningError as exc:
+            self._fail(f"grasp planning failed: {exc}")
+            return None
+        self._set_stage(Stage.PREDICTED)
+        return self.plan
+
+    def grasp(self) -> None:
+        """Grasping stage: move to the pregrasp, then close the fingers onto the object."""
+        self._require("grasp")
+        plan = self.plan
+        assert plan is not None
+        self.rig.hand.command(plan.q_pregrasp)
+        start = self.rig.wrist.commanded_pose()
+        target = Pose(plan.wrist_position, plan.wrist_rotation)
+        self.rig.wrist.follow(approach(start, target, clearance=0.10, duration=2.0))
+        self._set_stage(Stage.APPROACH)
+
+    def transport(self) -> None:
+        """Transport stage: the wrist follows the scenario while the method holds the object."""
+        self._require("transport")
+        start = self.rig.wrist.commanded_pose()
+        self._trajectory = self.scenario.trajectory(start)
+        self.rig.wrist.follow(self._trajectory)
+        self._transport_t0 = self.rig.time
+        self._pending_events = sorted(self.scenario.events, key=lambda e: e.time)
+        self.metrics.start_transport(self.rig.time)
+        self._set_stage(Stage.TRANSPORT)
+
+    def release(self) -> None:
+        """Open the hand to the pregrasp and hold the wrist where it is."""
+        self._require("release")
+        self._open_and_hold()
+        self._set_stage(Stage.RELEASE)
+
+    def estop(self) -> None:
+        """Latching emergency stop: open the hand, hold the wrist, refuse actions until rearm."""
+        self._open_and_hold()
+        self._estop = True
+        self._set_stage(Stage.ESTOP)
+
+    def rearm(self) -> None:
+        """Clear the E-stop; the episode continues from idle."""
+        if not self._estop:
+            return
+        self._estop = False
+        self._set_stage(Stage.IDLE)
+
+    @property
+    def estopped(self) -> bool:
+        return self._estop
+
+    def _open_and_hold(self) -> None:
+        q_open = self.plan.q_pregrasp if self.plan is not None else np.zeros(16)
+        self.rig.hand.command(q_open)
+        state = self.rig.wrist.state()
+        self.rig.wrist.follow(Hold(Pose(state.position, state.rotation), 0.0))
+
+    def _set_stage(self, stage: Stage) -> None:
+        if stage != self.stage:
+            self._events.append(f"stage {self.stage.value} -> {stage.value}")
+        self.stage = stage
+        self._stage_t0 = self.rig.time
+
+    def _fail(self, reason: str) -> None:
+        self.failure = reason
+        self.metrics.fail(reason)
+        self._set_stage(Stage.FAILED)
+
+    def note_event(self, text: str) -> None:
+        """Log an operator command or disturbance with the next tick's record."""
+        self._events.append(text)
+
+    # -- disturbances -------------------------------------------------------------------
+    def add_mass(self, dm: float) -> None:
+        self.rig.add_mass(dm)
+        self.metrics.mass_changed(self.rig.object_mass())
+        self.note_event(f"added {dm * 1000:.0f} g (object now {self.rig.object_mass() * 1000:.0f} g)")
+
+    def push(self, force, duration: float) -> None:
+        self.rig.push(force, duration)
+        self.note_event(f"push {np.round(force, 3).tolist()} N for {duration:.2f} s")
+
+    # -- the tick -----------------------------------------------------------------------
+    def observe(self) -> Observation | None:
+        frame = self.rig.sensors.latest()
+        if frame is None:
+            return None
+        joints = self.rig.hand.joint_state()
+        wrist = self.rig.wrist.state()
+        self.kin.update(joints.q)
+        contacts = contacts_from_frame(frame, self.kin, wrist, self.config.params.contact_threshold)
+        return Observation(frame, joints, wrist, contacts)
+
+    def tick(self) -> TickRecord:
+        """Advance to the next tactile frame and run the current stage once."""
+        self.rig.step_until_frame()
+        self.tick_count += 1
+        obs = self.observe()
+        t0 = time.perf_counter()
+        report = self._stage_logic(obs) if obs is not None else None
+        tick_time = time.perf_counter() - t0
+        if report is not None:
+            self.rig.hand.command(report.q_target)
+            self.last_report = report
+        record = self._record(obs, self.last_report, tick_time)
+        self.metrics.update(record, self.truth.total(self.rig.model, self.rig.data),
+                            self.truth.touches_table(self.rig.model, self.rig.data), self.stage.value)  # fmt: skip
+        self.last_record = record
+        return record
+
+    def _stage_logic(self, obs: Observation) -> TickReport | None:
+        stage, rig = self.stage, self.rig
+        if stage == Stage.APPROACH:
+            if not rig.wrist.busy:
+                plan = self.plan
+                self.method.begin(plan.q_pregrasp, plan.dq_grasp, plan.fingers)
+                self.metrics.start_grasp(rig.time)
+                self._set_stage(Stage.CLOSING)
+            return None
+        if stage == Stage.CLOSING:
+            report = self.method.closing_step(obs)
+            if self.method.closing_done:
+                if len(obs.contacts) == 0:
+                    self._fail("no finger sensed the object after closing")
+                else:
+                    self.metrics.grasped(rig.object.pose(rig.data), obs.wrist)
+                    self._set_stage(Stage.GRASPED)
+            return report
+        if stage in (Stage.GRASPED, Stage.TRANSPORT, Stage.DONE):
+            if stage == Stage.TRANSPORT:
+                self._run_events()
+                if rig.time - self._transport_t0 >= self._trajectory.duration:
+                    self.metrics.end_transport(rig.time)
+                    self._set_stage(Stage.DONE)
+            return self.method.transport_step(obs)
+        return None
+
+    def _run_events(self) -> None:
+        elapsed = self.rig.time - self._transport_t0
+        while self._pending_events and self._pending_events[0].time <= elapsed:
+            event = self._pending_events.pop(0)
+            if event.kind == "add_mass":
+                self.add_mass(float(event.value))
+            elif event.kind == "push":
+                self.push(np.asarray(event.value, float), event.duration)
+
+    def _record(self, obs: Observation | None, report: TickReport, tick_time: float) -> TickRecord:
+        rig = self.rig
+        cfg = rig.tactile_config
+        in_contact = np.zeros(4, bool)
+        points, normals = np.zeros((4, 3)), np.zeros((4, 3))
+        measured, targets = np.zeros((4, 3)), np.zeros((4, 3))
+        has_target, at_limit = np.zeros(4, bool), np.zeros(4, bool)
+        ratio = np.full(4, np.nan)
+        taxels = np.zeros((4, cfg.rows, cfg.cols, 3))
+        mu = report.mu if np.isfinite(report.mu) else self.config.params.mu_init
+        if obs is not None:
+            for k, f in enumerate(FINGERS):
+                if f in obs.frame.pads:
+                    taxels[k] = obs.frame.pads[f].taxel_forces
+            for c in obs.contacts.contacts:
+                k = FINGERS.index(c.finger)
+                in_contact[k] = True
+                points[k], normals[k], measured[k] = c.position, c.normal, c.force_world
+                fn = c.force_local[0]
+                ratio[k] = c.tangential_magnitude / (mu * fn) if fn > 1e-9 else np.nan
+        for f, t in report.target_forces.items():
+            k = FINGERS.index(f)
+            targets[k], has_target[k] = t, True
+            n = normals[k] if in_contact[k] else t / max(np.linalg.norm(t), 1e-9)
+            at_limit[k] = float(t @ n) >= self.config.params.gamma_up - 0.02
+        wrist = rig.wrist.state()
+        obj_p, obj_R = rig.object.pose(rig.data)
+        events, self._events = tuple(self._events), []
+        return TickRecord(
+            time=rig.time, tick=self.tick_count, stage=self.stage.value, method=self.method.name,
+            q=rig.hand.joint_state().q, q_target=rig.hand.target, wrist_position=wrist.position,
+            wrist_rotation=wrist.rotation, wrist_target=rig.wrist.commanded_pose().position,
+            object_position=obj_p, object_rotation=obj_R, in_contact=in_contact,
+            contact_points=points, normals=normals, measured_forces=measured,
+            target_forces=targets, has_target=has_target, force_ratio=ratio, at_limit=at_limit,
+            taxels=taxels, mu_est=report.mu, mass_est=report.mass,
+            gravity_est=np.asarray(report.gravity_support, float), mu_true=rig.object.friction(rig.model),
+            mass_true=rig.object_mass(), solver_status=report.solver_status,
+            solve_time_s=report.solve_time_s, tick_time_s=tick_time, held=report.held,
+            note=report.note, events=events,
+        )  # fmt: skip
+
+    # -- headless -------------------------------------------------------------------------
+    def run(self, on_tick=None, settle_time: float = 0.3) -> EpisodeResult:
+        """Run predict, grasp and transport to the end; return the metrics.
+
+        on_tick: optional callback receiving each TickRecord (recorders, progress).
+        """
+        self.rig.step_for(settle_time)
+        if self.plan is None:
+            self.predict()
+        if self.stage == Stage.PREDICTED:
+            self.grasp()
+        limit = self.rig.time + 6.0 + self.config.params.n1 * 3 / self.rig.tactile_config.rate_hz
+        while self.stage in (Stage.APPROACH, Stage.CLOSING) and self.rig.time < limit:
+            self._emit(self.tick(), on_tick)
+        if self.stage in (Stage.APPROACH, Stage.CLOSING):
+            self._fail(f"grasping stage did not finish (stage {self.stage.value})")
+        if self.stage == Stage.GRASPED:
+            self.transport()
+            while self.stage == Stage.TRANSPORT:
+                self._emit(self.tick(), on_tick)
+                if self.metrics.dropped:
+                    break
+        return self.metrics.result()
+
+    @staticmethod
+    def _emit(record: TickRecord, on_tick) -> None:
+        if on_tick is not None:
+            on_tick(record)

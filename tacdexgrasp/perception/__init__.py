@@ -1,0 +1,1 @@
+"""Perception: what the robot sees of the scene (a virtual depth camera, segmented clouds)."""

@@ -1,0 +1,108 @@
+"""Transport-stage scenarios: the wrist motion after the grasp and the disturbances.
+
+Times of events are seconds after the transport stage starts. Every scenario starts with a
+gentle lift, so that the success window (the motion after it) is what the paper calls
+"transported for 5 seconds".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tacdexgrasp import trajectories as tr
+from tacdexgrasp.trajectories import Pose
+
+LIFT_HEIGHT = 0.10  # [m]
+LIFT_TIME = 1.5  # [s]
+
+
+@dataclass(frozen=True)
+class Event:
+    """A disturbance at `time` [s] after transport starts.
+
+    kind: "add_mass" (value: kg), "push" (value: force (3,) [N] for `duration` [s]).
+    """
+
+    time: float
+    kind: str
+    value: object
+    duration: float = 0.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named wrist motion after the lift and the events during it."""
+
+    name: str
+    description: str
+    motion: str
+    duration: float
+    events: tuple[Event, ...] = field(default_factory=tuple)
+
+    def trajectory(self, grasp_pose: Pose) -> tr.Trajectory:
+        """Lift from the grasp pose, then this scenario's motion."""
+        lift = tr.lift(grasp_pose, LIFT_HEIGHT, LIFT_TIME)
+        top = lift.pose(lift.duration)
+        if self.motion == "hold":
+            rest: tr.Trajectory = tr.Hold(top, self.duration)
+        elif self.motion == "carry":
+            rest = tr.transport_path(top, 0.12, self.duration)
+        elif self.motion == "shake":
+            rest = tr.Sequence(
+                [tr.Shake(top, 0.02, 3.0, self.duration - 1.0, axis=(0, 0, 1)), tr.Hold(top, 1.0)]
+            )
+        elif self.motion == "letters":
+            path = tr.letters(top, "AR", size=0.08)
+            rest = tr.Sequence([path, tr.Hold(top, max(self.duration - path.duration, 0.1))])
+        else:
+            raise ValueError(f"unknown motion {self.motion!r}")
+        return tr.Sequence([lift, rest])
+
+    @property
+    def lift_time(self) -> float:
+        return LIFT_TIME
+
+    @property
+    def total_time(self) -> float:
+        """Lift plus motion [s]; for `letters` the motion may run longer than `duration`."""
+        return LIFT_TIME + self.duration
+
+
+def _weight_push(fraction: float, direction) -> np.ndarray:
+    d = np.asarray(direction, float)
+    return fraction * d / np.linalg.norm(d)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario("transport", "lift, then carry the object along a path for 5 s", "carry", 5.0),
+        Scenario("lift_hold", "lift and hold still for 5 s", "hold", 5.0),
+        Scenario(
+            "mass_steps",
+            "lift, hold, and add 30 g twice (rice poured into the cup)",
+            "hold",
+            6.0,
+            (Event(1.5, "add_mass", 0.03), Event(3.5, "add_mass", 0.03)),
+        ),
+        Scenario("shake", "lift, then shake vertically at 3 Hz, +-2 cm for 4 s", "shake", 5.0),
+        Scenario("letters", "lift, then trace the letters A and R in the air", "letters", 5.0),
+        Scenario(
+            "push",
+            "lift, hold, and push the object sideways (0.5 N for 0.3 s)",
+            "hold",
+            5.0,
+            (Event(2.0, "push", (0.0, 0.5, 0.0), 0.3),),
+        ),
+    )
+}
+
+
+def get_scenario(name: str) -> Scenario:
+    """A scenario by name; unknown names list the valid ones."""
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise ValueError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}") from None

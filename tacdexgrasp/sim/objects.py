@@ -1,0 +1,391 @@
+"""Object descriptions: the paper's twelve test objects, the rice-pouring cup and custom files.
+
+An `ObjectSpec` says what an object is (shape, size, mass, friction, softness); building it
+into a MuJoCo scene is `object_builder.add_object`, reading its state is `object_state`.
+
+Object frame: origin at the centre of the shape's bounding box, x along the object's length
+(cylinders and capsules lie on the table along x unless `axis="z"`), z up when resting.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tacdexgrasp.sim import physics
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+CATEGORIES: tuple[str, ...] = ("rigid", "deformable", "elongated")
+"""The paper's object groups."""
+
+SHAPES: tuple[str, ...] = ("box", "sphere", "cylinder", "capsule", "mesh")
+"""Supported shapes."""
+
+DEFORMABLE_SHAPES: tuple[str, ...] = ("box", "sphere")
+"""Shapes a deformable (flex) object can take."""
+
+AXES: tuple[str, ...] = ("x", "z")
+"""Axis of a cylinder or capsule in the object frame: "x" lying, "z" standing."""
+
+SIZE_RANGE = (0.005, 0.5)
+"""Valid range of every size entry [m]."""
+
+MASS_RANGE = (0.001, 2.0)
+"""Valid object mass range [kg]."""
+
+FRICTION_RANGE = (physics.HAND_FRICTION, 2.0)
+"""Valid sliding friction range. The lower end is physics.HAND_FRICTION: MuJoCo uses the
+larger coefficient of the two geoms in contact, so a lower object value would not apply."""
+
+STIFFNESS_RANGE = (1.0e3, 1.0e5)
+"""Valid Young's modulus range for deformables [Pa]. The flex is integrated explicitly at
+1 ms, so much stiffer (or much lighter) bodies become unstable."""
+
+FILE_FIELDS: tuple[str, ...] = (
+    "name",
+    "display_name",
+    "category",
+    "shape",
+    "size",
+    "mass",
+    "friction",
+    "com_offset",
+    "deformable",
+    "stiffness",
+    "mesh_path",
+    "color",
+    "axis",
+)
+"""Keys an object file may contain."""
+
+_REQUIRED_FILE_FIELDS = ("name", "category", "shape", "size", "mass", "friction")
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """A graspable object.
+
+    name: snake_case key; display_name: human-readable name (defaults from name).
+    category: one of CATEGORIES. shape: one of SHAPES.
+    size: box (x, y, z) full extents [m]; sphere (radius,) [m]; cylinder/capsule
+        (radius, length) [m], length end to end along `axis`; mesh (scale,) or
+        (sx, sy, sz) applied to the file's vertices (in metres).
+    mass [kg]; friction: sliding coefficient; com_offset (3,) [m] in the object frame.
+    deformable: a soft (flex) body; stiffness: its Young's modulus [Pa].
+    mesh_path: mesh file for shape "mesh"; color: rgba in [0, 1].
+    axis: "x" (lying, default) or "z" (standing) for cylinders and capsules.
+    """
+
+    name: str
+    category: str
+    shape: str
+    size: tuple[float, ...]
+    mass: float
+    friction: float
+    com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    deformable: bool = False
+    stiffness: float | None = None
+    mesh_path: str | None = None
+    color: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
+    display_name: str = ""
+    axis: str = "x"
+
+    def __post_init__(self) -> None:
+        _set = object.__setattr__
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ValueError("object field 'name' must be a non-empty string")
+        _set(self, "name", self.name.strip())
+        if not self.display_name:
+            _set(self, "display_name", self.name.replace("_", " ").title())
+        _check_choice("category", self.category, CATEGORIES)
+        _check_choice("shape", self.shape, SHAPES)
+        _check_choice("axis", self.axis, AXES)
+        _set(self, "size", _float_tuple("size", self.size))
+        _set(self, "com_offset", _float_tuple("com_offset", self.com_offset, 3))
+        _set(self, "color", _float_tuple("color", self.color, 4))
+        _set(self, "mass", _float("mass", self.mass, MASS_RANGE, "kg"))
+        _set(self, "friction", _float("friction", self.friction, FRICTION_RANGE, ""))
+        if not isinstance(self.deformable, bool):
+            raise ValueError(
+                f"object field 'deformable' must be true or false, got {self.deformable!r}"
+            )
+        self._check_size()
+        if any(not 0.0 <= c <= 1.0 for c in self.color):
+            raise ValueError(f"object field 'color' must be 4 values in [0, 1], got {self.color}")
+        half = 0.5 * np.asarray(self.extents)
+        if np.any(np.abs(self.com_offset) > half):
+            raise ValueError(
+                f"object field 'com_offset' {self.com_offset} [m] must lie inside the object's "
+                f"bounding box, |offset| <= {tuple(round(float(h), 4) for h in half)}"
+            )
+        if self.category == "deformable" and not self.deformable:
+            raise ValueError("object field 'deformable' must be true for category 'deformable'")
+        if self.deformable:
+            if self.shape not in DEFORMABLE_SHAPES:
+                raise ValueError(
+                    f"object field 'shape' is {self.shape!r} but a deformable object must be "
+                    f"one of: {', '.join(DEFORMABLE_SHAPES)}"
+                )
+            if self.stiffness is None:
+                raise ValueError(
+                    "object field 'stiffness' (Young's modulus [Pa]) is required for a "
+                    f"deformable object; valid range {STIFFNESS_RANGE[0]:g}-"
+                    f"{STIFFNESS_RANGE[1]:g} Pa"
+                )
+            _set(self, "stiffness", _float("stiffness", self.stiffness, STIFFNESS_RANGE, "Pa"))
+        elif self.stiffness is not None:
+            _set(self, "stiffness", _float("stiffness", self.stiffness, (0.0, math.inf), "Pa"))
+        if self.shape == "mesh":
+            if not self.mesh_path:
+                raise ValueError("object field 'mesh_path' is required for shape 'mesh'")
+            _set(self, "mesh_path", str(self.mesh_path))
+
+    def _check_size(self) -> None:
+        expected = {
+            "box": ((3,), "3 full extents (x, y, z) [m]"),
+            "sphere": ((1,), "1 value (radius,) [m]"),
+            "cylinder": ((2,), "2 values (radius, length) [m]"),
+            "capsule": ((2,), "2 values (radius, length) [m]"),
+            "mesh": ((1, 3), "1 scale or 3 scales (sx, sy, sz)"),
+        }[self.shape]
+        if len(self.size) not in expected[0]:
+            raise ValueError(
+                f"object field 'size' for shape {self.shape!r} must be {expected[1]}, "
+                f"got {self.size}"
+            )
+        lo, hi = SIZE_RANGE if self.shape != "mesh" else (1e-4, 1e3)
+        if any(not lo <= s <= hi for s in self.size):
+            raise ValueError(
+                f"object field 'size' entries must be in [{lo:g}, {hi:g}], got {self.size}"
+            )
+        if self.shape == "capsule" and self.size[1] < 2 * self.size[0]:
+            raise ValueError(
+                f"object field 'size' for a capsule needs length >= 2 * radius, got {self.size}"
+            )
+
+    @property
+    def extents(self) -> tuple[float, float, float]:
+        """Full bounding-box extents in the object frame [m] (mesh: the scale, not known
+        without reading the file; use `object_builder.mesh_extents`)."""
+        s = self.size
+        if self.shape == "box":
+            return (s[0], s[1], s[2])
+        if self.shape == "sphere":
+            return (2 * s[0],) * 3
+        if self.shape in ("cylinder", "capsule"):
+            d = 2 * s[0]
+            return (s[1], d, d) if self.axis == "x" else (d, d, s[1])
+        return (math.inf, math.inf, math.inf)
+
+    @property
+    def height(self) -> float:
+        """Height when resting on the table [m]."""
+        return self.extents[2]
+
+    @property
+    def grasp_width(self) -> float:
+        """Width across the grasp, along the object y axis [m]."""
+        return self.extents[1]
+
+
+def _check_choice(field: str, value: Any, valid: tuple[str, ...]) -> None:
+    if value not in valid:
+        raise ValueError(f"object field {field!r} is {value!r}; valid values: {', '.join(valid)}")
+
+
+def _float(field: str, value: Any, bounds: tuple[float, float], unit: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"object field {field!r} must be a number, got {value!r}") from None
+    if isinstance(value, bool) or not math.isfinite(x) or not bounds[0] <= x <= bounds[1]:
+        u = f" {unit}" if unit else ""
+        raise ValueError(
+            f"object field {field!r} is {value!r}; valid range {bounds[0]:g}-{bounds[1]:g}{u}"
+        )
+    return x
+
+
+def _float_tuple(field: str, value: Any, n: int | None = None) -> tuple[float, ...]:
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = (value,)
+    try:
+        out = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"object field {field!r} must be a list of numbers, got {value!r}"
+        ) from None
+    if n is not None and len(out) != n:
+        raise ValueError(f"object field {field!r} must have {n} numbers, got {len(out)}")
+    if not all(math.isfinite(v) for v in out):
+        raise ValueError(f"object field {field!r} must be finite, got {out}")
+    return out
+
+
+# Plausible stand-ins for the paper's objects (Fig. 3 of the paper shows them; masses are in
+# 20-200 g, friction 0.4-1.2). Widths across the grasp (y) 0.05-0.075 m, heights 0.04-0.09 m.
+# fmt: off
+_BUILTINS: tuple[ObjectSpec, ...] = (
+    ObjectSpec(
+        "apple", "rigid", "sphere", (0.036,), 0.140, 0.55,
+        color=(0.80, 0.10, 0.12, 1.0), display_name="Apple",
+    ),
+    ObjectSpec(
+        "tissue", "rigid", "box", (0.115, 0.065, 0.060), 0.065, 0.75,
+        color=(0.92, 0.90, 0.80, 1.0), display_name="Tissue",
+    ),
+    ObjectSpec(
+        "oreo_box", "rigid", "box", (0.120, 0.055, 0.075), 0.130, 0.50,
+        color=(0.10, 0.20, 0.60, 1.0), display_name="Oreo Box",
+    ),
+    ObjectSpec(
+        "white_box", "rigid", "box", (0.085, 0.060, 0.060), 0.045, 0.45,
+        color=(0.97, 0.97, 0.97, 1.0), display_name="White Box",
+    ),
+    ObjectSpec(
+        "soft_toy", "deformable", "box", (0.090, 0.070, 0.070), 0.050, 1.20,
+        deformable=True, stiffness=6.0e3, color=(0.85, 0.60, 0.35, 1.0),
+        display_name="Soft Toy",
+    ),
+    ObjectSpec(
+        "half_tissue", "deformable", "box", (0.100, 0.060, 0.045), 0.030, 0.85,
+        deformable=True, stiffness=8.0e3, color=(0.95, 0.95, 0.92, 1.0),
+        display_name="Half Tissue",
+    ),
+    ObjectSpec(
+        "chips", "deformable", "box", (0.130, 0.060, 0.090), 0.035, 0.60,
+        deformable=True, stiffness=1.2e4, color=(0.95, 0.75, 0.10, 1.0),
+        display_name="Chips",
+    ),
+    ObjectSpec(
+        "candy_pack", "deformable", "box", (0.110, 0.055, 0.050), 0.080, 0.65,
+        deformable=True, stiffness=1.5e4, color=(0.90, 0.30, 0.60, 1.0),
+        display_name="Candy Pack",
+    ),
+    ObjectSpec(
+        "juice_pack", "elongated", "box", (0.170, 0.060, 0.045), 0.120, 0.55,
+        color=(0.20, 0.70, 0.30, 1.0), display_name="Juice Pack",
+    ),
+    ObjectSpec(
+        "bottle", "elongated", "cylinder", (0.0325, 0.200), 0.100, 0.90,
+        color=(0.55, 0.80, 0.95, 0.8), display_name="Bottle",
+    ),
+    ObjectSpec(
+        "heavy_bottle", "elongated", "cylinder", (0.035, 0.210), 0.200, 0.75,
+        color=(0.15, 0.45, 0.85, 0.9), display_name="Heavy Bottle",
+    ),
+    ObjectSpec(
+        "shampoo", "elongated", "capsule", (0.030, 0.190), 0.180, 0.40,
+        com_offset=(0.030, 0.0, -0.004), color=(0.60, 0.20, 0.80, 1.0),
+        display_name="Shampoo",
+    ),
+    ObjectSpec(
+        "cup", "rigid", "cylinder", (0.035, 0.085), 0.010, 0.60,
+        axis="z", color=(0.98, 0.95, 0.88, 1.0), display_name="Paper Cup",
+    ),
+)
+# fmt: on
+
+BUILTIN_OBJECTS: Mapping[str, ObjectSpec] = {o.name: o for o in _BUILTINS}
+"""Built-in objects by key: the paper's twelve plus "cup" for the rice-pouring test."""
+
+PAPER_OBJECTS: tuple[str, ...] = tuple(o.name for o in _BUILTINS if o.name != "cup")
+"""The twelve objects of the paper's experiments, in the paper's order."""
+
+
+def object_names() -> tuple[str, ...]:
+    """Keys of the built-in objects."""
+    return tuple(BUILTIN_OBJECTS)
+
+
+def get_object(name_or_path: str | Path) -> ObjectSpec:
+    """A built-in object by key (or display name), or one loaded from a .toml/.json file.
+
+    Raises ValueError listing the valid names when neither matches.
+    """
+    text = str(name_or_path)
+    key = text.strip().lower().replace(" ", "_").replace("-", "_")
+    if key in BUILTIN_OBJECTS:
+        return BUILTIN_OBJECTS[key]
+    path = Path(text).expanduser()
+    if path.suffix.lower() in (".toml", ".json") or path.is_file():
+        return load_object_file(path)
+    raise ValueError(
+        f"unknown object {text!r}; valid names: {', '.join(BUILTIN_OBJECTS)} "
+        "(or a path to a .toml or .json object file)"
+    )
+
+
+def load_object_file(path: str | Path) -> ObjectSpec:
+    """Load an object from a TOML or JSON file with the fields of `ObjectSpec`.
+
+    Keys: FILE_FIELDS (size, com_offset and color as lists); a relative mesh_path is taken
+    relative to the file. Errors name the file, the bad field and the valid values.
+    """
+    path = Path(path).expanduser()
+    if not path.is_file():
+        raise ValueError(f"object file {str(path)!r} does not exist")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".toml":
+            with path.open("rb") as f:
+                data = tomllib.load(f)
+        elif suffix == ".json":
+            data = json.loads(path.read_text())
+        else:
+            raise ValueError(f"object file {str(path)!r} must end in .toml or .json")
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"object file {str(path)!r} is not valid {suffix[1:]}: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"object file {str(path)!r} must hold a table/object of fields")
+    if set(data) == {"object"} and isinstance(data["object"], dict):
+        data = data["object"]
+    unknown = sorted(set(data) - set(FILE_FIELDS))
+    if unknown:
+        raise ValueError(
+            f"object file {str(path)!r}: unknown field(s) {', '.join(map(repr, unknown))}; "
+            f"valid fields: {', '.join(FILE_FIELDS)}"
+        )
+    missing = [k for k in _REQUIRED_FILE_FIELDS if k not in data]
+    if missing:
+        raise ValueError(
+            f"object file {str(path)!r}: missing field(s) {', '.join(map(repr, missing))}; "
+            f"required: {', '.join(_REQUIRED_FILE_FIELDS)}"
+        )
+    fields = dict(data)
+    if fields.get("category") == "deformable":
+        fields.setdefault("deformable", True)
+    if fields.get("mesh_path"):
+        mesh = Path(str(fields["mesh_path"])).expanduser()
+        if not mesh.is_absolute():
+            mesh = path.parent / mesh
+        if not mesh.is_file():
+            raise ValueError(
+                f"object file {str(path)!r}: field 'mesh_path' points to {str(mesh)!r}, "
+                "which does not exist"
+            )
+        fields["mesh_path"] = str(mesh.resolve())
+    try:
+        return ObjectSpec(**fields)
+    except ValueError as exc:
+        raise ValueError(f"object file {str(path)!r}: {exc}") from None
+
+
+def vary(spec: ObjectSpec, rng: np.random.Generator, rel: float = 0.03) -> ObjectSpec:
+    """A copy with mass and friction each scaled by a uniform factor in [1 - rel, 1 + rel]."""
+    if not 0.0 <= rel < 1.0:
+        raise ValueError(f"rel must be in [0, 1), got {rel}")
+    k_mass, k_mu = rng.uniform(1.0 - rel, 1.0 + rel, size=2)
+    mu = float(np.clip(spec.friction * k_mu, *FRICTION_RANGE))
+    return dataclasses.replace(spec, mass=spec.mass * float(k_mass), friction=mu)

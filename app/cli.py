@@ -1,10 +1,10 @@
 """The `tacdexgrasp` command: console, headless runs, the paper's bench, benchmarks, replay.
 
-    tacdexgrasp console            # the operator console on the simulated hand
-    tacdexgrasp run --object bottle --method tacdexgrasp --json
-    tacdexgrasp bench --seeds 5 --workers 2
-    tacdexgrasp perf sim|socp|console|record [--json]
-    tacdexgrasp replay recordings/FILE.rrd
+tacdexgrasp console            # the operator console on the simulated hand
+tacdexgrasp run --object bottle --method tacdexgrasp --json
+tacdexgrasp bench --seeds 5 --workers 2
+tacdexgrasp perf sim|socp|console|record [--json]
+tacdexgrasp replay recordings/FILE.rrd
 """
 
 from __future__ import annotations

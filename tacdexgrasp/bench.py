@@ -71,7 +71,9 @@ def run_jobs(jobs: list[Job], workers: int, progress: bool = True) -> list[Episo
                 _progress(i + 1, len(jobs), t0)
     else:
         with mp.get_context("spawn").Pool(workers) as pool:
-            for done, (i, res) in enumerate(pool.imap_unordered(_indexed, list(enumerate(jobs))), 1):
+            for done, (i, res) in enumerate(
+                pool.imap_unordered(_indexed, list(enumerate(jobs))), 1
+            ):
                 results[i] = res
                 if progress:
                     _progress(done, len(jobs), t0)
@@ -132,7 +134,9 @@ def write_csv(path: Path, rows: list[list[str]]) -> None:
         csv.writer(fh).writerows(rows)
 
 
-def plot_results(out: Path, force_runs: dict[str, EpisodeResult], mass_run, shake_run) -> list[Path]:
+def plot_results(
+    out: Path, force_runs: dict[str, EpisodeResult], mass_run, shake_run
+) -> list[Path]:
     """Force tracking, mass adaptation and shaking plots as PNG files."""
     import matplotlib
 
@@ -156,8 +160,11 @@ def plot_results(out: Path, force_runs: dict[str, EpisodeResult], mass_run, shak
     paths.append(out / "force_tracking.png")
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
-    for res, title, fname in ((mass_run, "Mass adaptation (cup, two 30 g steps)", "mass_adaptation.png"),
-                              (shake_run, "Rapid shaking (bottle)", "shaking.png")):  # fmt: skip
+    robustness = (
+        (mass_run, "Mass adaptation (cup, two 30 g steps)", "mass_adaptation.png"),
+        (shake_run, "Rapid shaking (bottle)", "shaking.png"),
+    )
+    for res, title, fname in robustness:
         if res is None:
             continue
         tr = res.traces

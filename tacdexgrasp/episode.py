@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
@@ -19,6 +19,7 @@ from tacdexgrasp.control.registry import make_method
 from tacdexgrasp.control.tactile_contacts import contacts_from_frame
 from tacdexgrasp.kinematics import HandKinematics
 from tacdexgrasp.metrics import EpisodeResult, MetricsTracker, SuccessCriteria
+from tacdexgrasp.planning.grasp_file import GraspTarget
 from tacdexgrasp.planning.grasp_planner import GraspPlan, GraspPlanningError, PlannerOptions
 from tacdexgrasp.prediction import predict_grasp
 from tacdexgrasp.scenarios import Scenario, get_scenario
@@ -32,7 +33,7 @@ from tacdexgrasp.trajectories import Hold, Pose, approach
 from tacdexgrasp.types import FINGERS
 
 
-class Stage(str, Enum):
+class Stage(StrEnum):
     """Stages of an episode (Algorithm 1 plus the operator's release and E-stop)."""
 
     IDLE = "idle"
@@ -74,7 +75,7 @@ class EpisodeConfig:
     tactile: TactileConfig = field(default_factory=TactileConfig)
     planner: PlannerOptions = field(default_factory=PlannerOptions)
     criteria: SuccessCriteria = field(default_factory=SuccessCriteria)
-    external_grasp: GraspPlan | None = None
+    external_grasp: GraspPlan | GraspTarget | None = None
 
 
 class StageError(RuntimeError):
@@ -124,7 +125,9 @@ class Episode:
             raise StageError(f"{action}: the E-stop is latched; re-arm first")
         if self.stage not in LEGAL[action]:
             allowed = ", ".join(s.value for s in LEGAL[action])
-            raise StageError(f"{action} is not allowed in stage {self.stage.value!r} (only in {allowed})")
+            raise StageError(
+                f"{action} is not allowed in stage {self.stage.value!r} (only in {allowed})"
+            )
 
     def can(self, action: str) -> bool:
         """Whether `action` ("predict", "grasp", "transport", "release") is legal now."""
@@ -148,7 +151,7 @@ class Episode:
         assert plan is not None
         self.rig.hand.command(plan.q_pregrasp)
         start = self.rig.wrist.commanded_pose()
-        target = Pose(plan.wrist_position, plan.wrist_rotation)
+        target = plan.wrist if plan.wrist is not None else start  # joints-only grasp files
         self.rig.wrist.follow(approach(start, target, clearance=0.10, duration=2.0))
         self._set_stage(Stage.APPROACH)
 
@@ -211,7 +214,9 @@ class Episode:
     def add_mass(self, dm: float) -> None:
         self.rig.add_mass(dm)
         self.metrics.mass_changed(self.rig.object_mass())
-        self.note_event(f"added {dm * 1000:.0f} g (object now {self.rig.object_mass() * 1000:.0f} g)")
+        self.note_event(
+            f"added {dm * 1000:.0f} g (object now {self.rig.object_mass() * 1000:.0f} g)"
+        )
 
     def push(self, force, duration: float) -> None:
         self.rig.push(force, duration)
@@ -240,8 +245,13 @@ class Episode:
             self.rig.hand.command(report.q_target)
             self.last_report = report
         record = self._record(obs, self.last_report, tick_time)
-        self.metrics.update(record, self.truth.total(self.rig.model, self.rig.data),
-                            self.truth.touches_table(self.rig.model, self.rig.data), self.stage.value)  # fmt: skip
+        model, data = self.rig.model, self.rig.data
+        self.metrics.update(
+            record,
+            self.truth.total(model, data),
+            self.truth.touches_table(model, data),
+            self.stage.value,
+        )
         self.last_record = record
         return record
 
@@ -317,8 +327,9 @@ class Episode:
             contact_points=points, normals=normals, measured_forces=measured,
             target_forces=targets, has_target=has_target, force_ratio=ratio, at_limit=at_limit,
             taxels=taxels, mu_est=report.mu, mass_est=report.mass,
-            gravity_est=np.asarray(report.gravity_support, float), mu_true=rig.object.friction(rig.model),
-            mass_true=rig.object_mass(), solver_status=report.solver_status,
+            gravity_est=np.asarray(report.gravity_support, float),
+            mu_true=rig.object.friction(rig.model), mass_true=rig.object_mass(),
+            solver_status=report.solver_status,
             solve_time_s=report.solve_time_s, tick_time_s=tick_time, held=report.held,
             note=report.note, events=events,
         )  # fmt: skip

@@ -159,9 +159,7 @@ class MetricsTracker:
         mu_true = rec.mu_true if rec is not None else self.spec.friction
         mu_est = rec.mu_est if rec is not None else float("nan")
         mass_est = rec.mass_est if rec is not None else float("nan")
-        traces = {
-            k: (np.array(v) if k != "stage" else list(v)) for k, v in self.traces.items()
-        }
+        traces = {k: (np.array(v) if k != "stage" else list(v)) for k, v in self.traces.items()}
         traces["fingers"] = list(FINGERS)
         return EpisodeResult(
             object=self.spec.name, category=self.spec.category,

@@ -1,7 +1,8 @@
 """Transport-stage scenarios: the wrist motion after the grasp and the disturbances.
 
 Times of events are seconds after the transport stage starts. Every scenario starts with a
-gentle lift, so that the success window (the motion after it) is what the paper calls
+gentle lift (slow for the first 4 mm, while the weight moves from the table onto the
+fingers, then faster), so that the success window (the motion after it) is what the paper calls
 "transported for 5 seconds".
 """
 
@@ -15,7 +16,9 @@ from tacdexgrasp import trajectories as tr
 from tacdexgrasp.trajectories import Pose
 
 LIFT_HEIGHT = 0.10  # [m]
-LIFT_TIME = 1.5  # [s]
+GENTLE_HEIGHT = 0.004  # [m] first, slow part of the lift, while the weight moves onto the fingers
+GENTLE_TIME = 2.0  # [s]
+LIFT_TIME = 3.5  # [s] the whole lift
 
 
 @dataclass(frozen=True)
@@ -43,7 +46,11 @@ class Scenario:
 
     def trajectory(self, grasp_pose: Pose) -> tr.Trajectory:
         """Lift from the grasp pose, then this scenario's motion."""
-        lift = tr.lift(grasp_pose, LIFT_HEIGHT, LIFT_TIME)
+        p, R = grasp_pose.position, grasp_pose.rotation
+        lift = tr.Waypoints(
+            [grasp_pose, Pose(p + [0, 0, GENTLE_HEIGHT], R), Pose(p + [0, 0, LIFT_HEIGHT], R)],
+            [GENTLE_TIME, LIFT_TIME - GENTLE_TIME],
+        )
         top = lift.pose(lift.duration)
         if self.motion == "hold":
             rest: tr.Trajectory = tr.Hold(top, self.duration)

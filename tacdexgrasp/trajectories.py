@@ -41,7 +41,7 @@ class Trajectory:
 def min_jerk(s: float) -> float:
     """Minimum-jerk profile: 0 at s = 0, 1 at s = 1, zero velocity and acceleration at both."""
     s = min(max(s, 0.0), 1.0)
-    return s**3 * (10 - 15 * s + 6 * s * s)
+    return min(max(s**3 * (10 - 15 * s + 6 * s * s), 0.0), 1.0)
 
 
 class Waypoints(Trajectory):

@@ -31,23 +31,59 @@ FINGER_Y_CENTRE = {"index": 0.0077, "middle": 0.0077 - 0.04545, "ring": 0.0077 -
 
 def finger_chain(f: str):
     return [
-        (f"{f}_mcp_flex", "palm", f"{f}_mcp", (-0.00710, FINGER_MCP_ORIGIN[f], -0.01872),
-         (PI / 2, PI / 2, 0), (-0.314, 2.23)),
-        (f"{f}_mcp_abd", f"{f}_mcp", f"{f}_proximal", (-0.0122, 0.0381, 0.0145),
-         (-PI / 2, 0, PI / 2), (-1.047, 1.047)),
-        (f"{f}_pip", f"{f}_proximal", f"{f}_middle", (0.015, 0.0143, -0.013),
-         (PI / 2, -PI / 2, 0), (-0.506, 1.885)),
+        (
+            f"{f}_mcp_flex",
+            "palm",
+            f"{f}_mcp",
+            (-0.00710, FINGER_MCP_ORIGIN[f], -0.01872),
+            (PI / 2, PI / 2, 0),
+            (-0.314, 2.23),
+        ),
+        (
+            f"{f}_mcp_abd",
+            f"{f}_mcp",
+            f"{f}_proximal",
+            (-0.0122, 0.0381, 0.0145),
+            (-PI / 2, 0, PI / 2),
+            (-1.047, 1.047),
+        ),
+        (
+            f"{f}_pip",
+            f"{f}_proximal",
+            f"{f}_middle",
+            (0.015, 0.0143, -0.013),
+            (PI / 2, -PI / 2, 0),
+            (-0.506, 1.885),
+        ),
         (f"{f}_dip", f"{f}_middle", f"{f}_tip", (0, -0.0361, 0.0002), (0, 0, 0), (-0.366, 2.042)),
     ]
 
 
 THUMB_CHAIN = [
-    ("thumb_base", "palm", "thumb_base_link", (-0.06940, -0.00124, -0.02162), (0, PI / 2, 0),
-     (-0.349, 2.094)),
-    ("thumb_mcp", "thumb_base_link", "thumb_proximal", (0, 0.0143, -0.013), (PI / 2, -PI / 2, 0),
-     (-0.47, 2.443)),
-    ("thumb_pip", "thumb_proximal", "thumb_middle", (0, 0.0145, -0.017), (-PI / 2, 0, 0),
-     (-1.20, 1.90)),
+    (
+        "thumb_base",
+        "palm",
+        "thumb_base_link",
+        (-0.06940, -0.00124, -0.02162),
+        (0, PI / 2, 0),
+        (-0.349, 2.094),
+    ),
+    (
+        "thumb_mcp",
+        "thumb_base_link",
+        "thumb_proximal",
+        (0, 0.0143, -0.013),
+        (PI / 2, -PI / 2, 0),
+        (-0.47, 2.443),
+    ),
+    (
+        "thumb_pip",
+        "thumb_proximal",
+        "thumb_middle",
+        (0, 0.0145, -0.017),
+        (-PI / 2, 0, 0),
+        (-1.20, 1.90),
+    ),
     ("thumb_dip", "thumb_middle", "thumb_tip", (0, 0.0466, 0.0002), (0, 0, PI), (-1.34, 1.88)),
 ]
 
@@ -72,10 +108,21 @@ THUMB_Z = -0.0219
 THUMB_PAD_PLANE = THUMB_X + 0.010  # pad surface, facing palm +x at q = 0
 THUMB_BOXES = [
     ("thumb_base_link", (-0.088, -0.004, -0.032), (-0.064, 0.013, -0.012)),
-    ("thumb_proximal", (THUMB_X - 0.008, 0.013, THUMB_Z - 0.009), (THUMB_X + 0.007, 0.031, THUMB_Z + 0.009)),
-    ("thumb_middle", (THUMB_X - 0.008, 0.031, THUMB_Z - 0.009), (THUMB_X + 0.005, 0.077, THUMB_Z + 0.009)),
-    ("thumb_tip", (THUMB_X - 0.008, 0.078, THUMB_Z - 0.009),
-     (THUMB_PAD_PLANE - PAD_THICKNESS, 0.152, THUMB_Z + 0.009)),
+    (
+        "thumb_proximal",
+        (THUMB_X - 0.008, 0.013, THUMB_Z - 0.009),
+        (THUMB_X + 0.007, 0.031, THUMB_Z + 0.009),
+    ),
+    (
+        "thumb_middle",
+        (THUMB_X - 0.008, 0.031, THUMB_Z - 0.009),
+        (THUMB_X + 0.005, 0.077, THUMB_Z + 0.009),
+    ),
+    (
+        "thumb_tip",
+        (THUMB_X - 0.008, 0.078, THUMB_Z - 0.009),
+        (THUMB_PAD_PLANE - PAD_THICKNESS, 0.152, THUMB_Z + 0.009),
+    ),
 ]
 
 PALM_BOX = ((-0.100, -0.095, -0.030), (-0.008, 0.030, 0.012))

@@ -3,18 +3,24 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit tangents (d, c) with normal = d x c, for a unit `normal`."""
     n = np.asarray(normal, dtype=float)
     helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    d = np.cross(helper, n)
-    d /= np.linalg.norm(d)
-    c = np.cross(n, d)
-    return d, c
+    d = _cross(helper, n)
+    d /= np.sqrt(d @ d)
+    return d, _cross(n, d)
 
 
 @dataclass(frozen=True)
@@ -35,12 +41,12 @@ class Contact:
     c: np.ndarray
     force_world: np.ndarray
 
-    @property
+    @cached_property
     def basis(self) -> np.ndarray:
         """(3, 3) world-from-local matrix [n d c] (the paper's J_i^T)."""
         return np.column_stack((self.normal, self.d, self.c))
 
-    @property
+    @cached_property
     def force_local(self) -> np.ndarray:
         """Measured force as (f_n, f_d, f_c) [N]."""
         return self.basis.T @ self.force_world

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import tomllib
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
-
-import tomllib
 
 ALLOCATORS = ("socp", "pyramid")
 
@@ -19,9 +18,17 @@ class ControllerParams:
     beta1, beta2: SOCP smoothness and force-penalty weights. gamma_up [N]: largest commanded
     normal force (the LEAP hand's limit). gamma_low [N]: static lower normal bound.
     mu_init, mass_init [kg]: initial estimates (the paper's 0.4 and 20 g, also floors).
+    friction_margin: the cone and the tactile lower bound use friction_margin * mu~ (1 = the
+    paper exactly). Without a margin a contact that slides shows |f_t| / f_n = mu, the window
+    maximum gives mu~ = mu, and the lower bound |f_t| / mu~ then equals the present normal
+    force: nothing raises the grip and the slide goes on.
     mu_window, weight_window: sliding-window lengths [ticks]. contact_threshold [N]: normal
-    force above which a pad counts as in contact. kp [rad/(N*m)], ki [rad/(N*m*s)],
+    force above which a pad counts as in contact. friction_threshold [N]: normal force above
+    which a contact's |f_t| / f_n is used to estimate mu (small forces give noisy ratios, and
+    a window maximum of noise over-estimates mu). kp [rad/(N*m)], ki [rad/(N*m*s)],
     kd [rad*s/(N*m)]: force-PID gains. max_step [rad]: joint target change per tick.
+    normal_only: track only the normal component of each force error (the paper's text) instead
+    of the whole vector tau = J^T (f~ - f) (the paper's equation; see the README).
     n1: closing steps of the grasping stage. closing_overshoot: how far beyond the planned
     grasp (in units of dq_grasp) a finger keeps closing while it finds no contact.
     allocator: "socp" (exact cone) or "pyramid" (linearised cone, for comparison).
@@ -33,13 +40,16 @@ class ControllerParams:
     gamma_low: float = 0.0
     mu_init: float = 0.4
     mass_init: float = 0.020
-    mu_window: int = 60
+    friction_margin: float = 0.85
+    mu_window: int = 300
     weight_window: int = 10
-    contact_threshold: float = 0.05
+    contact_threshold: float = 0.1
+    friction_threshold: float = 0.3
     kp: float = 0.3
     ki: float = 0.0
     kd: float = 0.0
     max_step: float = 0.05
+    normal_only: bool = False
     n1: int = 20
     closing_overshoot: float = 1.0
     allocator: str = "socp"
@@ -47,6 +57,10 @@ class ControllerParams:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name == "normal_only":
+                if not isinstance(value, bool):
+                    raise ValueError(f"normal_only must be true or false, got {value!r}")
+                continue
             if f.name == "allocator":
                 if value not in ALLOCATORS:
                     raise ValueError(f"allocator must be one of {ALLOCATORS}, got {value!r}")
@@ -58,6 +72,8 @@ class ControllerParams:
                 raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
         if self.mu_init <= 0 or self.gamma_up <= 0 or self.max_step <= 0:
             raise ValueError("mu_init, gamma_up and max_step must be > 0")
+        if not 0 < self.friction_margin <= 1:
+            raise ValueError(f"friction_margin must be in (0, 1], got {self.friction_margin!r}")
         if self.gamma_low >= self.gamma_up:
             raise ValueError(f"gamma_low ({self.gamma_low}) must be below gamma_up")
 

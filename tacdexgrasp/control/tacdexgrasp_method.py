@@ -39,12 +39,12 @@ class TacDexGrasp(GraspMethod):
 
     def _build(self, p: ControllerParams) -> None:
         self.estimator = GraspEstimator(
-            FrictionEstimator(p.mu_window, p.mu_init, p.contact_threshold),
+            FrictionEstimator(p.mu_window, p.mu_init, p.friction_threshold),
             WeightEstimator(p.weight_window, p.mass_init, p.contact_threshold),
         )
         self.pid = ForcePID(
             16, self.lower, self.upper, kp=p.kp, ki=p.ki, kd=p.kd, max_step=p.max_step,
-            normal_only=True, finger_joints=FINGER_GROUPS, base="command",
+            normal_only=p.normal_only, finger_joints=FINGER_GROUPS, base="command",
         )  # fmt: skip
         self.f_prev: dict[str, np.ndarray] = {}
         self.last_targets: dict[str, np.ndarray] = {}
@@ -60,7 +60,7 @@ class TacDexGrasp(GraspMethod):
             self.allocator = SocpAllocator() if params.allocator == "socp" else PyramidAllocator()
         est = self.estimator
         est.friction.mu_init = params.mu_init
-        est.friction.force_threshold = params.contact_threshold
+        est.friction.force_threshold = params.friction_threshold
         est.weight.mass_init = params.mass_init
         est.weight.force_threshold = params.contact_threshold
         if params.mu_window != old.mu_window:
@@ -76,7 +76,7 @@ class TacDexGrasp(GraspMethod):
         """Target world forces per contact finger, solver status, solve time [s]."""
         p = self.params
         contacts = obs.contacts.contacts
-        mu = self.estimator.mu
+        mu = p.friction_margin * self.estimator.mu
         gamma_low = tighten_lower_bounds(
             [c.tangential_magnitude for c in contacts], mu, p.gamma_up, p.gamma_low
         )

@@ -101,8 +101,10 @@ def _look_at_rotation(position: np.ndarray, look_at: np.ndarray, up: np.ndarray)
         raise ValueError("camera position and look_at must differ")
     z = forward / norm
     x = np.cross(z, up)
-    if np.linalg.norm(x) < 1e-6:
-        raise ValueError("camera up vector is parallel to the viewing direction")
+    for fallback in ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0)):  # looking along `up`: pick another
+        if np.linalg.norm(x) > 1e-6:
+            break
+        x = np.cross(z, fallback)
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     return np.column_stack([x, y, z])
@@ -112,8 +114,9 @@ class DepthCamera:
     """Pinhole depth camera at `position` [m] looking at `look_at` [m] (world frame).
 
     width, height [pixels]; fovy_deg: vertical field of view [deg]; up: world direction
-    that appears up in the image; noise_std: Gaussian noise on the depth along the optical
-    axis [m]; max_range [m]: farther hits are dropped; seed: noise generator seed.
+    that appears up in the image (world y, then x, when looking along it); noise_std:
+    Gaussian noise on the depth along the optical axis [m]; max_range [m]: farther hits
+    are dropped; seed: noise generator seed.
     """
 
     def __init__(

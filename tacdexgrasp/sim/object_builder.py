@@ -38,7 +38,7 @@ FLEX_RADIUS = 0.001
 """Collision radius of the flex vertices and elements [m]; the outer surface is the spec's
 size (the nodes sit this far inside it)."""
 
-FLEX_COUNT = {"box": (3, 3, 3), "sphere": (4, 4, 4)}
+FLEX_COUNT = {"box": (3, 3, 3), "sphere": (5, 5, 5)}
 """Flex vertex grid per shape. Contacts scale with the vertices on a face: 3x3x3 keeps a
 table-resting box at about 25 contacts."""
 
@@ -132,11 +132,6 @@ def mesh_geometry(obj: ObjectSpec) -> tuple[np.ndarray, np.ndarray]:
     return np.array(verts, dtype=float), np.array(faces, dtype=np.int64)
 
 
-def object_extents(obj: ObjectSpec) -> tuple[float, float, float]:
-    """Full bounding-box extents [m] in the object frame, meshes included."""
-    return mesh_extents(obj) if obj.shape == "mesh" else obj.extents
-
-
 def shape_centroid(obj: ObjectSpec) -> np.ndarray:
     """Centroid (3,) [m] of the uniform-density shape in the object frame (0 but for meshes)."""
     if obj.shape == "mesh":
@@ -176,7 +171,7 @@ def _mesh_props(path: str | None, scale: tuple[float, float, float]):
 
 
 def _add_rigid(world: mujoco.MjSpec, obj: ObjectSpec, pos: np.ndarray, quat: list[float]) -> None:
-    extents = object_extents(obj)
+    extents = obj.extents
     body = world.worldbody.add_body(
         name=OBJECT_NAME, pos=[pos[0], pos[1], pos[2] + 0.5 * extents[2]], quat=quat
     )

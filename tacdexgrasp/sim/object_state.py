@@ -185,9 +185,11 @@ class ObjectHandle:
             data.xfrc_applied[self.body_id, :3] = f
             data.xfrc_applied[self.body_id, 3:] = 0.0 if torque is None else torque
             return
+        if torque is None and not f.any():  # the common case in a stepping loop
+            data.xfrc_applied[self.node_bodies] = 0.0
+            return
         m = np.array(self._model.body_mass[self.node_bodies])
-        share = m / m.sum()
-        forces = share[:, None] * f
+        forces = (m / m.sum())[:, None] * f
         if torque is not None:
             x = data.xipos[self.node_bodies]
             r = x - (m[:, None] * x).sum(axis=0) / m.sum()

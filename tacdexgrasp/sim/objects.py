@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,8 +50,15 @@ FRICTION_RANGE = (physics.HAND_FRICTION, 2.0)
 larger coefficient of the two geoms in contact, so a lower object value would not apply."""
 
 STIFFNESS_RANGE = (1.0e3, 1.0e5)
-"""Valid Young's modulus range for deformables [Pa]. The flex is integrated explicitly at
-1 ms, so much stiffer (or much lighter) bodies become unstable."""
+"""Valid Young's modulus range for deformables [Pa]; see also the two checks below."""
+
+FLEX_STABILITY_LIMIT = 1.0
+"""Bound on E * L / m_node * timestep^2 (L the largest extent [m], m_node = mass / 8 [kg]).
+The flex elasticity is integrated explicitly; measured instability sets in at 1.6-1.9."""
+
+FLEX_SAG_LIMIT = 0.1
+"""Bound on the strain from the object's own weight, m g / (E * footprint area); softer
+bodies collapse on the table."""
 
 FILE_FIELDS: tuple[str, ...] = (
     "name",
@@ -103,9 +111,10 @@ class ObjectSpec:
 
     def __post_init__(self) -> None:
         _set = object.__setattr__
-        if not isinstance(self.name, str) or not self.name.strip():
-            raise ValueError("object field 'name' must be a non-empty string")
-        _set(self, "name", self.name.strip())
+        if not isinstance(self.name, str) or not re.fullmatch(r"[a-z][a-z0-9_]*", self.name):
+            raise ValueError(
+                f"object field 'name' must be a snake_case key (a-z, 0-9, _), got {self.name!r}"
+            )
         if not self.display_name:
             _set(self, "display_name", self.name.replace("_", " ").title())
         _check_choice("category", self.category, CATEGORIES)
@@ -123,7 +132,7 @@ class ObjectSpec:
         self._check_size()
         if any(not 0.0 <= c <= 1.0 for c in self.color):
             raise ValueError(f"object field 'color' must be 4 values in [0, 1], got {self.color}")
-        half = 0.5 * np.asarray(self.extents)
+        half = 0.5 * np.asarray(self.extents) if self.shape != "mesh" else np.inf
         if np.any(np.abs(self.com_offset) > half):
             raise ValueError(
                 f"object field 'com_offset' {self.com_offset} [m] must lie inside the object's "
@@ -144,6 +153,7 @@ class ObjectSpec:
                     f"{STIFFNESS_RANGE[1]:g} Pa"
                 )
             _set(self, "stiffness", _float("stiffness", self.stiffness, STIFFNESS_RANGE, "Pa"))
+            self._check_flex_stiffness()
         elif self.stiffness is not None:
             _set(self, "stiffness", _float("stiffness", self.stiffness, (0.0, math.inf), "Pa"))
         if self.shape == "mesh":
@@ -174,10 +184,25 @@ class ObjectSpec:
                 f"object field 'size' for a capsule needs length >= 2 * radius, got {self.size}"
             )
 
+    def _check_flex_stiffness(self) -> None:
+        ext = self.extents
+        e_max = FLEX_STABILITY_LIMIT * (self.mass / 8) / (max(ext) * physics.TIMESTEP**2)
+        e_min = self.mass * 9.81 / (FLEX_SAG_LIMIT * ext[0] * ext[1])
+        if self.stiffness > e_max:
+            raise ValueError(
+                f"object field 'stiffness' {self.stiffness:g} Pa is too stiff for a "
+                f"{self.mass * 1e3:g} g flex of {max(ext):g} m at a {physics.TIMESTEP:g} s step "
+                f"(explicitly integrated, it would explode); valid up to {e_max:.3g} Pa"
+            )
+        if self.stiffness < e_min:
+            raise ValueError(
+                f"object field 'stiffness' {self.stiffness:g} Pa is too soft to carry its own "
+                f"weight ({self.mass * 1e3:g} g); valid from {e_min:.3g} Pa"
+            )
+
     @property
     def extents(self) -> tuple[float, float, float]:
-        """Full bounding-box extents in the object frame [m] (mesh: the scale, not known
-        without reading the file; use `object_builder.mesh_extents`)."""
+        """Full bounding-box extents in the object frame [m] (a mesh is read from its file)."""
         s = self.size
         if self.shape == "box":
             return (s[0], s[1], s[2])
@@ -186,7 +211,9 @@ class ObjectSpec:
         if self.shape in ("cylinder", "capsule"):
             d = 2 * s[0]
             return (s[1], d, d) if self.axis == "x" else (d, d, s[1])
-        return (math.inf, math.inf, math.inf)
+        from tacdexgrasp.sim.object_builder import mesh_extents
+
+        return mesh_extents(self)
 
     @property
     def height(self) -> float:
@@ -255,22 +282,22 @@ _BUILTINS: tuple[ObjectSpec, ...] = (
     ),
     ObjectSpec(
         "soft_toy", "deformable", "box", (0.090, 0.070, 0.070), 0.050, 1.20,
-        deformable=True, stiffness=6.0e3, color=(0.85, 0.60, 0.35, 1.0),
+        deformable=True, stiffness=5.0e3, color=(0.85, 0.60, 0.35, 1.0),
         display_name="Soft Toy",
     ),
     ObjectSpec(
         "half_tissue", "deformable", "box", (0.100, 0.060, 0.045), 0.030, 0.85,
-        deformable=True, stiffness=8.0e3, color=(0.95, 0.95, 0.92, 1.0),
+        deformable=True, stiffness=6.0e3, color=(0.95, 0.95, 0.92, 1.0),
         display_name="Half Tissue",
     ),
     ObjectSpec(
         "chips", "deformable", "box", (0.130, 0.060, 0.090), 0.035, 0.60,
-        deformable=True, stiffness=1.2e4, color=(0.95, 0.75, 0.10, 1.0),
+        deformable=True, stiffness=6.0e3, color=(0.95, 0.75, 0.10, 1.0),
         display_name="Chips",
     ),
     ObjectSpec(
         "candy_pack", "deformable", "box", (0.110, 0.055, 0.050), 0.080, 0.65,
-        deformable=True, stiffness=1.5e4, color=(0.90, 0.30, 0.60, 1.0),
+        deformable=True, stiffness=8.0e3, color=(0.90, 0.30, 0.60, 1.0),
         display_name="Candy Pack",
     ),
     ObjectSpec(

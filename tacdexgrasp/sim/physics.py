@@ -14,8 +14,10 @@ TIMESTEP = 1e-3
 IMPRATIO = 10.0
 """Ratio of frictional to normal constraint impedance; reduces creep of held objects."""
 
-NOSLIP_ITERATIONS = 10
-"""Post-solve no-slip iterations: a held object stays put, too small a squeeze still slips."""
+NOSLIP_ITERATIONS = 30
+"""Post-solve no-slip iterations: a held object stays put, too small a squeeze still slips.
+10 iterations still let a bar pinched off its centre of mass turn about 1.7 deg/s; 30 cut
+that to about 0.1 deg/s (tests/test_physics_honesty.py)."""
 
 HAND_FRICTION = 0.1
 """Friction of hand, pad and table geoms. MuJoCo takes the larger friction of the two

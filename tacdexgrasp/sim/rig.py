@@ -23,8 +23,8 @@ from tacdexgrasp.types import GRAVITY, JointState, TactileFrame, WristState
 
 log = logging.getLogger("tacdexgrasp.sim")
 
-DEFAULT_WRIST_POSE = Pose(np.array([-0.06, 0.0, 0.25]), np.eye(3))
-"""Where the hand starts: above the table, palm facing down [m]."""
+DEFAULT_WRIST_POSE = Pose(np.array([-0.30, 0.0, 0.30]), np.eye(3))
+"""Where the hand starts: above the table and out of the camera's view, palm down [m]."""
 
 
 class SimHand:
@@ -106,9 +106,7 @@ class SimWrist:
         start = self.commanded_pose()
         goal = Pose(np.asarray(position, float), np.asarray(rotation, float))
         distance = np.linalg.norm(goal.position - start.position)
-        angle = np.linalg.norm(
-            mujoco_rotvec(start.rotation.T @ goal.rotation)
-        )
+        angle = np.linalg.norm(mujoco_rotvec(start.rotation.T @ goal.rotation))
         duration = max(1.875 * distance / self.max_speed, 1.875 * angle / self.max_rate, 0.05)
         self.follow(Waypoints([start, goal], [duration]))
 

@@ -16,7 +16,6 @@ import numpy as np
 from tacdexgrasp.leap_hand import PAD_LINKS, PAD_SIZE
 from tacdexgrasp.types import FINGERS, PadReading, TactileFrame
 
-
 EDGE_TOLERANCE = 5e-4
 """Contacts this close outside the sensing face's edge [m] still count (MuJoCo puts box
 contacts exactly on the edge)."""
@@ -38,7 +37,7 @@ class TactileConfig:
     cols: int = 10
     rate_hz: float = 30.0
     latency_frames: int = 1
-    noise_std: float = 0.002
+    noise_std: float = 0.001
     dropout: float = 0.0
     spread: float = 0.0015
     face_depth: float = 0.003

@@ -29,6 +29,8 @@ class ControllerParams:
     kd [rad*s/(N*m)]: force-PID gains. max_step [rad]: joint target change per tick.
     normal_only: track only the normal component of each force error (the paper's text) instead
     of the whole vector tau = J^T (f~ - f) (the paper's equation; see the README).
+    pid_abduction: let the force PID move the fingers' abduction joints (False holds them at
+    the grasp, so the PID acts in each finger's flexion plane).
     n1: closing steps of the grasping stage. closing_overshoot: how far beyond the planned
     grasp (in units of dq_grasp) a finger keeps closing while it finds no contact.
     allocator: "socp" (exact cone) or "pyramid" (linearised cone, for comparison).
@@ -50,6 +52,7 @@ class ControllerParams:
     kd: float = 0.0
     max_step: float = 0.05
     normal_only: bool = False
+    pid_abduction: bool = True
     n1: int = 20
     closing_overshoot: float = 1.0
     allocator: str = "socp"
@@ -57,9 +60,9 @@ class ControllerParams:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name == "normal_only":
+            if f.name in ("normal_only", "pid_abduction"):
                 if not isinstance(value, bool):
-                    raise ValueError(f"normal_only must be true or false, got {value!r}")
+                    raise ValueError(f"{f.name} must be true or false, got {value!r}")
                 continue
             if f.name == "allocator":
                 if value not in ALLOCATORS:

@@ -25,6 +25,9 @@ from tacdexgrasp.leap_hand import FINGER_JOINTS
 from tacdexgrasp.types import FINGERS
 
 FINGER_GROUPS = [list(FINGER_JOINTS[f]) for f in FINGERS]
+FLEXION_MASK = np.ones(16)
+FLEXION_MASK[[FINGER_JOINTS[f][0] for f in ("index", "middle", "ring")]] = 0.0
+"""Joints the force PID moves when abduction is held: all but the fingers' side joints."""
 
 
 class TacDexGrasp(GraspMethod):
@@ -101,7 +104,7 @@ class TacDexGrasp(GraspMethod):
         for k, f in enumerate(FINGERS):
             if f in by_finger and f in targets:
                 c, Jf = by_finger[f]
-                J[3 * k : 3 * k + 3] = Jf
+                J[3 * k : 3 * k + 3] = Jf if self.params.pid_abduction else Jf * FLEXION_MASK
                 ft[k], fr[k], nrm[k] = targets[f], c.force_world, c.normal
                 active[k] = True
         command = self.pid.step(obs.joints.q, J, ft, fr, nrm, active, dt=dt)

@@ -1,0 +1,84 @@
+"""What the views draw each frame: one TickRecord plus what the record alone cannot say.
+
+Live mode builds a `ViewFrame` from the loop after a tick; replay builds one from a recorded
+TickRecord. The scene and the panels consume only ViewFrames, so both modes share them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tacdexgrasp.control.params import ControllerParams
+from tacdexgrasp.tick_record import TickRecord
+
+ACTIONS = ("predict", "grasp", "transport", "release", "reset", "rearm", "wrist")
+"""Operator actions whose legality the controls show (stage buttons, re-arm, wrist motions)."""
+
+FORCE_STAGES = ("closing", "grasped", "transport", "done")
+"""Stages in which the method's force targets are live (elsewhere they are stale)."""
+
+
+@dataclass(frozen=True)
+class LoopStatus:
+    """The loop around the record: rates, time control, legality, settings.
+
+    rtf: simulated / wall seconds over the last second; control_hz: ticks per wall second;
+    render_hz: console frames per wall second; speed: requested rtf (0 = as fast as possible).
+    legal: action -> allowed now. mode: "live" or "replay".
+    """
+
+    rtf: float = 0.0
+    control_hz: float = 0.0
+    render_hz: float = 0.0
+    speed: float = 1.0
+    paused: bool = False
+    estopped: bool = False
+    legal: dict[str, bool] = field(default_factory=dict)
+    object_name: str = ""
+    method: str = ""
+    scenario: str = ""
+    seed: int = 0
+    params: ControllerParams = field(default_factory=ControllerParams)
+    params_version: int = 0
+    params_origin: int | None = None
+    message: str = ""
+    message_is_error: bool = False
+    mode: str = "live"
+
+
+@dataclass(frozen=True)
+class ViewFrame:
+    """One frame for the views.
+
+    object_vertices: (N, 3) [m] world vertices of a deformable object now (None: rigid, posed
+    from the record). wrist_path: (M, 3) [m] the commanded wrist trajectory (or the recorded
+    wrist targets in replay). wrist_goal: (position (3,), rotation (3, 3)) where the wrist is
+    commanded to go, for the teleoperation gizmo. episode_id: changes when the episode (and
+    with it the object geometry) is rebuilt.
+    """
+
+    record: TickRecord
+    status: LoopStatus
+    object_vertices: np.ndarray | None = None
+    wrist_path: np.ndarray | None = None
+    wrist_goal: tuple[np.ndarray, np.ndarray] | None = None
+    episode_id: int = 0
+
+    @property
+    def targets_live(self) -> bool:
+        return self.record.stage in FORCE_STAGES
+
+
+def normal_forces(record: TickRecord) -> tuple[np.ndarray, np.ndarray]:
+    """(measured, target) normal forces per finger [N]: force . inward normal (0 off contact)."""
+    n = record.normals
+    measured = np.where(record.in_contact, np.einsum("ij,ij->i", record.measured_forces, n), 0.0)
+    # a target off contact has no measured normal: use its own direction
+    tn = np.linalg.norm(record.target_forces, axis=1)
+    target = np.where(
+        record.in_contact, np.einsum("ij,ij->i", record.target_forces, n), tn
+    )
+    target = np.where(record.has_target, target, 0.0)
+    return measured, target

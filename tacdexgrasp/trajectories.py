@@ -55,6 +55,10 @@ class Waypoints(Trajectory):
         self.poses = poses
         self.times = np.concatenate(([0.0], np.cumsum(durations)))
         self.duration = float(self.times[-1])
+        self._same_rotation = [
+            bool(np.allclose(a.rotation, b.rotation))
+            for a, b in zip(poses[:-1], poses[1:], strict=True)
+        ]
         self._slerps = [
             Slerp([0.0, 1.0], Rotation.from_matrix([a.rotation, b.rotation]))
             for a, b in zip(poses[:-1], poses[1:], strict=True)
@@ -66,6 +70,8 @@ class Waypoints(Trajectory):
         s = min_jerk((t - self.times[i]) / (self.times[i + 1] - self.times[i]))
         a, b = self.poses[i], self.poses[i + 1]
         position = a.position + s * (b.position - a.position)
+        if self._same_rotation[i]:
+            return Pose(position, a.rotation)
         return Pose(position, self._slerps[i]([s]).as_matrix()[0])
 
 

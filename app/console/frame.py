@@ -19,6 +19,19 @@ ACTIONS = ("predict", "grasp", "transport", "release", "reset", "rearm", "wrist"
 FORCE_STAGES = ("closing", "grasped", "transport", "done")
 """Stages in which the method's force targets are live (elsewhere they are stale)."""
 
+OVERLAYS: dict[str, str] = {
+    "hand": "Hand",
+    "object": "Object",
+    "table": "Table",
+    "wrist_path": "Wrist path",
+    "cones": "Friction cones",
+    "taxels": "Taxel forces",
+    "targets": "SOCP target forces",
+    "measured": "Measured forces",
+    "teleop": "Teleop gizmo",
+}
+"""Overlay key -> label of its toggle; all shown by default."""
+
 
 @dataclass(frozen=True)
 class LoopStatus:
@@ -45,7 +58,31 @@ class LoopStatus:
     params_origin: int | None = None
     message: str = ""
     message_is_error: bool = False
+    overlays: dict[str, bool] = field(default_factory=lambda: dict.fromkeys(OVERLAYS, True))
     mode: str = "live"
+
+
+@dataclass(frozen=True)
+class ObjectGeometry:
+    """The object's surface: vertices (N, 3) [m] in the object frame (rigid) or the world
+    (deformable, re-sent each frame), faces (M, 3), rgba colour in [0, 1]."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    rgba: tuple[float, float, float, float]
+    deformable: bool
+
+
+def object_geometry(rig) -> ObjectGeometry | None:
+    """The live rig's object as an ObjectGeometry (None for an empty table)."""
+    obj = rig.object
+    if obj is None:
+        return None
+    vertices, faces = obj.surface_mesh(rig.model, rig.data)
+    if not obj.is_flex:
+        p, R = obj.pose(rig.data)
+        vertices = (vertices - p) @ R
+    return ObjectGeometry(vertices, faces, tuple(obj.spec.color), obj.is_flex)
 
 
 @dataclass(frozen=True)
@@ -56,7 +93,7 @@ class ViewFrame:
     from the record). wrist_path: (M, 3) [m] the commanded wrist trajectory (or the recorded
     wrist targets in replay). wrist_goal: (position (3,), rotation (3, 3)) where the wrist is
     commanded to go, for the teleoperation gizmo. episode_id: changes when the episode (and
-    with it the object geometry) is rebuilt.
+    with it object_geometry) is rebuilt.
     """
 
     record: TickRecord
@@ -65,6 +102,7 @@ class ViewFrame:
     wrist_path: np.ndarray | None = None
     wrist_goal: tuple[np.ndarray, np.ndarray] | None = None
     episode_id: int = 0
+    object_geometry: ObjectGeometry | None = None
 
     @property
     def targets_live(self) -> bool:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from app.console.frame import FORCE_STAGES, normal_forces
-from tacdexgrasp.sim.physics import GRAVITY_MAGNITUDE
+from tacdexgrasp.types import GRAVITY as GRAVITY_MAGNITUDE
 from tacdexgrasp.tick_record import TickRecord
 
 SERIES = (

@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 ALLOCATORS = ("socp", "pyramid")
+TRACKING = ("normal", "full")
 
 
 @dataclass(frozen=True)
@@ -27,8 +28,11 @@ class ControllerParams:
     which a contact's |f_t| / f_n is used to estimate mu (small forces give noisy ratios, and
     a window maximum of noise over-estimates mu). kp [rad/(N*m)], ki [rad/(N*m*s)],
     kd [rad*s/(N*m)]: force-PID gains. max_step [rad]: joint target change per tick.
-    normal_only: track only the normal component of each force error (the paper's text) instead
-    of the whole vector tau = J^T (f~ - f) (the paper's equation; see the README).
+    tracking: which part of each force error f~ - f the PID drives to zero: "normal" (the
+    paper's text: only normal components are regulated, tangential forces arise passively,
+    which lets an elongated object's contacts share out the gravitational torque) or "full"
+    (the whole vector, tau = J^T (f~ - f); it pulls the tangential forces towards the SOCP's
+    torque-blind split, and elongated objects then turn in the grasp).
     pid_abduction: let the force PID move the fingers' abduction joints (False holds them at
     the grasp, so the PID acts in each finger's flexion plane).
     n1: closing steps of the grasping stage. closing_overshoot: how far beyond the planned
@@ -42,17 +46,17 @@ class ControllerParams:
     gamma_low: float = 0.0
     mu_init: float = 0.4
     mass_init: float = 0.020
-    friction_margin: float = 0.85
+    friction_margin: float = 0.9
     mu_window: int = 300
     weight_window: int = 10
     contact_threshold: float = 0.1
     friction_threshold: float = 0.3
-    kp: float = 0.3
+    kp: float = 0.2
     ki: float = 0.0
     kd: float = 0.0
     max_step: float = 0.05
-    normal_only: bool = False
-    pid_abduction: bool = True
+    tracking: str = "normal"
+    pid_abduction: bool = False
     n1: int = 20
     closing_overshoot: float = 1.0
     allocator: str = "socp"
@@ -60,7 +64,11 @@ class ControllerParams:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("normal_only", "pid_abduction"):
+            if f.name == "tracking":
+                if value not in TRACKING:
+                    raise ValueError(f"tracking must be one of {TRACKING}, got {value!r}")
+                continue
+            if f.name == "pid_abduction":
                 if not isinstance(value, bool):
                     raise ValueError(f"{f.name} must be true or false, got {value!r}")
                 continue

@@ -47,7 +47,7 @@ class TacDexGrasp(GraspMethod):
         )
         self.pid = ForcePID(
             16, self.lower, self.upper, kp=p.kp, ki=p.ki, kd=p.kd, max_step=p.max_step,
-            normal_only=p.normal_only, finger_joints=FINGER_GROUPS, base="command",
+            normal_only=p.tracking == "normal", finger_joints=FINGER_GROUPS, base="command",
         )  # fmt: skip
         self.f_prev: dict[str, np.ndarray] = {}
         self.last_targets: dict[str, np.ndarray] = {}

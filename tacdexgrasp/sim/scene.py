@@ -11,7 +11,14 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from tacdexgrasp.leap_hand import FINGER_JOINTS, JOINT_NAMES, PAD_LINKS, URDF_PATH
+from tacdexgrasp.leap_hand import (
+    FINGER_JOINTS,
+    JOINT_NAMES,
+    PAD_LINKS,
+    PAD_SIZE,
+    PAD_THICKNESS,
+    URDF_PATH,
+)
 from tacdexgrasp.sim import physics
 from tacdexgrasp.sim.servo import ServoConfig
 
@@ -23,6 +30,11 @@ TABLE_TOP_Z = 0.0
 
 WRIST_WELD_TIMECONST = 0.004
 """Stiffness of the weld that makes the hand follow the wrist mount [s]."""
+
+PAD_DOME = True
+"""Model each pad's elastomer as a dome (an ellipsoid inside the URDF's pad box, radius of
+curvature about 33 mm at the centre) rather than a flat box: a slightly tilted flat box
+touches with one edge, 10 mm off centre, a dome still near its centre, as the real gel."""
 
 PALM_SITE = "palm_site"
 ACCEL_SENSOR = "palm_linacc"
@@ -54,9 +66,14 @@ def build_scene(
         geom.friction = (physics.HAND_FRICTION, 0.005, 0.0001)
         geom.condim = physics.CONTACT_CONDIM
     for f, link in PAD_LINKS.items():
-        body = spec.body(link)
-        body.geoms[0].name = f"{f}_pad_geom"
-        body.geoms[0].rgba = (0.85, 0.55, 0.15, 1.0)
+        pad = spec.body(link).geoms[0]
+        pad.name = f"{f}_pad_geom"
+        pad.rgba = (0.85, 0.55, 0.15, 1.0)
+        if PAD_DOME:
+            # the gel dome: an ellipsoid filling the pad box, its pole on the sensing surface
+            half = PAD_SIZE / 2
+            pad.type = mujoco.mjtGeom.mjGEOM_ELLIPSOID
+            pad.size = (half, half, PAD_THICKNESS / 2)
 
     for name in JOINT_NAMES:
         joint = spec.joint(name)

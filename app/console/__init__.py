@@ -1,0 +1,11 @@
+"""The browser operator console (viser): run, supervise and tune grasps live.
+
+`add_arguments(parser)` and `run_console(args)` back `tacdexgrasp console`;
+`perf.run_console_bench()` backs `tacdexgrasp perf console`. See server.py for what the
+browser shows.
+"""
+
+from app.console.options import add_arguments
+from app.console.server import Console, run_console
+
+__all__ = ["Console", "add_arguments", "run_console"]

@@ -1,0 +1,161 @@
+"""The 3D view: hand, object, table, wrist path and the contact overlays.
+
+Every scene node is created once (the object again only when the episode is rebuilt);
+`update(frame)` assigns properties. Call it inside `server.atomic()` so a frame lands whole.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import viser
+from viser.extras import ViserUrdf
+
+from app.console import geometry as geo
+from app.console.frame import ObjectGeometry, ViewFrame
+from tacdexgrasp.leap_hand import JOINT_NAMES, URDF_PATH
+from tacdexgrasp.sim.scene import TABLE_TOP_Z
+from tacdexgrasp.sim.tactile import TactileConfig
+from tacdexgrasp.types import FINGERS
+
+TABLE_SIZE = (0.70, 0.70, 0.04)
+"""The simulated table top [m] (sim.scene builds a 0.35 m half-size box, 2 cm thick)."""
+
+TARGET_RGB = (40, 120, 255)
+MEASURED_RGB = (255, 60, 170)
+PATH_RGB = (60, 170, 255)
+
+
+class SceneView:
+    """Scene handles and their per-frame update (see module doc)."""
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        tactile: TactileConfig | None = None,
+        urdf_path: Path = URDF_PATH,
+        object_opacity: float = 0.6,
+    ):
+        self.server = server
+        scene = server.scene
+        self.object_opacity = object_opacity
+        self.kin = _kinematics()
+        self.taxel_xy = (tactile or TactileConfig()).taxel_positions()
+        scene.set_up_direction("+z")
+        self.table = scene.add_box(
+            "/table", color=(150, 120, 92), dimensions=TABLE_SIZE,
+            position=(0.0, 0.0, TABLE_TOP_Z - TABLE_SIZE[2] / 2),
+        )  # fmt: skip
+        self.hand_frame = scene.add_frame("/hand", show_axes=False)
+        self.urdf = ViserUrdf(server, urdf_path, root_node_name="/hand")
+        names = self.urdf.get_actuated_joint_names()
+        self._urdf_order = np.array([JOINT_NAMES.index(n) for n in names])
+        self._last_q: np.ndarray | None = None
+        self.object: viser.MeshHandle | None = None
+        self.object_geometry: ObjectGeometry | None = None
+        self._episode_id = -1
+        self.path = scene.add_line_segments(
+            "/wrist_path", geo.polyline_segments(np.zeros((2, 3))), PATH_RGB, thickness=2.0,
+            thickness_units="screen",
+        )  # fmt: skip
+        cone_v, cone_f = geo.unit_cone_mesh()
+        self.cones = [
+            scene.add_mesh_simple(
+                f"/cones/{f}", cone_v, cone_f, color=(40, 190, 80), opacity=0.35, side="double",
+                cast_shadow=False, receive_shadow=False, visible=False,
+            )  # fmt: skip
+            for f in FINGERS
+        ]
+        n_taxels = 4 * self.taxel_xy.shape[0] * self.taxel_xy.shape[1]
+        self.taxels = scene.add_arrows(
+            "/taxels", np.zeros((n_taxels, 2, 3), np.float32), geo.GREY,
+            shaft_radius=0.00025, head_radius=0.0006, head_length=0.0012,
+        )  # fmt: skip
+        self.targets = scene.add_arrows(
+            "/forces/target", np.zeros((1, 2, 3), np.float32), TARGET_RGB,
+            shaft_radius=0.0012, head_radius=0.003, head_length=0.005, visible=False,
+        )  # fmt: skip
+        self.measured = scene.add_arrows(
+            "/forces/measured", np.zeros((1, 2, 3), np.float32), MEASURED_RGB,
+            shaft_radius=0.0012, head_radius=0.003, head_length=0.005, visible=False,
+        )  # fmt: skip
+
+    # -- object ---------------------------------------------------------------------------------
+    def set_object(self, geometry: ObjectGeometry | None) -> None:
+        """(Re)create the object mesh: once per episode, never per frame."""
+        if self.object is not None:
+            self.object.remove()
+            self.object = None
+        self.object_geometry = geometry
+        if geometry is None:
+            return
+        rgb = tuple(int(round(255 * x)) for x in geometry.rgba[:3])
+        self.object = self.server.scene.add_mesh_simple(
+            "/object", geometry.vertices.astype(np.float32), geometry.faces.astype(np.uint32),
+            color=rgb, opacity=min(float(geometry.rgba[3]), self.object_opacity),
+            flat_shading=False, side="double",
+        )  # fmt: skip
+
+    # -- per frame ------------------------------------------------------------------------------
+    def update(self, frame: ViewFrame) -> None:
+        """Assign this frame's poses, arrows, cones and colours."""
+        r, show = frame.record, frame.status.overlays
+        # hand: the measured wrist pose and the measured joints
+        self.hand_frame.position = r.wrist_position
+        self.hand_frame.wxyz = geo.wxyz_from_matrix(r.wrist_rotation)
+        self.hand_frame.visible = show["hand"]
+        if self._last_q is None or not np.array_equal(self._last_q, r.q):
+            self.urdf.update_cfg(np.asarray(r.q)[self._urdf_order])
+            self._last_q = np.array(r.q, copy=True)
+        self.table.visible = show["table"]
+        # object (re-created only when the episode changed)
+        if frame.episode_id != self._episode_id:
+            self._episode_id = frame.episode_id
+            self.set_object(frame.object_geometry)
+        if self.object is not None:
+            self.object.visible = show["object"]
+            if frame.object_vertices is not None:
+                self.object.vertices = frame.object_vertices.astype(np.float32)
+            else:
+                self.object.position = r.object_position
+                self.object.wxyz = geo.wxyz_from_matrix(r.object_rotation)
+        # wrist path
+        if frame.wrist_path is not None:
+            self.path.points = geo.polyline_segments(frame.wrist_path)
+        self.path.visible = show["wrist_path"] and frame.wrist_path is not None
+        # pads, taxels
+        pad_R, pad_p = geo.pad_poses_world(self.kin, r.q, r.wrist_position, r.wrist_rotation)
+        if show["taxels"]:
+            points, colors = geo.taxel_arrows(r.taxels, pad_R, pad_p, self.taxel_xy)
+            self.taxels.points = points
+            self.taxels.colors = colors
+        self.taxels.visible = show["taxels"]
+        # friction cones at each contact, coloured by |f_t| / (mu~ f_n)
+        mu = r.mu_est if np.isfinite(r.mu_est) else frame.status.params.mu_init
+        colors = geo.ratio_colors(r.force_ratio)
+        for k, cone in enumerate(self.cones):
+            on = bool(show["cones"] and r.in_contact[k])
+            if on:
+                position, wxyz, scale = geo.cone_pose(r.contact_points[k], r.normals[k], mu)
+                cone.position, cone.wxyz, cone.scale = position, wxyz, scale
+                cone.color = tuple(int(x) for x in colors[k])
+            cone.visible = on
+        # finger forces: SOCP targets and measured
+        origins = np.where(r.in_contact[:, None], r.contact_points, pad_p)
+        target_mask = r.has_target & frame.targets_live
+        self._arrows(self.targets, origins, r.target_forces, target_mask, show["targets"])
+        self._arrows(self.measured, origins, r.measured_forces, r.in_contact, show["measured"])
+
+    @staticmethod
+    def _arrows(handle, origins, forces, mask, shown: bool) -> None:
+        mask = np.asarray(mask, bool) & (np.linalg.norm(forces, axis=1) > 1e-4)
+        if shown and mask.any():
+            handle.points = geo.force_arrows(origins, forces, mask)
+        handle.visible = bool(shown and mask.any())
+
+
+def _kinematics():
+    from tacdexgrasp.kinematics import HandKinematics
+
+    return HandKinematics()

@@ -1,0 +1,225 @@
+"""The operator console: a viser server around the console loop.
+
+Open the printed address in a browser to see the simulated LEAP hand over the table with
+the object, the wrist path, friction cones at the contacts, taxel and finger-force arrows; a
+monitor panel on the left (status line, stage, per-finger state, estimates and live plots)
+and the controls on the right (stage buttons, time, tuning, disturbances, view toggles).
+Several browsers may watch; one holds control, the others may take it over. Esc is the E-stop.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import viser
+
+from app.console import commands as c
+from app.console.controls import ClientControls
+from app.console.frame import ViewFrame
+from app.console.lock import ControlLock
+from app.console.loop import ConsoleLoop, Notice
+from app.console.panels import MonitorPanel
+from app.console.scene import SceneView
+from app.console.teleop import TeleopGizmo
+from tacdexgrasp.episode import EpisodeConfig
+
+log = logging.getLogger("tacdexgrasp.console")
+
+CAMERA_POSITION = (0.28, -0.62, 0.42)
+CAMERA_LOOK_AT = (-0.08, 0.0, 0.10)
+"""A hand-sized initial view [m]: the table centre, the hand's start and the lift height."""
+
+
+class ClientSession:
+    """What one connected browser has: its controls and its teleop gizmo."""
+
+    def __init__(self, client: viser.ClientHandle, console: Console, frame: ViewFrame):
+        self.client = client
+        self.controls = ClientControls(client, console, frame.status)
+        self.gizmo = TeleopGizmo(client, console)
+
+    def sync(self, frame: ViewFrame, holder: int | None) -> None:
+        self.controls.sync(frame, holder)
+        self.gizmo.sync(frame, holder)
+
+
+class Console:
+    """Server, loop, views, lock and the connected sessions.
+
+    `start()` runs the loop on a thread (tests, benchmarks); `serve_forever()` blocks.
+    """
+
+    def __init__(
+        self,
+        config: EpisodeConfig,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        speed: float = 1.0,
+        paused: bool = False,
+        render_hz: float = 30.0,
+        verbose: bool = True,
+    ):
+        self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
+        self.server.gui.configure_theme(
+            titlebar_content=None, control_width="medium", show_share_button=False,
+            brand_color=(230, 120, 20),
+        )  # fmt: skip
+        cam = self.server.initial_camera
+        cam.position, cam.look_at, cam.up = CAMERA_POSITION, CAMERA_LOOK_AT, (0.0, 0.0, 1.0)
+        self.lock = ControlLock(self._lock_changed)
+        self.notices: list[tuple[int | None, str, str]] = []  # (client, title, body) sent
+        self._sessions: dict[int, ClientSession] = {}
+        self._mutex = threading.Lock()
+        self.scene = SceneView(self.server, config.tactile)
+        self.monitor = MonitorPanel(self.server)
+        self.loop = ConsoleLoop(
+            config, speed, on_frame=self._draw, on_notice=self._notice, render_hz=render_hz,
+            paused=paused,
+        )  # fmt: skip
+        estop = self.server.gui.add_command(
+            "Emergency stop", description="Latching E-stop: open the hand, hold the wrist",
+            hotkey="escape", icon=viser.Icon.HAND_STOP,
+        )  # fmt: skip
+        estop.on_trigger(lambda event: self.submit(event.client_id, c.EStop()))
+        self.loop.render()  # first frame before anyone connects
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+
+    # -- sessions -------------------------------------------------------------------------------
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    def sessions(self) -> dict[int, ClientSession]:
+        with self._mutex:
+            return dict(self._sessions)
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        try:
+            frame = self.loop.last_frame or self.loop.build_frame()
+            session = ClientSession(client, self, frame)
+            session.sync(frame, self.lock.holder)
+            with self._mutex:
+                self._sessions[client.client_id] = session
+            if self.lock.claim_if_free(client.client_id):
+                self.notify(client.client_id, "You hold control", "This browser operates the rig.")
+            else:
+                self.notify(
+                    client.client_id, "View only",
+                    f"Viewer #{self.lock.holder} holds control. Use 'Take control' to operate.",
+                )  # fmt: skip
+        except Exception as exc:
+            log.exception("console: setting up a client failed")
+            self.notify(client.client_id, "Console error", f"setting up this view failed: {exc}")
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._mutex:
+            self._sessions.pop(client.client_id, None)
+        self.lock.release(client.client_id)
+
+    # -- control --------------------------------------------------------------------------------
+    def submit(self, client_id: int | None, command: c.Command) -> c.Queued | None:
+        """Queue a command from a client; refused (and told) if it needs control it lacks."""
+        if command.needs_control and not self.lock.holds(client_id):
+            holder = self.lock.holder
+            who = "nobody" if holder is None else f"viewer #{holder}"
+            self.notify(
+                client_id, "View only",
+                f"{type(command).__name__} refused: {who} holds control. Take control first.",
+                error=True,
+            )  # fmt: skip
+            return None
+        return self.loop.submit(command, client_id)
+
+    def take_control(self, client_id: int) -> None:
+        self.lock.take(client_id)
+
+    def report_error(self, client_id: int | None, text: str) -> None:
+        """An exception in a GUI callback: tell that browser and show it in the monitor."""
+        log.error("console callback: %s", text)
+        self.loop.message, self.loop.message_is_error = text, True
+        self.notify(client_id, "Error", text, error=True)
+
+    def _lock_changed(self, previous: int | None, holder: int | None) -> None:
+        if previous is not None and holder is not None:
+            self.notify(
+                previous, "Control taken over",
+                f"Viewer #{holder} took control; this browser is now view-only.", error=True,
+            )  # fmt: skip
+            self.notify(holder, "You hold control", f"You took control from viewer #{previous}.")
+        self.loop.wake()
+
+    # -- messages -------------------------------------------------------------------------------
+    def notify(self, client_id: int | None, title: str, body: str, error: bool = False) -> None:
+        """A notification to one browser, or to all when client_id is None."""
+        self.notices.append((client_id, title, body))
+        clients = self.server.get_clients()
+        targets = clients.values() if client_id is None else [clients.get(client_id)]
+        for client in targets:
+            if client is None:
+                continue
+            try:
+                client.add_notification(
+                    title, body, auto_close_seconds=6.0 if not error else 10.0,
+                    color="red" if error else "blue",
+                )  # fmt: skip
+            except Exception:
+                log.exception("console: notification failed")
+
+    def _notice(self, notice: Notice) -> None:
+        if notice.command in ("EStop", "Rearm") and not notice.is_error:
+            title = "E-STOP" if notice.command == "EStop" else "Re-armed"
+            self.notify(None, title, notice.text, error=notice.command == "EStop")
+        elif notice.is_error:
+            self.notify(notice.client_id, "Refused" if "refused" in notice.text else "Error",
+                        notice.text, error=True)  # fmt: skip
+
+    # -- drawing (loop thread) ------------------------------------------------------------------
+    def _draw(self, frame: ViewFrame) -> None:
+        holder = self.lock.holder
+        with self.server.atomic():
+            self.scene.update(frame)
+            self.monitor.update(frame)
+        for session in self.sessions().values():
+            session.sync(frame, holder)
+
+    # -- running --------------------------------------------------------------------------------
+    def start(self) -> Console:
+        self.loop.start()
+        return self
+
+    def stop(self) -> None:
+        self.loop.stop()
+        self.server.stop()
+
+    def serve_forever(self) -> None:
+        """Run the loop on this thread until Ctrl-C."""
+        try:
+            self.loop.run()
+        finally:
+            self.stop()
+
+
+def run_console(args) -> int:
+    """Serve the console (blocking); Ctrl-C exits cleanly with status 0."""
+    from app.console.options import config_from_args
+
+    config = config_from_args(args)
+    console = Console(
+        config, host=getattr(args, "host", "127.0.0.1"), port=int(getattr(args, "port", 8080)),
+        speed=float(getattr(args, "speed", 1.0)),
+    )  # fmt: skip
+    host = getattr(args, "host", "127.0.0.1")
+    print(
+        f"TacDexGrasp console on http://{host}:{console.port}  "
+        f"({config.object} / {config.method} / {config.scenario}); Ctrl-C to stop",
+        flush=True,
+    )
+    try:
+        console.serve_forever()
+    except KeyboardInterrupt:
+        print("console stopped", flush=True)
+    time.sleep(0.05)
+    return 0

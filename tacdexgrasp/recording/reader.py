@@ -1,0 +1,530 @@
+"""Read a TacDexGrasp recording (.rrd) back: per-tick signals as numpy arrays, or TickRecords.
+
+    recording = read_recording("recordings/20250101-120000_white_box_tacdexgrasp.rrd")
+    ticks, f = recording.series("forces/target/thumb")   # (n,), (n, 3) [N]
+    record = recording.frame(time=4.2)                    # a TickRecord, for replay
+
+Uses `rerun.chunk.RrdReader` only (no extra packages). A file whose writer was killed has no
+end marker and may end inside a message: by default it is read up to its last complete
+message and `Recording.complete` is False with `problem` saying why; `strict=True` raises
+instead. Empty, foreign and hopelessly truncated files raise `RecordingError`.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import tempfile
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from tacdexgrasp.recording import layout as L
+from tacdexgrasp.tick_record import TickRecord
+from tacdexgrasp.types import FINGERS
+
+_MAGIC = b"RRF2"
+_HEADER = 12  # FourCC, version, encoding options
+_MSG_END = 0  # message kind of the end marker (followed by the footer)
+
+
+class RecordingError(ValueError):
+    """A file that is not a readable TacDexGrasp recording; the message says why."""
+
+
+# -- the file's framing ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Framing:
+    good_end: int  # [bytes] end of the last complete message
+    size: int  # [bytes]
+    messages: int
+    ended: bool  # Rerun's end marker was found (the writer closed the file)
+
+
+def _scan(path: Path) -> _Framing:
+    """Walk the .rrd message framing (kind u64, length u64, payload) without decoding."""
+    size = path.stat().st_size
+    with path.open("rb") as fh:
+        head = fh.read(_HEADER)
+        if len(head) < 4 or head[:4] != _MAGIC:
+            raise RecordingError(
+                f"{path}: not a Rerun recording (.rrd): it starts with {head[:8]!r} instead of "
+                f"{_MAGIC!r}" + ("" if path.suffix == ".rrd" else f" (and is named {path.name!r})")
+            )
+        if len(head) < _HEADER:
+            raise RecordingError(f"{path}: truncated: only {size} bytes, shorter than the header")
+        pos, count = _HEADER, 0
+        while pos + 16 <= size:
+            fh.seek(pos)
+            kind, length = struct.unpack("<QQ", fh.read(16))
+            if pos + 16 + length > size:
+                break
+            pos += 16 + length
+            count += 1
+            if kind == _MSG_END:
+                return _Framing(pos, size, count, True)
+        return _Framing(pos, size, count, False)
+
+
+# -- decoded columns ---------------------------------------------------------------------------
+@dataclass
+class _Column:
+    """One component of one entity over time: rows sorted by tick."""
+
+    ticks: list = field(default_factory=list)
+    times: list = field(default_factory=list)
+    rows: list = field(default_factory=list)  # per row: np.ndarray or list of str
+
+    def finish(self) -> None:
+        ticks = np.asarray(self.ticks, np.int64)
+        order = np.argsort(ticks, kind="stable")
+        self.ticks = ticks[order]
+        self.times = np.asarray(self.times, float)[order]
+        self.rows = [self.rows[i] for i in order]
+
+
+def _rows(array: pa.Array) -> list:
+    """A Rerun component column (list<...> per row) -> per-row numpy arrays / lists; None = null."""
+    if isinstance(array, pa.ChunkedArray):
+        array = array.combine_chunks()
+    valid = np.asarray(array.is_valid().to_numpy(zero_copy_only=False), bool)
+    offsets = array.offsets.to_numpy()
+    inner = array.values
+    vtype = inner.type
+    if pa.types.is_string(vtype) or pa.types.is_large_string(vtype):
+        values = inner.to_pylist()
+        return [values[offsets[i] : offsets[i + 1]] if valid[i] else None for i in range(len(array))]
+    if pa.types.is_struct(vtype):
+        return _tensor_rows(array, valid)
+    if pa.types.is_fixed_size_list(vtype):
+        k = vtype.list_size
+        flat = inner.flatten().to_numpy(zero_copy_only=False).reshape(-1, k)
+    else:
+        flat = inner.to_numpy(zero_copy_only=False)
+    return [flat[offsets[i] : offsets[i + 1]] if valid[i] else None for i in range(len(array))]
+
+
+def _tensor_rows(array: pa.ListArray, valid: np.ndarray) -> list:
+    structs = array.values
+    offsets = array.offsets.to_numpy()
+    shapes = structs.field("shape")
+    shape_vals = shapes.values.to_numpy(zero_copy_only=False)
+    shape_off = shapes.offsets.to_numpy()
+    buffers = structs.field("buffer")
+    codes = buffers.type_codes.to_numpy(zero_copy_only=False)
+    value_off = buffers.offsets.to_numpy(zero_copy_only=False)
+    utype = buffers.type
+    children = {}
+    for i, code in enumerate(utype.type_codes):
+        child = buffers.field(i)
+        if pa.types.is_list(child.type):
+            children[code] = (child.offsets.to_numpy(), child.values.to_numpy(zero_copy_only=False))
+    out = []
+    for r in range(len(array)):
+        if not valid[r] or offsets[r + 1] == offsets[r]:
+            out.append(None)
+            continue
+        j = offsets[r]  # the first tensor of the row
+        shape = tuple(int(s) for s in shape_vals[shape_off[j] : shape_off[j + 1]])
+        c_off, c_vals = children[codes[j]]
+        o = value_off[j]
+        out.append(np.asarray(c_vals[c_off[o] : c_off[o + 1]]).reshape(shape))
+    return out
+
+
+def _property_value(values):
+    if isinstance(values, list) and len(values) == 1:
+        return values[0]
+    return values
+
+
+# -- the recording -------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Recording:
+    """A recording read back (see module doc).
+
+    path; properties: {name: {field: value}} (layout, episode, params, outcome);
+    ticks (n,) every recorded tick, times (n,) [s]; complete: the writer closed the file;
+    problem: "" or why the file is incomplete.
+    """
+
+    path: Path
+    properties: dict
+    ticks: np.ndarray
+    times: np.ndarray
+    complete: bool
+    problem: str
+    _columns: dict = field(repr=False, default_factory=dict)
+
+    # -- metadata --------------------------------------------------------------------------
+    @property
+    def episode(self) -> dict:
+        return self.properties.get(L.PROP_EPISODE, {})
+
+    @property
+    def params(self) -> dict:
+        return self.properties.get(L.PROP_PARAMS, {})
+
+    @property
+    def outcome(self) -> dict | None:
+        """EpisodeResult.summary() plus status, or None when the writer never closed."""
+        return self.properties.get(L.PROP_OUTCOME)
+
+    @property
+    def entities(self) -> list[str]:
+        """Entity paths with per-tick data (without the leading '/')."""
+        return sorted({e for e, _ in self._columns})
+
+    @property
+    def duration(self) -> float:
+        """Recorded simulation time span [s]."""
+        return float(self.times[-1] - self.times[0]) if len(self.times) else 0.0
+
+    def __len__(self) -> int:
+        return len(self.ticks)
+
+    # -- raw access -------------------------------------------------------------------------
+    def column(self, entity: str, component: str) -> tuple[np.ndarray, list]:
+        """(ticks (n,), per-row values) of one component, e.g. ("world/contacts",
+        "Points3D:positions"); rows are numpy arrays (strings: lists)."""
+        key = (entity.strip("/"), component)
+        if key not in self._columns:
+            have = sorted(c for e, c in self._columns if e == key[0])
+            hint = f"; it has {have}" if have else f"; entities: {self.entities}"
+            raise KeyError(f"{self.path.name}: no {component!r} on {entity!r}{hint}")
+        col = self._columns[key]
+        return col.ticks, col.rows
+
+    def has(self, entity: str, component: str = "Scalars:scalars") -> bool:
+        return (entity.strip("/"), component) in self._columns
+
+    # -- typed access -------------------------------------------------------------------------
+    def series(self, entity: str) -> tuple[np.ndarray, np.ndarray]:
+        """A Scalars entity: (ticks (n,), values (n, w) float64, or (n,) when w == 1)."""
+        ticks, rows = self.column(entity, "Scalars:scalars")
+        values = np.array([np.asarray(r, float) for r in rows]) if rows else np.zeros((0, 1))
+        return ticks, values[:, 0] if values.ndim == 2 and values.shape[1] == 1 else values
+
+    def transforms(self, entity: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A Transform3D entity: (ticks (n,), positions (n, 3) [m], rotations (n, 3, 3))."""
+        ticks, pos = self.column(entity, "Transform3D:translation")
+        ticks_r, mats = self.column(entity, "Transform3D:mat3x3")
+        if not np.array_equal(ticks, ticks_r):
+            raise RecordingError(f"{self.path.name}: {entity} translations and rotations differ")
+        p = np.array([r[0] for r in pos], float).reshape(-1, 3)
+        R = np.array([r[0] for r in mats], float).reshape(-1, 3, 3).transpose(0, 2, 1)
+        return ticks, p, R
+
+    def tensors(self, entity: str = L.TAXELS) -> tuple[np.ndarray, np.ndarray]:
+        """A Tensor entity: (ticks (n,), values (n, *shape) float32)."""
+        ticks, rows = self.column(entity, "Tensor:data")
+        return ticks, np.array(rows) if rows else np.zeros((0,))
+
+    def texts(self, entity: str = L.EVENTS) -> list[tuple[int, float, str, str]]:
+        """A TextLog entity: [(tick, time [s], text, level)] in order."""
+        out = []
+        if not self.has(entity, "TextLog:text"):
+            return out
+        col = self._columns[(entity.strip("/"), "TextLog:text")]
+        lev = self._columns.get((entity.strip("/"), "TextLog:level"))
+        for i, texts in enumerate(col.rows):
+            levels = lev.rows[i] if lev is not None and len(lev.rows) == len(col.rows) else None
+            for j, text in enumerate(texts):
+                level = levels[j] if levels and j < len(levels) else ""
+                out.append((int(col.ticks[i]), float(col.times[i]), text, level))
+        return out
+
+    def states(self, entity: str = L.STAGE) -> list[tuple[int, float, str]]:
+        """A StateChange entity: [(tick, time [s], state)] at each change."""
+        if not self.has(entity, "StateChange:state"):
+            return []
+        col = self._columns[(entity.strip("/"), "StateChange:state")]
+        return [(int(t), float(s), (r[0] if r else "")) for t, s, r in zip(col.ticks, col.times, col.rows)]
+
+    # -- replay --------------------------------------------------------------------------------
+    def frames(self) -> list[TickRecord]:
+        """Every tick as a TickRecord (see `frame` for what is filled how)."""
+        return _Frames(self).all()
+
+    def frame(self, tick: int | None = None, time: float | None = None) -> TickRecord:
+        """The TickRecord at `tick`, or the last one at or before `time` [s] (the first if
+        `time` precedes it).
+
+        Everything TickRecord holds is recorded; ticks missing from a column (a truncated
+        write) read as NaN (floats), zeros (vectors), False (flags) or "" (text). mu_est and
+        friends are float64 as logged; poses and points come back from float32.
+        """
+        if len(self.ticks) == 0:
+            raise RecordingError(f"{self.path.name}: the recording holds no ticks")
+        if tick is not None:
+            k = int(np.searchsorted(self.ticks, tick))
+            if k >= len(self.ticks) or self.ticks[k] != tick:
+                raise KeyError(
+                    f"tick {tick} is not in {self.path.name} (ticks {self.ticks[0]}..{self.ticks[-1]})"
+                )
+        elif time is not None:
+            k = max(int(np.searchsorted(self.times, time + 1e-9, side="right")) - 1, 0)
+        else:
+            raise ValueError("give a tick or a time")
+        return _Frames(self).one(k)
+
+
+class _Frames:
+    """Aligns every column of a Recording to its ticks and builds TickRecords."""
+
+    def __init__(self, rec: Recording):
+        self.rec = rec
+        self.n = len(rec.ticks)
+        self._cache: dict = {}
+
+    def _align(self, ticks: np.ndarray, values: np.ndarray, fill) -> np.ndarray:
+        out = np.full((self.n, *values.shape[1:]), fill, dtype=float)
+        if len(ticks):
+            k = np.searchsorted(self.rec.ticks, ticks)
+            ok = (k < self.n) & (self.rec.ticks[np.minimum(k, self.n - 1)] == ticks)
+            out[k[ok]] = values[ok]
+        return out
+
+    def scalars(self, entity: str, width: int, fill=np.nan) -> np.ndarray:
+        if entity in self._cache:
+            return self._cache[entity]
+        if self.rec.has(entity):
+            ticks, v = self.rec.series(entity)
+            v = v.reshape(len(ticks), -1)
+        else:
+            ticks, v = np.zeros(0, np.int64), np.zeros((0, width))
+        out = self._align(ticks, v, fill)
+        self._cache[entity] = out
+        return out
+
+    def pose(self, entity: str):
+        if self.rec.has(entity, "Transform3D:translation"):
+            ticks, p, R = self.rec.transforms(entity)
+        else:
+            ticks, p, R = np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3))
+        return self._align(ticks, p, 0.0), self._align(ticks, R, 0.0)
+
+    def per_finger(self, entity: str, component: str, scale: float = 1.0) -> np.ndarray:
+        """Variable-count rows with class ids -> (n, 4, 3), zeros where absent."""
+        out = np.zeros((self.n, 4, 3))
+        if not self.rec.has(entity, component):
+            return out
+        ticks, rows = self.rec.column(entity, component)
+        _, ids = self.rec.column(entity, component.split(":")[0] + ":class_ids")
+        k = np.searchsorted(self.rec.ticks, ticks)
+        for i, (row, cls) in enumerate(zip(rows, ids)):
+            if k[i] < self.n and self.rec.ticks[k[i]] == ticks[i] and len(row):
+                out[k[i], np.asarray(cls, int)] = np.asarray(row, float) / scale
+        return out
+
+    def latest(self, entity: str, kind: str) -> list[str]:
+        """Latest-at values of a sparse StateChange or TextLog entity per tick."""
+        if kind == "state":
+            changes = [(t, s) for t, _, s in self.rec.states(entity)]
+        else:
+            changes = [(t, s) for t, _, s, _ in self.rec.texts(entity)]
+        out = [""] * self.n
+        if not changes:
+            return out
+        ticks = np.array([c[0] for c in changes])
+        idx = np.searchsorted(ticks, self.rec.ticks, side="right") - 1
+        return [changes[i][1] if i >= 0 else "" for i in idx]
+
+    def build(self) -> dict:
+        if "built" in self._cache:
+            return self._cache["built"]
+        rec, n = self.rec, self.n
+        from tacdexgrasp.leap_hand import FINGER_JOINTS
+
+        q, q_t = np.full((n, 16), np.nan), np.full((n, 16), np.nan)
+        tgt, meas = np.zeros((n, 4, 3)), np.zeros((n, 4, 3))
+        ratio, flags = np.full((n, 4), np.nan), np.zeros((n, 4, 3))
+        for k, f in enumerate(FINGERS):
+            j = list(FINGER_JOINTS[f])
+            q[:, j] = self.scalars(L.joints_q(f), 4)
+            q_t[:, j] = self.scalars(L.joints_q_target(f), 4)
+            tgt[:, k] = self.scalars(L.force_target(f), 3, 0.0)
+            meas[:, k] = self.scalars(L.force_measured(f), 3, 0.0)
+            ratio[:, k] = self.scalars(L.force_ratio(f), 1)[:, 0]
+            flags[:, k] = self.scalars(L.contact_flags(f), 3, 0.0)
+        taxels = None
+        if rec.has(L.TAXELS, "Tensor:data"):
+            ticks, tx = rec.tensors(L.TAXELS)
+            if len(ticks):
+                taxels = self._align(ticks, tx.astype(float), 0.0)
+        events: dict[int, list[str]] = {}
+        for t, _, text, _ in rec.texts(L.EVENTS):
+            events.setdefault(t, []).append(text)
+        built = {
+            "q": q, "q_target": q_t, "target": tgt, "measured": meas, "ratio": ratio,
+            "flags": flags, "taxels": taxels, "hand": self.pose(L.HAND),
+            "object": self.pose(L.OBJECT),
+            "wrist_target": self._wrist_target(),
+            "points": self.per_finger(L.CONTACTS, "Points3D:positions"),
+            "normals": self.per_finger(L.NORMALS, "Arrows3D:vectors", L.NORMAL_LENGTH),
+            "mu": self.scalars(L.MU, 2), "mass": self.scalars(L.MASS, 2),
+            "gravity": self.scalars(L.GRAVITY_EST, 3, 0.0),
+            "times": self.scalars(L.SOLVER_TIME, 2, 0.0), "held": self.scalars(L.SOLVER_HELD, 1, 0.0),
+            "stage": self.latest(L.STAGE, "state"),
+            "status": self.latest(L.SOLVER_STATUS, "state"),
+            "note": self.latest(L.SOLVER_NOTE, "text"), "events": events,
+        }  # fmt: skip
+        self._cache["built"] = built
+        return built
+
+    def _wrist_target(self) -> np.ndarray:
+        if not self.rec.has(L.WRIST_TARGET, "Points3D:positions"):
+            return np.zeros((self.n, 3))
+        ticks, rows = self.rec.column(L.WRIST_TARGET, "Points3D:positions")
+        v = np.array([r[0] if len(r) else np.zeros(3) for r in rows], float).reshape(-1, 3)
+        return self._align(ticks, v, 0.0)
+
+    def one(self, k: int) -> TickRecord:
+        b, rec = self.build(), self.rec
+        shape = _taxel_shape(rec)
+        taxels = b["taxels"][k] if b["taxels"] is not None else np.zeros(shape)
+        return TickRecord(
+            time=float(rec.times[k]), tick=int(rec.ticks[k]), stage=b["stage"][k],
+            method=str(rec.episode.get("method", "")), q=b["q"][k], q_target=b["q_target"][k],
+            wrist_position=b["hand"][0][k], wrist_rotation=b["hand"][1][k],
+            wrist_target=b["wrist_target"][k], object_position=b["object"][0][k],
+            object_rotation=b["object"][1][k], in_contact=b["flags"][k, :, 0] > 0.5,
+            contact_points=b["points"][k], normals=b["normals"][k],
+            measured_forces=b["measured"][k], target_forces=b["target"][k],
+            has_target=b["flags"][k, :, 1] > 0.5, force_ratio=b["ratio"][k],
+            at_limit=b["flags"][k, :, 2] > 0.5, taxels=taxels, mu_est=float(b["mu"][k, 0]),
+            mass_est=float(b["mass"][k, 0]), gravity_est=b["gravity"][k],
+            mu_true=float(b["mu"][k, 1]), mass_true=float(b["mass"][k, 1]),
+            solver_status=b["status"][k], solve_time_s=float(b["times"][k, 0]),
+            tick_time_s=float(b["times"][k, 1]), held=bool(b["held"][k, 0] > 0.5),
+            note=b["note"][k], events=tuple(b["events"].get(int(rec.ticks[k]), ())),
+        )  # fmt: skip
+
+    def all(self) -> list[TickRecord]:
+        return [self.one(k) for k in range(self.n)]
+
+
+def _taxel_shape(rec: Recording) -> tuple[int, ...]:
+    """Shape of the taxel tensor when a tick has none: the recorded one, else the default."""
+    for (entity, component), col in rec._columns.items():
+        if entity == L.TAXELS and component == "Tensor:data" and col.rows:
+            return tuple(np.shape(col.rows[0]))
+    from tacdexgrasp.sim.tactile import TactileConfig
+
+    cfg = TactileConfig()
+    return (len(FINGERS), cfg.rows, cfg.cols, 3)
+
+
+# -- reading ---------------------------------------------------------------------------------------
+def read_recording(path, strict: bool = False) -> Recording:
+    """Read a recording written by `Recorder` (see module doc). Raises RecordingError."""
+    path = Path(path)
+    if not path.exists():
+        raise RecordingError(f"{path}: no such file")
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a directory, not a recording")
+    if path.stat().st_size == 0:
+        raise RecordingError(f"{path}: empty file (0 bytes): nothing was ever written to it")
+    framing = _scan(path)
+    problem = ""
+    if not framing.ended:
+        cut = framing.size - framing.good_end
+        problem = "the file ends without Rerun's end marker (the writer was killed or crashed)"
+        if cut:
+            problem += f"; its last {cut} bytes are an incomplete message and were skipped"
+        if framing.messages == 0:
+            raise RecordingError(f"{path}: truncated: no complete message after the header")
+        if strict:
+            raise RecordingError(f"{path}: truncated: {problem}")
+    source, tmp = path, None
+    if framing.good_end < framing.size and not framing.ended:
+        fd, tmp = tempfile.mkstemp(suffix=".rrd", prefix="tdg-repair-")
+        with os.fdopen(fd, "wb") as out, path.open("rb") as src:
+            out.write(src.read(framing.good_end))
+        source = Path(tmp)
+    try:
+        properties, columns = _read_chunks(source, path)
+    finally:
+        if tmp is not None:
+            os.unlink(tmp)
+    layout = properties.get(L.PROP_LAYOUT)
+    if not layout or layout.get("layout_name") != L.LAYOUT_NAME:
+        found = sorted({e for e, _ in columns})[:8]
+        raise RecordingError(
+            f"{path}: a Rerun recording but not a TacDexGrasp one (no '{L.PROP_LAYOUT}' property "
+            f"naming layout {L.LAYOUT_NAME!r}); its entities include {found}"
+        )
+    version = int(layout.get("layout_version", 0))
+    if version > L.LAYOUT_VERSION:
+        raise RecordingError(
+            f"{path}: layout version {version} is newer than this reader ({L.LAYOUT_VERSION}); "
+            "update tacdexgrasp"
+        )
+    for col in columns.values():
+        col.finish()
+    index = columns.get((L.STAGE_INDEX, "Scalars:scalars"))
+    ticks = index.ticks if index is not None else np.zeros(0, np.int64)
+    times = index.times if index is not None else np.zeros(0)
+    if framing.ended and L.PROP_OUTCOME not in properties:
+        problem = "the file was closed without an outcome"
+    if not framing.ended and len(ticks):
+        problem += f"; read {len(ticks)} ticks up to tick {int(ticks[-1])} (t = {times[-1]:.3f} s)"
+    return Recording(path, properties, ticks, times, framing.ended, problem, columns)
+
+
+def _read_chunks(source: Path, shown: Path) -> tuple[dict, dict]:
+    import rerun as rr
+
+    properties: dict = {}
+    columns: dict = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "no footer/manifest" on files of killed writers
+        try:
+            reader = rr.chunk.RrdReader(source)
+            stores = reader.recordings()
+        except Exception as exc:  # the rerun bindings raise RuntimeError / ValueError
+            raise RecordingError(f"{shown}: unreadable .rrd: {exc}") from exc
+        if not stores:
+            raise RecordingError(f"{shown}: holds no recording (only {len(reader.blueprints())} blueprint(s))")
+        store = next((s for s in stores if s.application_id == L.APPLICATION_ID), stores[0])
+        try:
+            for chunk in reader.stream(store=store):
+                _take(chunk, properties, columns)
+        except RecordingError:
+            raise
+        except Exception as exc:
+            raise RecordingError(f"{shown}: could not decode a chunk: {exc}") from exc
+    return properties, columns
+
+
+def _take(chunk, properties: dict, columns: dict) -> None:
+    entity = chunk.entity_path.lstrip("/")
+    batch = chunk.to_record_batch()
+    data = [f for f in batch.schema if (f.metadata or {}).get(b"rerun:kind") == b"data"]
+    if chunk.is_static:
+        if entity.startswith("__properties/"):
+            props = properties.setdefault(entity.split("/", 1)[1], {})
+            for f in data:
+                values = batch.column(f.name).to_pylist()[-1]
+                name = (f.metadata or {}).get(b"rerun:component", f.name.encode()).decode()
+                props[name.split(":")[-1]] = _property_value(values)
+        return
+    if L.TICK not in batch.schema.names:
+        return
+    ticks = batch.column(L.TICK).to_numpy(zero_copy_only=False)
+    if L.TIME in batch.schema.names:
+        times = batch.column(L.TIME).cast(pa.int64()).to_numpy(zero_copy_only=False) * 1e-9
+    else:
+        times = np.full(len(ticks), np.nan)
+    for f in data:
+        rows = _rows(batch.column(f.name))
+        col = columns.setdefault((entity, f.name), _Column())
+        for i, row in enumerate(rows):
+            if row is None:
+                continue
+            col.ticks.append(int(ticks[i]))
+            col.times.append(float(times[i]))
+            col.rows.append(row)

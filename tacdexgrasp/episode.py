@@ -116,6 +116,7 @@ class Episode:
         self._stage_t0 = 0.0
         self._transport_t0 = 0.0
         self._pending_events: list = []
+        self._pours: list[list[float]] = []
         self._trajectory = None
         self._estop = False
 
@@ -218,6 +219,24 @@ class Episode:
             f"added {dm * 1000:.0f} g (object now {self.rig.object_mass() * 1000:.0f} g)"
         )
 
+    def pour(self, dm: float, duration: float) -> None:
+        """Add `dm` [kg] gradually over `duration` [s], as rice poured into the cup."""
+        if not np.isfinite(dm) or dm <= 0 or not duration > 0:
+            raise ValueError(
+                f"pour needs a mass > 0 kg and a duration > 0 s, got {dm!r}, {duration!r}"
+            )
+        self._pours.append([float(dm), float(dm) / float(duration)])
+        self.note_event(f"pouring {dm * 1000:.0f} g over {duration:.1f} s")
+
+    def _run_pours(self, dt: float) -> None:
+        for pour in self._pours:
+            step = min(pour[0], pour[1] * dt)
+            if step > 0:
+                self.rig.add_mass(step)
+                pour[0] -= step
+        self._pours = [p for p in self._pours if p[0] > 1e-9]
+        self.metrics.mass_changed(self.rig.object_mass())
+
     def push(self, force, duration: float) -> None:
         self.rig.push(force, duration)
         self.note_event(f"push {np.round(force, 3).tolist()} N for {duration:.2f} s")
@@ -235,8 +254,11 @@ class Episode:
 
     def tick(self) -> TickRecord:
         """Advance to the next tactile frame and run the current stage once."""
+        t_before = self.rig.time
         self.rig.step_until_frame()
         self.tick_count += 1
+        if self._pours:
+            self._run_pours(self.rig.time - t_before)
         obs = self.observe()
         t0 = time.perf_counter()
         report = self._stage_logic(obs) if obs is not None else None
@@ -283,10 +305,12 @@ class Episode:
         return None
 
     def _run_events(self) -> None:
-        elapsed = self.rig.time - self._transport_t0
+        elapsed = self.rig.time - self._transport_t0 - self.scenario.lift_time
         while self._pending_events and self._pending_events[0].time <= elapsed:
             event = self._pending_events.pop(0)
-            if event.kind == "add_mass":
+            if event.kind == "add_mass" and event.duration > 0:
+                self.pour(float(event.value), event.duration)
+            elif event.kind == "add_mass":
                 self.add_mass(float(event.value))
             elif event.kind == "push":
                 self.push(np.asarray(event.value, float), event.duration)

@@ -1,6 +1,6 @@
 """Transport-stage scenarios: the wrist motion after the grasp and the disturbances.
 
-Times of events are seconds after the transport stage starts. Every scenario starts with a
+Times of events are seconds after the lift ends. Every scenario starts with a
 gentle lift (slow for the first 4 mm, while the weight moves from the table onto the
 fingers, then faster), so that the success window (the motion after it) is what the paper calls
 "transported for 5 seconds".
@@ -23,9 +23,10 @@ LIFT_TIME = 3.5  # [s] the whole lift
 
 @dataclass(frozen=True)
 class Event:
-    """A disturbance at `time` [s] after transport starts.
+    """A disturbance at `time` [s] after the lift ends.
 
-    kind: "add_mass" (value: kg), "push" (value: force (3,) [N] for `duration` [s]).
+    kind: "add_mass" (value: kg, poured over `duration` [s], at once when 0), "push"
+    (value: force (3,) [N] for `duration` [s]).
     """
 
     time: float
@@ -89,10 +90,10 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("lift_hold", "lift and hold still for 5 s", "hold", 5.0),
         Scenario(
             "mass_steps",
-            "lift, hold, and add 30 g twice (rice poured into the cup)",
+            "lift, hold, and pour 30 g in twice (rice into the cup, 0.6 s each)",
             "hold",
             6.0,
-            (Event(1.5, "add_mass", 0.03), Event(3.5, "add_mass", 0.03)),
+            (Event(1.5, "add_mass", 0.03, 0.6), Event(3.5, "add_mass", 0.03, 0.6)),
         ),
         Scenario("shake", "lift, then shake vertically at 3 Hz, +-2 cm for 4 s", "shake", 5.0),
         Scenario("letters", "lift, then trace the letters A and R in the air", "letters", 5.0),

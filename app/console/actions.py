@@ -8,6 +8,7 @@ shows either to the operator; nothing is swallowed.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -105,8 +106,6 @@ def _rearm(loop: ConsoleLoop, cmd: c.Rearm) -> str:
 
 def _rebuild(loop: ConsoleLoop, cmd: c.Rebuild) -> str:
     _require_armed(loop, "rebuild")
-    from dataclasses import replace
-
     config = replace(
         loop.episode.config, object=cmd.object, method=cmd.method, scenario=cmd.scenario,
         seed=int(cmd.seed), vary_object=int(cmd.seed) > 0, external_grasp=None,

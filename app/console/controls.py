@@ -87,7 +87,9 @@ class ClientControls:
 
         self.lock_text = gui.add_markdown("", order=0)
         self.take = gui.add_button("Take control", icon=viser.Icon.LOCK, order=1)
-        self.take.on_click(self._guard("take control", lambda: console.take_control(self.client_id)))
+        self.take.on_click(
+            self._guard("take control", lambda: console.take_control(self.client_id))
+        )
         self.estop = gui.add_button(
             "E-STOP (Esc)", color="red", icon=viser.Icon.HAND_STOP, order=2,
             hint="Latching emergency stop: opens the hand and holds the wrist. Any viewer may "
@@ -117,7 +119,9 @@ class ClientControls:
             options = SPEEDS if speed_label(status.speed) in SPEEDS else (
                 *SPEEDS, speed_label(status.speed))  # fmt: skip
             self.speed = self._gate(
-                gui.add_dropdown("Speed [x real time]", options, initial_value=speed_label(status.speed))
+                gui.add_dropdown(
+                    "Speed [x real time]", options, initial_value=speed_label(status.speed)
+                )
             )
             self.speed.on_update(
                 self._input("speed", lambda: c.SetSpeed(parse_speed(self.speed.value)))
@@ -157,7 +161,9 @@ class ClientControls:
         with tabs.add_tab("Disturb", icon=viser.Icon.BOLT):
             self.mass = self._gate(gui.add_slider("Mass to add [g]", 5.0, 200.0, 5.0, 30.0))
             self.add_mass = self._gate(gui.add_button("Add mass"))
-            self.add_mass.on_click(self._input("add mass", lambda: c.AddMass(self.mass.value / 1e3)))
+            self.add_mass.on_click(
+                self._input("add mass", lambda: c.AddMass(self.mass.value / 1e3))
+            )
             self.push_force = self._gate(gui.add_slider("Push [N]", 0.1, 3.0, 0.1, 0.5))
             self.push_dir = self._gate(
                 gui.add_dropdown("Push direction", tuple(PUSH_DIRECTIONS), initial_value="+y")
@@ -177,8 +183,10 @@ class ClientControls:
             self.letters_size = self._gate(gui.add_slider("Letter size [cm]", 3.0, 15.0, 1.0, 8.0))
             self.letters = gui.add_button("Trace letters")
             self.letters.on_click(
-                self._input("letters", lambda: c.TraceLetters(
-                    self.letters_text.value, self.letters_size.value / 100))  # fmt: skip
+                self._input(
+                    "letters",
+                    lambda: c.TraceLetters(self.letters_text.value, self.letters_size.value / 100),
+                )  # fmt: skip
             )
             gui.add_markdown(
                 "Teleoperate: drag the gizmo on the wrist (View tab: *Teleop gizmo*); the wrist "
@@ -194,9 +202,13 @@ class ClientControls:
 
     # -- callbacks ------------------------------------------------------------------------------
     def _guard(self, what: str, fn: Callable[[], object]) -> Callable:
-        """A callback that runs fn for real user input and shows any exception to the user."""
+        """A callback that runs fn for real user input and shows any exception to the user.
 
-        def callback(event) -> None:
+        It is async so viser runs it on its event loop: queueing a command must not wait for a
+        thread-pool worker (that hop costs latency when the loop thread is busy).
+        """
+
+        async def callback(event) -> None:
             if event.client is None:  # a value the loop assigned (sync), not the user
                 return
             try:
@@ -285,8 +297,9 @@ class ClientControls:
         if st.params_version != self._params_version:
             self._params_version = st.params_version
             if st.params_origin != self.client_id:
-                for name, lo, hi, scale in ((n, lo, hi, s) for n, _, lo, hi, _, s in PARAM_SLIDERS):
-                    self.sliders[name].value = _slider_value(getattr(st.params, name), lo, hi, scale)
+                for name, _, lo, hi, _, scale in PARAM_SLIDERS:
+                    value = _slider_value(getattr(st.params, name), lo, hi, scale)
+                    self.sliders[name].value = value
         if frame.episode_id != self._episode_id:
             self._episode_id = frame.episode_id
             self.object.value = self._object_choice(st.object_name)

@@ -115,8 +115,6 @@ def normal_forces(record: TickRecord) -> tuple[np.ndarray, np.ndarray]:
     measured = np.where(record.in_contact, np.einsum("ij,ij->i", record.measured_forces, n), 0.0)
     # a target off contact has no measured normal: use its own direction
     tn = np.linalg.norm(record.target_forces, axis=1)
-    target = np.where(
-        record.in_contact, np.einsum("ij,ij->i", record.target_forces, n), tn
-    )
+    target = np.where(record.in_contact, np.einsum("ij,ij->i", record.target_forces, n), tn)
     target = np.where(record.has_target, target, 0.0)
     return measured, target

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from app.console.frame import FORCE_STAGES, normal_forces
-from tacdexgrasp.types import GRAVITY as GRAVITY_MAGNITUDE
 from tacdexgrasp.tick_record import TickRecord
+from tacdexgrasp.types import GRAVITY as GRAVITY_MAGNITUDE
 
 SERIES = (
     "time", "fn_thumb", "fn_index", "fn_middle", "fn_ring",

@@ -86,6 +86,8 @@ class ConsoleLoop:
         self.message, self.message_is_error = "", False
         self.latencies: deque[Latency] = deque(maxlen=2000)
         self.frames = 0
+        self.draw_times: deque[float] = deque(maxlen=600)  # on_frame durations [s]
+        self.tick_times: deque[float] = deque(maxlen=600)  # episode.tick durations [s]
         self.last_frame: ViewFrame | None = None
         self._queue: queue.SimpleQueue[c.Queued] = queue.SimpleQueue()
         self._wake = threading.Event()
@@ -206,6 +208,7 @@ class ConsoleLoop:
 
     def tick(self) -> TickRecord | None:
         """One controller tick; an exception pauses the loop and is shown to the operator."""
+        t0 = time.perf_counter()
         try:
             record = self.episode.tick()
         except Exception as exc:
@@ -214,6 +217,7 @@ class ConsoleLoop:
             self._notify(Notice(f"tick failed, loop paused: {exc!r}", True))
             return None
         now = time.perf_counter()
+        self.tick_times.append(now - t0)
         self._tick_walls.append((now, record.time))
         return record
 
@@ -221,8 +225,10 @@ class ConsoleLoop:
         """Build the frame, hand it to the views, and account the shown commands."""
         frame = self.build_frame()
         if self.on_frame is not None:
+            t0 = time.perf_counter()
             try:
                 self.on_frame(frame)
+                self.draw_times.append(time.perf_counter() - t0)
             except Exception as exc:
                 log.error("console frame failed:\n%s", traceback.format_exc())
                 self._notify(Notice(f"drawing failed: {exc!r}", True))
@@ -303,19 +309,21 @@ class ConsoleLoop:
         stop = stop or self._stop
         self._anchor()
         period = 1.0 / self.render_hz
+        next_render = time.perf_counter()
         while not stop.is_set() and not self._stop.is_set():
             if self.drain():
                 self.render()
-            now = time.perf_counter()
-            if self._tick_due(now) <= 0:
+            if self._tick_due(time.perf_counter()) <= 0:
                 if self.paused:
                     self.pending_steps -= 1
                 self.tick()
             now = time.perf_counter()
-            if now - self._last_render >= period:
+            if now >= next_render:
                 self.render()
+                # fixed deadlines keep the average at render_hz; after a stall, start afresh
+                next_render = max(next_render + period, now)
             now = time.perf_counter()
-            wait = min(self._tick_due(now), self._last_render + period - now)
+            wait = min(self._tick_due(now), next_render - now)
             if wait > 0:
                 self._wake.wait(min(wait, 0.1))
                 self._wake.clear()

@@ -20,8 +20,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0, help="varies the object pose and, > 0, "
                         "its mass and friction")  # fmt: skip
     parser.add_argument("--params", help="controller preset file (.json or .toml)")
-    parser.add_argument("--speed", type=float, default=1.0,
-                        help="simulated seconds per wall second (0 = as fast as possible)")  # fmt: skip
+    parser.add_argument(
+        "--speed", type=float, default=1.0,
+        help="simulated seconds per wall second (0 = as fast as possible)",
+    )  # fmt: skip
     return parser
 
 

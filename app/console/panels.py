@@ -38,6 +38,18 @@ def _axes(y_label: str) -> tuple[up.Axis, ...]:
     return ({"label": "t [s]", "size": 30}, {"label": y_label, "size": 48})  # type: ignore
 
 
+SCALES: dict[str, up.Scale] = {"x": {"time": False}}  # type: ignore[dict-item]
+"""Simulation seconds on x, not dates."""
+
+
+def _plot(gui, title: str, series: list, y_label: str, height: int, order: float):
+    empty = tuple(np.zeros(2) for _ in series)
+    return gui.add_uplot(
+        empty, tuple(series), title=title, scales=SCALES, axes=_axes(y_label), height=height,
+        order=order,
+    )  # fmt: skip
+
+
 class MonitorPanel:
     """Status texts and plots (see module doc)."""
 
@@ -58,26 +70,23 @@ class MonitorPanel:
             for f in FINGERS:
                 fn_series.append(_series(f"{f} f~", FINGER_RGB[f], dash=True))
                 fn_series.append(_series(f"{f} f", FINGER_RGB[f]))
-            x = np.zeros(2)
-            self.plot_forces = gui.add_uplot(
-                (x,) * 9, tuple(fn_series), title="Normal force: target (dashed) vs measured",
-                axes=_axes("f_n [N]"), height=190, order=5,
+            truth = "#495057"
+            self.plot_forces = _plot(
+                gui, "Normal force: target (dashed) vs measured", fn_series, "f_n [N]", 190, 5
+            )
+            self.plot_weight = _plot(
+                gui, "Support G~ vs the true weight",
+                [_series("t", "#000"), _series("|G~|", "#f08c00"),
+                 _series("true m g", truth, dash=True)], "[N]", 150, 6,
             )  # fmt: skip
-            self.plot_weight = gui.add_uplot(
-                (x,) * 3,
-                (_series("t", "#000"), _series("|G~|", "#f08c00"),
-                 _series("true m g", "#495057", dash=True)),
-                title="Support G~ vs the true weight", axes=_axes("[N]"), height=150, order=6,
+            self.plot_mu = _plot(
+                gui, "Friction mu~ vs the truth",
+                [_series("t", "#000"), _series("mu~", "#1c7ed6"),
+                 _series("true mu", truth, dash=True)], "mu", 150, 7,
             )  # fmt: skip
-            self.plot_mu = gui.add_uplot(
-                (x,) * 3,
-                (_series("t", "#000"), _series("mu~", "#1c7ed6"),
-                 _series("true mu", "#495057", dash=True)),
-                title="Friction mu~ vs the truth", axes=_axes("mu"), height=150, order=7,
-            )  # fmt: skip
-            self.plot_solve = gui.add_uplot(
-                (x,) * 2, (_series("t", "#000"), _series("solve [ms]", "#c2255c")),
-                title="SOCP solve time", axes=_axes("[ms]"), height=130, order=8,
+            self.plot_solve = _plot(
+                gui, "SOCP solve time", [_series("t", "#000"), _series("solve", "#c2255c")],
+                "[ms]", 130, 8,
             )  # fmt: skip
         self.panel.dock_left()
         self.panel.set_width(400)
@@ -96,7 +105,8 @@ class MonitorPanel:
         self.fingers.content = _finger_table(frame)
         self.estimates.content = _estimates(frame)
         now = time.perf_counter()
-        if now - self._last_plot >= self.plot_period and self.history.version != self._plotted_version:
+        due = now - self._last_plot >= self.plot_period
+        if due and self.history.version != self._plotted_version:
             self._plot()
             self._last_plot = now
             self._plotted_version = self.history.version
@@ -149,7 +159,7 @@ def _finger_table(frame: ViewFrame) -> str:
         contact = "&#9679;" if r.in_contact[k] else "&#9675;"
         ratio = r.force_ratio[k]
         ratio_text = f"{ratio:.2f}" if np.isfinite(ratio) else "-"
-        rgb = "#%02x%02x%02x" % tuple(int(x) for x in colors[k])
+        rgb = "#" + "".join(f"{int(x):02x}" for x in colors[k])
         ratio_cell = (
             f'<span style="background:{rgb};color:white;padding:0 4px;border-radius:3px">'
             f"{ratio_text}</span>"

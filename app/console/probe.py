@@ -32,7 +32,9 @@ class Received:
 class HeadlessViewer:
     """A viser client without a browser (see module doc)."""
 
-    def __init__(self, port: int, host: str = "127.0.0.1", keep: Callable[[dict], bool] | None = None):
+    def __init__(
+        self, port: int, host: str = "127.0.0.1", keep: Callable[[dict], bool] | None = None
+    ):
         self.received: list[Received] = []
         self._keep = keep
         self._mutex = threading.Lock()

@@ -22,6 +22,10 @@ from tacdexgrasp.types import FINGERS
 TABLE_SIZE = (0.70, 0.70, 0.04)
 """The simulated table top [m] (sim.scene builds a 0.35 m half-size box, 2 cm thick)."""
 
+Q_EPS = 1e-3
+"""Joint change [rad] below which the hand's links are not re-posed (ViserUrdf.update_cfg
+costs about 4 ms; a held grasp barely moves)."""
+
 TARGET_RGB = (40, 120, 255)
 MEASURED_RGB = (255, 60, 170)
 PATH_RGB = (60, 170, 255)
@@ -62,8 +66,15 @@ class SceneView:
         cone_v, cone_f = geo.unit_cone_mesh()
         self.cones = [
             scene.add_mesh_simple(
-                f"/cones/{f}", cone_v, cone_f, color=(40, 190, 80), opacity=0.35, side="double",
-                cast_shadow=False, receive_shadow=False, visible=False,
+                f"/cones/{f}",
+                cone_v,
+                cone_f,
+                color=(40, 190, 80),
+                opacity=0.35,
+                side="double",
+                cast_shadow=False,
+                receive_shadow=False,
+                visible=False,
             )  # fmt: skip
             for f in FINGERS
         ]
@@ -105,7 +116,7 @@ class SceneView:
         self.hand_frame.position = r.wrist_position
         self.hand_frame.wxyz = geo.wxyz_from_matrix(r.wrist_rotation)
         self.hand_frame.visible = show["hand"]
-        if self._last_q is None or not np.array_equal(self._last_q, r.q):
+        if self._last_q is None or np.max(np.abs(self._last_q - r.q)) > Q_EPS:
             self.urdf.update_cfg(np.asarray(r.q)[self._urdf_order])
             self._last_q = np.array(r.q, copy=True)
         self.table.visible = show["table"]

@@ -82,10 +82,13 @@ class Console:
             "Emergency stop", description="Latching E-stop: open the hand, hold the wrist",
             hotkey="escape", icon=viser.Icon.HAND_STOP,
         )  # fmt: skip
-        estop.on_trigger(lambda event: self.submit(event.client_id, c.EStop()))
+        estop.on_trigger(self._estop_hotkey)
         self.loop.render()  # first frame before anyone connects
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
+
+    async def _estop_hotkey(self, event) -> None:
+        self.submit(event.client_id, c.EStop())
 
     # -- sessions -------------------------------------------------------------------------------
     @property

@@ -26,7 +26,7 @@ class TeleopGizmo:
         )  # fmt: skip
         self.handle.on_update(self._on_update)
 
-    def _on_update(self, event) -> None:
+    async def _on_update(self, event) -> None:
         if event.client is None:
             return
         try:

@@ -24,13 +24,15 @@ def _run_once(config, seconds: float | None, directory: Path | None) -> dict:
     t0 = time.perf_counter()
     episode = Episode(config)
     recorder = Recorder.for_episode(config, directory=directory) if directory else None
-    state = {"ticks": 0, "time": 0.0}
+    state = {"ticks": 0, "time": 0.0, "in_recorder": time.perf_counter() - t0}
 
     def on_tick(record) -> None:
         state["ticks"] += 1
         state["time"] = record.time
         if recorder is not None:
+            t = time.perf_counter()
             recorder(record)
+            state["in_recorder"] += time.perf_counter() - t
         if seconds is not None and record.time >= seconds:
             raise _Stop
 
@@ -39,13 +41,15 @@ def _run_once(config, seconds: float | None, directory: Path | None) -> dict:
         result = episode.run(on_tick=on_tick)
     except _Stop:
         pass
-    size = 0
+    size, in_recorder = 0, 0.0
     if recorder is not None:
+        t = time.perf_counter()
         path = recorder.finish(result) if result is not None else recorder.path
         recorder.close()
+        in_recorder = state["in_recorder"] + time.perf_counter() - t
         size = Path(path).stat().st_size
     return {"wall_s": time.perf_counter() - t0, "ticks": state["ticks"],
-            "sim_time_s": state["time"], "bytes": size}  # fmt: skip
+            "sim_time_s": state["time"], "bytes": size, "in_recorder_s": in_recorder}  # fmt: skip
 
 
 def run_record_bench(
@@ -62,8 +66,10 @@ def run_record_bench(
     alternating. directory: where the recordings go (default: a temporary folder, removed).
 
     Returns plain_wall_s and recorded_wall_s (medians [s]), overhead_ratio (recorded / plain),
-    overhead_percent, overhead_per_tick_ms, ticks, sim_time_s [s], file_mb [MB, 1e6 bytes]
-    and mb_per_sim_minute [MB/min].
+    overhead_percent, overhead_per_tick_ms; recorder_s (median time spent inside the
+    recorder: opening, every tick, finishing [s]) and recorder_percent (of plain_wall_s),
+    which is steadier than the difference of two noisy wall times; ticks, sim_time_s [s],
+    file_mb [MB, 1e6 bytes] and mb_per_sim_minute [MB/min].
     """
     from tacdexgrasp.episode import EpisodeConfig
 
@@ -79,6 +85,7 @@ def run_record_bench(
             recorded.append(_run_once(config, seconds, out))
     p = statistics.median(r["wall_s"] for r in plain)
     r = statistics.median(x["wall_s"] for x in recorded)
+    inside = statistics.median(x["in_recorder_s"] for x in recorded)
     last = recorded[-1]
     minutes = last["sim_time_s"] / 60.0
     mb = last["bytes"] / 1e6
@@ -94,6 +101,9 @@ def run_record_bench(
         "overhead_ratio": r / p,
         "overhead_percent": 100.0 * (r / p - 1.0),
         "overhead_per_tick_ms": 1e3 * (r - p) / ticks,
+        "recorder_s": inside,
+        "recorder_percent": 100.0 * inside / p,
+        "recorder_per_tick_ms": 1e3 * inside / ticks,
         "plain_runs_s": [x["wall_s"] for x in plain],
         "recorded_runs_s": [x["wall_s"] for x in recorded],
         "file_mb": mb,

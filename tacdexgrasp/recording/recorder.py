@@ -237,16 +237,13 @@ class _LinkPoses:
 
     def compute(self, q_block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """q (n, 16) -> positions (n, links, 3), rotations (n, links, 3, 3) in the palm frame."""
-        pin, model, data = self._pin, self.kin.model, self.kin.data
-        n, m = len(q_block), len(self._ids)
-        pos, rot = np.empty((n, m, 3)), np.empty((n, m, 3, 3))
+        pin, model, data, ids = self._pin, self.kin.model, self.kin.data, self._ids
+        H = np.empty((len(q_block), len(ids), 4, 4))
         for i, q in enumerate(q_block):
             pin.framesForwardKinematics(model, data, self.kin.to_pinocchio(q))
-            for j, fid in enumerate(self._ids):
-                M = data.oMf[fid]
-                pos[i, j] = M.translation
-                rot[i, j] = M.rotation
-        return pos, rot
+            frames = data.oMf
+            H[i] = [frames[fid].homogeneous for fid in ids]
+        return H[:, :, :3, 3], H[:, :, :3, :3]
 
 
 # -- live viewers --------------------------------------------------------------------------------
@@ -552,6 +549,13 @@ class Recorder:
 
     # -- per tick -----------------------------------------------------------------------------------
     def _allocate(self, record: TickRecord) -> None:
+        self._encoder = _Encoder(np.shape(record.taxels))
+        self._taxel_shape = np.shape(record.taxels)
+        self._new_block()
+
+    def _new_block(self) -> None:
+        """Fresh buffers: Arrow wraps numpy memory without copying, and Rerun may still be
+        encoding the previous block in its threads."""
         n = self.flush_every
         shapes = {
             "time": (), "tick": (), "q": (16,), "q_target": (16,), "wrist_p": (3,),
@@ -561,8 +565,7 @@ class Recorder:
             "est": (4,), "gravity": (3,), "times": (2,), "held": (), "stage_index": (),
         }  # fmt: skip
         self._buf = {k: np.zeros((n, *s)) for k, s in shapes.items()}
-        self._buf["taxels"] = np.zeros((n, *np.shape(record.taxels)), np.float32)
-        self._encoder = _Encoder(np.shape(record.taxels))
+        self._buf["taxels"] = np.zeros((n, *self._taxel_shape), np.float32)
 
     def __call__(self, record: TickRecord) -> None:
         """Log one tick (use as Episode.run's on_tick)."""
@@ -622,6 +625,7 @@ class Recorder:
             self.ticks_written += n
             self._pending_tick = int(self._buf["tick"][n - 1])
             self._n = 0
+            self._new_block()
         if wait:
             self.rec.flush()
             self.last_flushed_tick = self._pending_tick

@@ -16,9 +16,9 @@ from tacdexgrasp import trajectories as tr
 from tacdexgrasp.trajectories import Pose
 
 LIFT_HEIGHT = 0.10  # [m]
-GENTLE_HEIGHT = 0.004  # [m] first, slow part of the lift, while the weight moves onto the fingers
-GENTLE_TIME = 2.0  # [s]
-LIFT_TIME = 3.5  # [s] the whole lift
+GENTLE_HEIGHT = 0.010  # [m] first, slow part of the lift, while the weight moves onto the fingers
+GENTLE_TIME = 2.5  # [s]
+LIFT_TIME = 4.0  # [s] the whole lift
 
 
 @dataclass(frozen=True)

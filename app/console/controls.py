@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Protocol
 
+import numpy as np
 import viser
 
 from app.console import commands as c
@@ -38,6 +39,9 @@ PARAM_SLIDERS: tuple[tuple[str, str, float, float, float, float], ...] = (
 )
 """(parameter, label, min, max, step, SI per GUI unit; 0 for integer windows)."""
 
+CLOSE_VIEW = np.array([0.10, -0.16, 0.07])
+"""Camera offset from the grasp for "Look at the hand" [m]."""
+
 PUSH_DIRECTIONS = {
     "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0),
     "-y": (0.0, -1.0, 0.0), "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0),
@@ -52,6 +56,8 @@ class Operator(Protocol):
     def take_control(self, client_id: int) -> None: ...
 
     def report_error(self, client_id: int, text: str) -> None: ...
+
+    def focus_point(self) -> np.ndarray: ...
 
 
 def speed_label(speed: float) -> str:
@@ -194,6 +200,8 @@ class ClientControls:
             )
 
         with tabs.add_tab("View", icon=viser.Icon.EYE):
+            self.look = gui.add_button("Look at the hand", icon=viser.Icon.FOCUS_2)
+            self.look.on_click(self._guard("look at the hand", self._look_at_hand))
             self.overlays: dict[str, viser.GuiCheckboxHandle] = {}
             for key, label in OVERLAYS.items():
                 box = self._gate(gui.add_checkbox(label, status.overlays.get(key, True)))
@@ -259,6 +267,12 @@ class ClientControls:
             self.shake_amp.value / 100, self.shake_freq.value, self.shake_time.value,
             axis[self.shake_axis.value],
         )  # fmt: skip
+
+    def _look_at_hand(self) -> None:
+        """Move this browser's camera close to the grasp (a view change, not a command)."""
+        target = np.asarray(self.console.focus_point(), float)
+        self.client.camera.look_at = target
+        self.client.camera.position = target + CLOSE_VIEW
 
     @staticmethod
     def _object_choice(name: str) -> str:

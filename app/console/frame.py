@@ -93,7 +93,8 @@ class ViewFrame:
     from the record). wrist_path: (M, 3) [m] the commanded wrist trajectory (or the recorded
     wrist targets in replay). wrist_goal: (position (3,), rotation (3, 3)) where the wrist is
     commanded to go, for the teleoperation gizmo. episode_id: changes when the episode (and
-    with it object_geometry) is rebuilt.
+    with it object_geometry) is rebuilt. records: every tick since the previous frame (the
+    last one is `record`), so that plots miss no tick when the loop runs faster than it draws.
     """
 
     record: TickRecord
@@ -103,6 +104,7 @@ class ViewFrame:
     wrist_goal: tuple[np.ndarray, np.ndarray] | None = None
     episode_id: int = 0
     object_geometry: ObjectGeometry | None = None
+    records: tuple[TickRecord, ...] = ()
 
     @property
     def targets_live(self) -> bool:

@@ -11,13 +11,13 @@ from scipy.spatial.transform import Rotation
 from tacdexgrasp.kinematics import HandKinematics
 from tacdexgrasp.types import FINGERS
 
-TAXEL_SCALE = 0.04
+TAXEL_SCALE = 0.3
 """Taxel arrow length per newton [m/N] (a taxel carries a fraction of the pad's force)."""
 
 TAXEL_STUB = 0.0025
 """Length of the arrow drawn at an unloaded taxel, along the pad normal [m]."""
 
-FORCE_SCALE = 0.02
+FORCE_SCALE = 0.05
 """Finger force arrow length per newton [m/N]."""
 
 CONE_HEIGHT = 0.025

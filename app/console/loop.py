@@ -99,6 +99,7 @@ class ConsoleLoop:
         self._last_render = -np.inf
         self._path_source = None
         self._path: np.ndarray | None = None
+        self._new_records: deque[TickRecord] = deque(maxlen=1000)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self.episode: Episode
@@ -151,6 +152,7 @@ class ConsoleLoop:
         episode = Episode(config)
         episode.tick()
         self.episode = episode
+        self._new_records.clear()
         self.object_geometry: ObjectGeometry | None = object_geometry(episode.rig)
         self.teleop_goal = None
         self.episode_id += 1
@@ -218,12 +220,14 @@ class ConsoleLoop:
             return None
         now = time.perf_counter()
         self.tick_times.append(now - t0)
+        self._new_records.append(record)
         self._tick_walls.append((now, record.time))
         return record
 
     def render(self) -> ViewFrame:
         """Build the frame, hand it to the views, and account the shown commands."""
-        frame = self.build_frame()
+        frame = self.build_frame(tuple(self._new_records))
+        self._new_records.clear()
         if self.on_frame is not None:
             t0 = time.perf_counter()
             try:
@@ -267,7 +271,7 @@ class ConsoleLoop:
             overlays=dict(self.overlays),
         )  # fmt: skip
 
-    def build_frame(self) -> ViewFrame:
+    def build_frame(self, records: tuple[TickRecord, ...] = ()) -> ViewFrame:
         ep = self.episode
         rig = ep.rig
         record = ep.last_record
@@ -284,7 +288,7 @@ class ConsoleLoop:
             goal = (pose.position, pose.rotation)
         return ViewFrame(
             record, self.status(), vertices, self._path, goal, self.episode_id,
-            self.object_geometry,
+            self.object_geometry, records,
         )  # fmt: skip
 
     # -- running -------------------------------------------------------------------------------

@@ -89,11 +89,12 @@ class MonitorPanel:
                 "[ms]", 130, 8,
             )  # fmt: skip
         self.panel.dock_left()
-        self.panel.set_width(400)
+        self.panel.set_width(360)
 
     def update(self, frame: ViewFrame) -> None:
         r, st = frame.record, frame.status
-        self.history.append(r, st.params.mu_init, st.params.mass_init)
+        for record in frame.records or (r,):
+            self.history.append(record, st.params.mu_init, st.params.mass_init)
         self.banner.content = _banner(r.stage, st)
         self.status.content = _status_line(frame)
         color = "#c92a2a" if st.message_is_error else "#2b8a3e"

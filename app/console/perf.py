@@ -15,7 +15,7 @@ import numpy as np
 
 from app.console import commands as c
 from app.console.probe import HeadlessViewer
-from app.console.server import Console
+from app.console.server import Console, tune_interpreter
 from tacdexgrasp.episode import EpisodeConfig
 
 WIRE_OVERLAY = "wrist_path"
@@ -38,6 +38,7 @@ def run_console_bench(
     seconds: float = 5.0, config: EpisodeConfig | None = None, period: float = 0.15
 ) -> dict:
     """Measure for `seconds` of real-time transport; returns figures (rates [Hz], times [ms])."""
+    tune_interpreter()
     console = Console(config or EpisodeConfig(), port=0, speed=0.0,
                       verbose=False).start()  # fmt: skip
     viewer = HeadlessViewer(console.port)

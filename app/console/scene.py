@@ -39,7 +39,7 @@ class SceneView:
         server: viser.ViserServer,
         tactile: TactileConfig | None = None,
         urdf_path: Path = URDF_PATH,
-        object_opacity: float = 0.6,
+        object_opacity: float = 0.45,
     ):
         self.server = server
         scene = server.scene
@@ -70,7 +70,7 @@ class SceneView:
                 cone_v,
                 cone_f,
                 color=(40, 190, 80),
-                opacity=0.35,
+                opacity=0.55,
                 side="double",
                 cast_shadow=False,
                 receive_shadow=False,

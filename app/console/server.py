@@ -10,9 +10,11 @@ Several browsers may watch; one holds control, the others may take it over. Esc 
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import time
 
+import numpy as np
 import viser
 
 from app.console import commands as c
@@ -27,9 +29,20 @@ from tacdexgrasp.episode import EpisodeConfig
 
 log = logging.getLogger("tacdexgrasp.console")
 
-CAMERA_POSITION = (0.28, -0.62, 0.42)
-CAMERA_LOOK_AT = (-0.08, 0.0, 0.10)
+CAMERA_POSITION = (0.22, -0.50, 0.30)
+CAMERA_LOOK_AT = (-0.02, 0.02, 0.12)
 """A hand-sized initial view [m]: the table centre, the hand's start and the lift height."""
+
+
+SWITCH_INTERVAL = 0.001
+"""[s] Python's thread switch interval for a console process. The default 5 ms lets the busy
+loop thread delay viser's event loop (and so every command) by several ms per hand-off; 1 ms
+halves the measured command-to-effect p95 on 2 cores."""
+
+
+def tune_interpreter() -> None:
+    """Process-wide settings for a console process (called by run_console and the bench)."""
+    sys.setswitchinterval(SWITCH_INTERVAL)
 
 
 class ClientSession:
@@ -139,6 +152,14 @@ class Console:
     def take_control(self, client_id: int) -> None:
         self.lock.take(client_id)
 
+    def focus_point(self):
+        """Where the grasp is now [m]: between the object and the palm (the last frame)."""
+        frame = self.loop.last_frame
+        if frame is None:
+            return CAMERA_LOOK_AT
+        r = frame.record
+        return 0.7 * np.asarray(r.object_position) + 0.3 * np.asarray(r.wrist_position)
+
     def report_error(self, client_id: int | None, text: str) -> None:
         """An exception in a GUI callback: tell that browser and show it in the monitor."""
         log.error("console callback: %s", text)
@@ -210,6 +231,7 @@ def run_console(args) -> int:
     from app.console.options import config_from_args
 
     config = config_from_args(args)
+    tune_interpreter()
     console = Console(
         config, host=getattr(args, "host", "127.0.0.1"), port=int(getattr(args, "port", 8080)),
         speed=float(getattr(args, "speed", 1.0)),

@@ -65,6 +65,8 @@ class FrictionEstimator:
     window: number of accepted samples kept. mu_init: floor and initial value (> 0).
     force_threshold: [N] normal force above which a contact counts as loaded.
     mu_max: cap on each observed ratio (near-threshold contacts give noisy ratios).
+    smoothing: mu^ is first averaged over this many consecutive accepted samples (1 = raw):
+        a window maximum of raw samples rides on the noise's peaks.
     """
 
     def __init__(
@@ -73,6 +75,7 @@ class FrictionEstimator:
         mu_init: float = 0.4,
         force_threshold: float = 0.05,
         mu_max: float = 2.0,
+        smoothing: int = 1,
     ) -> None:
         self.window = _check_window(window)
         if not (math.isfinite(mu_init) and mu_init > 0.0):
@@ -84,6 +87,8 @@ class FrictionEstimator:
         self.mu_init = float(mu_init)
         self.force_threshold = float(force_threshold)
         self.mu_max = float(mu_max)
+        self.smoothing = _check_window(smoothing)
+        self._raw: deque[float] = deque(maxlen=self.smoothing)
         self._obs: deque[float] = deque(maxlen=self.window)
         self.rejected = 0
         self.skipped = 0
@@ -93,6 +98,7 @@ class FrictionEstimator:
     def reset(self) -> None:
         """Forget all observations (mu~ back to mu_init) and the counters."""
         self._obs.clear()
+        self._raw.clear()
         self.rejected = self.skipped = 0
         self.last_observation = None
 
@@ -124,7 +130,8 @@ class FrictionEstimator:
         f = local[loaded]
         ratios = np.minimum(np.hypot(f[:, 1], f[:, 2]) / f[:, 0], self.mu_max)
         obs = float(ratios.mean())
-        self._obs.append(obs)
+        self._raw.append(obs)
+        self._obs.append(float(np.mean(self._raw)))
         self.last_observation = obs
         return True
 

@@ -23,7 +23,8 @@ class ControllerParams:
     paper exactly). Without a margin a contact that slides shows |f_t| / f_n = mu, the window
     maximum gives mu~ = mu, and the lower bound |f_t| / mu~ then equals the present normal
     force: nothing raises the grip and the slide goes on.
-    mu_window, weight_window: sliding-window lengths [ticks]. contact_threshold [N]: normal
+    mu_window, weight_window: sliding-window lengths [ticks]. mu_smoothing: consecutive
+    friction observations averaged before the window maximum (1 = the paper's raw maximum). contact_threshold [N]: normal
     force above which a pad counts as in contact. friction_threshold [N]: normal force above
     which a contact's |f_t| / f_n is used to estimate mu (small forces give noisy ratios, and
     a window maximum of noise over-estimates mu). kp [rad/(N*m)], ki [rad/(N*m*s)],
@@ -48,6 +49,7 @@ class ControllerParams:
     mass_init: float = 0.020
     friction_margin: float = 0.9
     mu_window: int = 300
+    mu_smoothing: int = 1
     weight_window: int = 10
     contact_threshold: float = 0.1
     friction_threshold: float = 0.3
@@ -78,7 +80,7 @@ class ControllerParams:
                 continue
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"{f.name} must be a finite number >= 0, got {value!r}")
-        for name in ("mu_window", "weight_window", "n1"):
+        for name in ("mu_window", "mu_smoothing", "weight_window", "n1"):
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
         if self.mu_init <= 0 or self.gamma_up <= 0 or self.max_step <= 0:

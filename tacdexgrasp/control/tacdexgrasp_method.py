@@ -42,7 +42,9 @@ class TacDexGrasp(GraspMethod):
 
     def _build(self, p: ControllerParams) -> None:
         self.estimator = GraspEstimator(
-            FrictionEstimator(p.mu_window, p.mu_init, p.friction_threshold),
+            FrictionEstimator(
+                p.mu_window, p.mu_init, p.friction_threshold, smoothing=p.mu_smoothing
+            ),
             WeightEstimator(p.weight_window, p.mass_init, p.contact_threshold),
         )
         self.pid = ForcePID(

@@ -4,53 +4,54 @@ Every per-tick entity carries two timelines: ``sim_time`` (duration, simulation 
 and ``tick`` (sequence, `TickRecord.tick`). World frame, SI units, fingers in
 `types.FINGERS` order (thumb, index, middle, ring); "class id" below is that index.
 
-=============================== ================ =====================================================
-Entity                          Archetype        Content (per tick unless marked)
-=============================== ================ =====================================================
-world                           ViewCoordinates  static: right-handed, z up; AnnotationContext:
-                                AnnotationCtx.   class id -> finger name and colour
-world/table                     Boxes3D          static: table top (z = 0)
-world/hand                      Transform3D      measured wrist (palm frame) pose in the world
-world/hand/<link>               Transform3D      link frame in the palm frame (URDF via Pinocchio,
-                                                 from q); every `link_every` ticks
-world/hand/<link>/visual        Boxes3D          static: the URDF visual of the link
-world/wrist_target              Points3D         commanded wrist position [m]
-world/object                    Transform3D      true object pose (object frame = bbox centre)
-world/object/shape              Boxes3D/...      static: the object's shape
-world/contacts                  Points3D         contact points of fingers in contact [m], class ids
-world/contacts/normals          Arrows3D         unit inward normals times NORMAL_LENGTH [m]
-world/forces/measured           Arrows3D         measured force times ARROW_SCALE [m/N], ending at
-                                                 the contact point (the finger pushes along it)
-world/forces/target             Arrows3D         target force, the same way
-world/friction_cones            LineStrips3D     cone of half-angle atan(mu~) around each normal,
-                                                 apex at the contact, opening away from the object
-tactile/taxels                  Tensor           (4, rows, cols, 3) float32 [N], sensor frames
-joints/<finger>/q               Scalars (4)      measured joint angles [rad], named by joint
-joints/<finger>/q_target        Scalars (4)      joint targets sent [rad]
-forces/target/<finger>          Scalars (3)      target force, world x y z [N]
-forces/measured/<finger>        Scalars (3)      measured force, world x y z [N]
-forces/normal/<finger>          Scalars (2)      target, measured normal components f . n [N]
-forces/ratio/<finger>           Scalars (1)      |f_t| / (mu~ f_n) (NaN out of contact)
-contacts/<finger>               Scalars (3)      in_contact, has_target, at_limit (0 / 1)
-estimates/mu                    Scalars (2)      mu~, mu (truth)
-estimates/mass                  Scalars (2)      mass~, mass (truth) [kg]
-estimates/gravity               Scalars (3)      G~, world x y z [N]
-solver/time                     Scalars (2)      solve time, controller tick time [s] (wall)
-solver/held                     Scalars (1)      the method held its last targets (0 / 1)
-solver/status                   StateChange      solver status, when it changes
-solver/note                     TextLog          the method's note, when it changes
-stage                           StateChange      stage name, when it changes (StateConfiguration
-                                                 static: every stage and its colour)
-stage/index                     Scalars (1)      index of the stage in the `stages` property
-log/events                      TextLog          `TickRecord.events`: stage changes (INFO),
-                                                 disturbances (WARN), operator commands (INFO)
-=============================== ================ =====================================================
+========================= =============== ==========================================================
+Entity                    Archetype       Content (per tick unless marked)
+========================= =============== ==========================================================
+world                     ViewCoordinates static: right-handed, z up; AnnotationContext:
+                          AnnotationCtx.  class id -> finger name and colour
+world/table               Boxes3D         static: table top (z = 0)
+world/hand                Transform3D     measured wrist (palm frame) pose in the world
+world/hand/<link>         Transform3D     link frame in the palm frame (URDF via Pinocchio,
+                                          from q); every `link_every` ticks
+world/hand/<link>/visual  Boxes3D         static: the URDF visual of the link
+world/wrist_target        Points3D        commanded wrist position [m]
+world/object              Transform3D     true object pose (object frame = bbox centre)
+world/object/shape        Boxes3D/...     static: the object's shape
+world/contacts            Points3D        contact points of fingers in contact [m], class ids
+world/contacts/normals    Arrows3D        unit inward normals times NORMAL_LENGTH [m]
+world/forces/measured     Arrows3D        measured force times ARROW_SCALE [m/N], ending at
+                                          the contact point (the finger pushes along it)
+world/forces/target       Arrows3D        target force, the same way
+world/friction_cones      LineStrips3D    cone of half-angle atan(mu~) around each normal,
+                                          apex at the contact, opening away from the object
+tactile/taxels            Tensor          (4, rows, cols, 3) float32 [N], sensor frames
+joints/<finger>/q         Scalars (4)     measured joint angles [rad], named by joint
+joints/<finger>/q_target  Scalars (4)     joint targets sent [rad]
+forces/target/<finger>    Scalars (3)     target force, world x y z [N]
+forces/measured/<finger>  Scalars (3)     measured force, world x y z [N]
+forces/normal/<finger>    Scalars (2)     target, measured normal components f . n [N]
+forces/ratio/<finger>     Scalars (1)     |f_t| / (mu~ f_n) (NaN out of contact)
+contacts/<finger>         Scalars (3)     in_contact, has_target, at_limit (0 / 1)
+estimates/mu              Scalars (2)     mu~, mu (truth)
+estimates/mass            Scalars (2)     mass~, mass (truth) [kg]
+estimates/gravity         Scalars (3)     G~, world x y z [N]
+solver/time               Scalars (2)     solve time, controller tick time [s] (wall)
+solver/held               Scalars (1)     the method held its last targets (0 / 1)
+solver/status             StateChange     solver status, when it changes
+solver/note               TextLog         the method's note, when it changes
+stage                     StateChange     stage name, when it changes (StateConfiguration
+                                          static: every stage name)
+stage/index               Scalars (1)     index of the stage in the `stages` property
+log/events                TextLog         `TickRecord.events`: stage changes (INFO),
+                                          disturbances (WARN), operator commands (INFO)
+========================= =============== ==========================================================
 
 Recording properties (static, `rr.send_property`; each a column per recording):
-``layout`` (name, version, stages, fingers, joints, links), ``episode`` (object, method,
-scenario, seed, vary_object, version, started), ``params`` (ControllerParams.to_dict()), and,
-written by `Recorder.finish` / `close`, ``outcome`` (EpisodeResult.summary(), non-scalars as
-JSON, plus status "finished" | "interrupted" | "closed").
+``layout`` (layout_name, layout_version, stages, fingers, joints, links, flush_every,
+link_every), ``episode`` (object, method, scenario, seed, vary_object, software_version,
+started, external_grasp), ``params`` (ControllerParams.to_dict()), and, written by
+`Recorder.finish` / `close`, ``outcome`` (EpisodeResult.summary(), non-scalars as JSON, plus
+status "finished" | "closed" | "interrupted" | "error", and error).
 
 Precision: Scalars are float64; poses, points and arrows float32 (about 1e-7 relative, i.e.
 < 0.1 um here); taxels float32.
@@ -214,4 +215,4 @@ def blueprint():
         ),
         row_shares=[3, 1, 1],
     )
-    return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[3, 2]), collapse_panels=True)
+    return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[3, 2]))

@@ -48,8 +48,13 @@ def _run_once(config, seconds: float | None, directory: Path | None) -> dict:
         recorder.close()
         in_recorder = state["in_recorder"] + time.perf_counter() - t
         size = Path(path).stat().st_size
-    return {"wall_s": time.perf_counter() - t0, "ticks": state["ticks"],
-            "sim_time_s": state["time"], "bytes": size, "in_recorder_s": in_recorder}  # fmt: skip
+    return {
+        "wall_s": time.perf_counter() - t0,
+        "ticks": state["ticks"],
+        "sim_time_s": state["time"],
+        "bytes": size,
+        "in_recorder_s": in_recorder,
+    }
 
 
 def run_record_bench(

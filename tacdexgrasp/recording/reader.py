@@ -35,7 +35,7 @@ class RecordingError(ValueError):
     """A file that is not a readable TacDexGrasp recording; the message says why."""
 
 
-# -- the file's framing ---------------------------------------------------------------------------
+# -- the file's framing --------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _Framing:
     good_end: int  # [bytes] end of the last complete message
@@ -69,70 +69,119 @@ def _scan(path: Path) -> _Framing:
         return _Framing(pos, size, count, False)
 
 
-# -- decoded columns ---------------------------------------------------------------------------
+# -- decoded columns -----------------------------------------------------------------------------
 @dataclass
 class _Column:
-    """One component of one entity over time: rows sorted by tick."""
+    """One component of one entity over time, rows sorted by tick.
 
-    ticks: list = field(default_factory=list)
-    times: list = field(default_factory=list)
-    rows: list = field(default_factory=list)  # per row: np.ndarray or list of str
+    Row i holds items values[starts[i] : starts[i] + counts[i]]; values is an ndarray of
+    items (numbers, vectors, tensors) or a list (strings).
+    """
+
+    segments: list = field(default_factory=list)
+    ticks: np.ndarray = None
+    times: np.ndarray = None
+    counts: np.ndarray = None
+    starts: np.ndarray = None
+    values: object = None
+    _rows: list | None = None
+
+    def add(self, ticks, times, counts, values) -> None:
+        if len(ticks):
+            self.segments.append((ticks, times, counts, values))
 
     def finish(self) -> None:
-        ticks = np.asarray(self.ticks, np.int64)
+        segs = self.segments
+        ticks = np.concatenate([s[0] for s in segs]).astype(np.int64)
+        times = np.concatenate([s[1] for s in segs]).astype(float)
+        counts = np.concatenate([s[2] for s in segs]).astype(np.int64)
+        if all(isinstance(s[3], np.ndarray) for s in segs):
+            values = np.concatenate([s[3] for s in segs])
+        else:
+            values = [v for s in segs for v in s[3]]
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
         order = np.argsort(ticks, kind="stable")
-        self.ticks = ticks[order]
-        self.times = np.asarray(self.times, float)[order]
-        self.rows = [self.rows[i] for i in order]
+        self.ticks, self.times = ticks[order], times[order]
+        self.counts, self.starts = counts[order], starts[order]
+        self.values, self.segments = values, []
+
+    @property
+    def rows(self) -> list:
+        if self._rows is None:
+            v = self.values
+            self._rows = [v[a : a + c] for a, c in zip(self.starts, self.counts, strict=True)]
+        return self._rows
+
+    def uniform(self) -> np.ndarray | None:
+        """Values as (n, count, ...) when every row has the same number of items, else None."""
+        if not len(self.counts) or not isinstance(self.values, np.ndarray):
+            return None
+        c = int(self.counts[0])
+        if np.any(self.counts != c):
+            return None
+        if np.all(self.starts == np.arange(len(self.starts)) * c):
+            return self.values.reshape(len(self.counts), c, *self.values.shape[1:])
+        return np.stack([self.values[a : a + c] for a in self.starts])
 
 
-def _rows(array: pa.Array) -> list:
-    """A Rerun component column (list<...> per row) -> per-row numpy arrays / lists; None = null."""
+def _decode(array: pa.Array):
+    """A Rerun component column (one list per row) -> (valid rows mask, items per row, items).
+
+    Items: ndarray (n_items,), (n_items, k) for fixed-size lists, (n_items, *shape) for
+    tensors, or a list of str.
+    """
     if isinstance(array, pa.ChunkedArray):
         array = array.combine_chunks()
     valid = np.asarray(array.is_valid().to_numpy(zero_copy_only=False), bool)
-    offsets = array.offsets.to_numpy()
+    offsets = array.offsets.to_numpy().astype(np.int64)
+    counts = np.where(valid, np.diff(offsets), 0)
     inner = array.values
     vtype = inner.type
+    keep = (
+        np.concatenate(
+            [np.arange(a, b) for a, b in zip(offsets[:-1][valid], offsets[1:][valid], strict=True)]
+        )
+        if not valid.all()
+        else slice(offsets[0], offsets[-1])
+    )
     if pa.types.is_string(vtype) or pa.types.is_large_string(vtype):
-        values = inner.to_pylist()
-        return [values[offsets[i] : offsets[i + 1]] if valid[i] else None for i in range(len(array))]
+        items = inner.to_pylist()
+        items = items[keep] if isinstance(keep, slice) else [items[i] for i in keep]
+        return valid, counts[valid], items
     if pa.types.is_struct(vtype):
-        return _tensor_rows(array, valid)
-    if pa.types.is_fixed_size_list(vtype):
-        k = vtype.list_size
-        flat = inner.flatten().to_numpy(zero_copy_only=False).reshape(-1, k)
+        items = _tensors(inner)
+    elif pa.types.is_fixed_size_list(vtype):
+        items = inner.flatten().to_numpy(zero_copy_only=False).reshape(-1, vtype.list_size)
     else:
-        flat = inner.to_numpy(zero_copy_only=False)
-    return [flat[offsets[i] : offsets[i + 1]] if valid[i] else None for i in range(len(array))]
+        items = inner.to_numpy(zero_copy_only=False)
+    return valid, counts[valid], items[keep]
 
 
-def _tensor_rows(array: pa.ListArray, valid: np.ndarray) -> list:
-    structs = array.values
-    offsets = array.offsets.to_numpy()
+def _tensors(structs: pa.StructArray) -> np.ndarray:
+    """TensorData structs -> (n, *shape) array (every tensor of a column has one shape)."""
     shapes = structs.field("shape")
     shape_vals = shapes.values.to_numpy(zero_copy_only=False)
     shape_off = shapes.offsets.to_numpy()
     buffers = structs.field("buffer")
     codes = buffers.type_codes.to_numpy(zero_copy_only=False)
     value_off = buffers.offsets.to_numpy(zero_copy_only=False)
-    utype = buffers.type
     children = {}
-    for i, code in enumerate(utype.type_codes):
+    for i, code in enumerate(buffers.type.type_codes):
         child = buffers.field(i)
         if pa.types.is_list(child.type):
             children[code] = (child.offsets.to_numpy(), child.values.to_numpy(zero_copy_only=False))
     out = []
-    for r in range(len(array)):
-        if not valid[r] or offsets[r + 1] == offsets[r]:
-            out.append(None)
-            continue
-        j = offsets[r]  # the first tensor of the row
-        shape = tuple(int(s) for s in shape_vals[shape_off[j] : shape_off[j + 1]])
+    for j in range(len(structs)):
+        shape = tuple(int(x) for x in shape_vals[shape_off[j] : shape_off[j + 1]])
         c_off, c_vals = children[codes[j]]
         o = value_off[j]
         out.append(np.asarray(c_vals[c_off[o] : c_off[o + 1]]).reshape(shape))
-    return out
+    if not out:
+        return np.zeros((0,))
+    try:
+        return np.stack(out)
+    except ValueError as exc:
+        raise RecordingError(f"tensors of different shapes in one column: {exc}") from exc
 
 
 def _property_value(values):
@@ -141,7 +190,7 @@ def _property_value(values):
     return values
 
 
-# -- the recording -------------------------------------------------------------------------------------
+# -- the recording -------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Recording:
     """A recording read back (see module doc).
@@ -158,8 +207,9 @@ class Recording:
     complete: bool
     problem: str
     _columns: dict = field(repr=False, default_factory=dict)
+    _cache: dict = field(repr=False, default_factory=dict, compare=False)
 
-    # -- metadata --------------------------------------------------------------------------
+    # -- metadata ---------------------------------------------------------------------------------
     @property
     def episode(self) -> dict:
         return self.properties.get(L.PROP_EPISODE, {})
@@ -186,7 +236,7 @@ class Recording:
     def __len__(self) -> int:
         return len(self.ticks)
 
-    # -- raw access -------------------------------------------------------------------------
+    # -- raw access -------------------------------------------------------------------------------
     def column(self, entity: str, component: str) -> tuple[np.ndarray, list]:
         """(ticks (n,), per-row values) of one component, e.g. ("world/contacts",
         "Points3D:positions"); rows are numpy arrays (strings: lists)."""
@@ -201,27 +251,37 @@ class Recording:
     def has(self, entity: str, component: str = "Scalars:scalars") -> bool:
         return (entity.strip("/"), component) in self._columns
 
-    # -- typed access -------------------------------------------------------------------------
+    # -- typed access -----------------------------------------------------------------------------
+    def _col(self, entity: str, component: str) -> _Column:
+        self.column(entity, component)  # raises a KeyError that lists what there is
+        return self._columns[(entity.strip("/"), component)]
+
     def series(self, entity: str) -> tuple[np.ndarray, np.ndarray]:
         """A Scalars entity: (ticks (n,), values (n, w) float64, or (n,) when w == 1)."""
-        ticks, rows = self.column(entity, "Scalars:scalars")
-        values = np.array([np.asarray(r, float) for r in rows]) if rows else np.zeros((0, 1))
-        return ticks, values[:, 0] if values.ndim == 2 and values.shape[1] == 1 else values
+        col = self._col(entity, "Scalars:scalars")
+        values = col.uniform()
+        if values is None:
+            raise RecordingError(f"{self.path.name}: {entity} has rows of different widths")
+        values = values.astype(float, copy=False)
+        return col.ticks, values[:, 0] if values.shape[1] == 1 else values
 
     def transforms(self, entity: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A Transform3D entity: (ticks (n,), positions (n, 3) [m], rotations (n, 3, 3))."""
-        ticks, pos = self.column(entity, "Transform3D:translation")
-        ticks_r, mats = self.column(entity, "Transform3D:mat3x3")
-        if not np.array_equal(ticks, ticks_r):
+        pos = self._col(entity, "Transform3D:translation")
+        mats = self._col(entity, "Transform3D:mat3x3")
+        p, m = pos.uniform(), mats.uniform()
+        if not np.array_equal(pos.ticks, mats.ticks) or p is None or m is None:
             raise RecordingError(f"{self.path.name}: {entity} translations and rotations differ")
-        p = np.array([r[0] for r in pos], float).reshape(-1, 3)
-        R = np.array([r[0] for r in mats], float).reshape(-1, 3, 3).transpose(0, 2, 1)
-        return ticks, p, R
+        R = m[:, 0].astype(float).reshape(-1, 3, 3).transpose(0, 2, 1)  # stored column-major
+        return pos.ticks, p[:, 0].astype(float), R
 
     def tensors(self, entity: str = L.TAXELS) -> tuple[np.ndarray, np.ndarray]:
         """A Tensor entity: (ticks (n,), values (n, *shape) float32)."""
-        ticks, rows = self.column(entity, "Tensor:data")
-        return ticks, np.array(rows) if rows else np.zeros((0,))
+        col = self._col(entity, "Tensor:data")
+        values = col.uniform()
+        if values is None:
+            raise RecordingError(f"{self.path.name}: {entity} has rows without one tensor each")
+        return col.ticks, values[:, 0]
 
     def texts(self, entity: str = L.EVENTS) -> list[tuple[int, float, str, str]]:
         """A TextLog entity: [(tick, time [s], text, level)] in order."""
@@ -242,34 +302,45 @@ class Recording:
         if not self.has(entity, "StateChange:state"):
             return []
         col = self._columns[(entity.strip("/"), "StateChange:state")]
-        return [(int(t), float(s), (r[0] if r else "")) for t, s, r in zip(col.ticks, col.times, col.rows)]
+        return [
+            (int(t), float(s), (r[0] if r else ""))
+            for t, s, r in zip(col.ticks, col.times, col.rows, strict=True)
+        ]
 
-    # -- replay --------------------------------------------------------------------------------
+    # -- replay -----------------------------------------------------------------------------------
     def frames(self) -> list[TickRecord]:
         """Every tick as a TickRecord (see `frame` for what is filled how)."""
-        return _Frames(self).all()
+        return self._frames().all()
 
     def frame(self, tick: int | None = None, time: float | None = None) -> TickRecord:
         """The TickRecord at `tick`, or the last one at or before `time` [s] (the first if
         `time` precedes it).
 
-        Everything TickRecord holds is recorded; ticks missing from a column (a truncated
-        write) read as NaN (floats), zeros (vectors), False (flags) or "" (text). mu_est and
-        friends are float64 as logged; poses and points come back from float32.
+        Every TickRecord field is recorded. Where a tick is missing from an entity (an
+        older layout, a write cut short) it is filled: q, q_target, force_ratio, mu/mass
+        estimates and truths with NaN; poses, points, normals, forces, gravity_est, taxels
+        and times with zeros; flags with False; stage, solver_status and note with "" (they
+        are latest-at values of their changes); events with (). Scalars come back exactly
+        (float64); poses, points, normals and taxels from float32 (about 1e-7 relative).
+        Link poses are not part of a TickRecord: see `transforms(layout.link_path(link))`.
         """
         if len(self.ticks) == 0:
             raise RecordingError(f"{self.path.name}: the recording holds no ticks")
         if tick is not None:
             k = int(np.searchsorted(self.ticks, tick))
             if k >= len(self.ticks) or self.ticks[k] != tick:
-                raise KeyError(
-                    f"tick {tick} is not in {self.path.name} (ticks {self.ticks[0]}..{self.ticks[-1]})"
-                )
+                first, last = int(self.ticks[0]), int(self.ticks[-1])
+                raise KeyError(f"tick {tick} is not in {self.path.name} (ticks {first}..{last})")
         elif time is not None:
             k = max(int(np.searchsorted(self.times, time + 1e-9, side="right")) - 1, 0)
         else:
             raise ValueError("give a tick or a time")
-        return _Frames(self).one(k)
+        return self._frames().one(k)
+
+    def _frames(self) -> _Frames:
+        if "frames" not in self._cache:
+            self._cache["frames"] = _Frames(self)
+        return self._cache["frames"]
 
 
 class _Frames:
@@ -310,14 +381,24 @@ class _Frames:
     def per_finger(self, entity: str, component: str, scale: float = 1.0) -> np.ndarray:
         """Variable-count rows with class ids -> (n, 4, 3), zeros where absent."""
         out = np.zeros((self.n, 4, 3))
-        if not self.rec.has(entity, component):
+        ids_component = component.split(":")[0] + ":class_ids"
+        if not (self.rec.has(entity, component) and self.rec.has(entity, ids_component)):
             return out
-        ticks, rows = self.rec.column(entity, component)
-        _, ids = self.rec.column(entity, component.split(":")[0] + ":class_ids")
-        k = np.searchsorted(self.rec.ticks, ticks)
-        for i, (row, cls) in enumerate(zip(rows, ids)):
-            if k[i] < self.n and self.rec.ticks[k[i]] == ticks[i] and len(row):
-                out[k[i], np.asarray(cls, int)] = np.asarray(row, float) / scale
+        col = self.rec._col(entity, component)
+        ids = self.rec._col(entity, ids_component)
+        if not np.array_equal(col.counts, ids.counts) or len(col.values) == 0:
+            return out
+        item_row = np.repeat(np.arange(len(col.ticks)), col.counts)
+        item_idx = np.concatenate(
+            [np.arange(a, a + c) for a, c in zip(col.starts, col.counts, strict=True)]
+        )
+        id_idx = np.concatenate(
+            [np.arange(a, a + c) for a, c in zip(ids.starts, ids.counts, strict=True)]
+        )
+        k = np.searchsorted(self.rec.ticks, col.ticks)[item_row]
+        ok = (k < self.n) & (self.rec.ticks[np.minimum(k, self.n - 1)] == col.ticks[item_row])
+        finger = np.asarray(ids.values, int)[id_idx]
+        out[k[ok], finger[ok]] = np.asarray(col.values, float)[item_idx][ok] / scale
         return out
 
     def latest(self, entity: str, kind: str) -> list[str]:
@@ -359,49 +440,77 @@ class _Frames:
         for t, _, text, _ in rec.texts(L.EVENTS):
             events.setdefault(t, []).append(text)
         built = {
-            "q": q, "q_target": q_t, "target": tgt, "measured": meas, "ratio": ratio,
-            "flags": flags, "taxels": taxels, "hand": self.pose(L.HAND),
+            "q": q,
+            "q_target": q_t,
+            "target": tgt,
+            "measured": meas,
+            "ratio": ratio,
+            "flags": flags,
+            "taxels": taxels,
+            "hand": self.pose(L.HAND),
             "object": self.pose(L.OBJECT),
             "wrist_target": self._wrist_target(),
             "points": self.per_finger(L.CONTACTS, "Points3D:positions"),
             "normals": self.per_finger(L.NORMALS, "Arrows3D:vectors", L.NORMAL_LENGTH),
-            "mu": self.scalars(L.MU, 2), "mass": self.scalars(L.MASS, 2),
+            "mu": self.scalars(L.MU, 2),
+            "mass": self.scalars(L.MASS, 2),
             "gravity": self.scalars(L.GRAVITY_EST, 3, 0.0),
-            "times": self.scalars(L.SOLVER_TIME, 2, 0.0), "held": self.scalars(L.SOLVER_HELD, 1, 0.0),
+            "times": self.scalars(L.SOLVER_TIME, 2, 0.0),
+            "held": self.scalars(L.SOLVER_HELD, 1, 0.0),
             "stage": self.latest(L.STAGE, "state"),
             "status": self.latest(L.SOLVER_STATUS, "state"),
-            "note": self.latest(L.SOLVER_NOTE, "text"), "events": events,
-        }  # fmt: skip
+            "note": self.latest(L.SOLVER_NOTE, "text"),
+            "events": events,
+        }
         self._cache["built"] = built
         return built
 
     def _wrist_target(self) -> np.ndarray:
         if not self.rec.has(L.WRIST_TARGET, "Points3D:positions"):
             return np.zeros((self.n, 3))
-        ticks, rows = self.rec.column(L.WRIST_TARGET, "Points3D:positions")
-        v = np.array([r[0] if len(r) else np.zeros(3) for r in rows], float).reshape(-1, 3)
-        return self._align(ticks, v, 0.0)
+        col = self.rec._col(L.WRIST_TARGET, "Points3D:positions")
+        v = col.uniform()
+        if v is None:
+            return np.zeros((self.n, 3))
+        return self._align(col.ticks, v[:, 0].astype(float), 0.0)
 
     def one(self, k: int) -> TickRecord:
         b, rec = self.build(), self.rec
         shape = _taxel_shape(rec)
         taxels = b["taxels"][k] if b["taxels"] is not None else np.zeros(shape)
         return TickRecord(
-            time=float(rec.times[k]), tick=int(rec.ticks[k]), stage=b["stage"][k],
-            method=str(rec.episode.get("method", "")), q=b["q"][k], q_target=b["q_target"][k],
-            wrist_position=b["hand"][0][k], wrist_rotation=b["hand"][1][k],
-            wrist_target=b["wrist_target"][k], object_position=b["object"][0][k],
-            object_rotation=b["object"][1][k], in_contact=b["flags"][k, :, 0] > 0.5,
-            contact_points=b["points"][k], normals=b["normals"][k],
-            measured_forces=b["measured"][k], target_forces=b["target"][k],
-            has_target=b["flags"][k, :, 1] > 0.5, force_ratio=b["ratio"][k],
-            at_limit=b["flags"][k, :, 2] > 0.5, taxels=taxels, mu_est=float(b["mu"][k, 0]),
-            mass_est=float(b["mass"][k, 0]), gravity_est=b["gravity"][k],
-            mu_true=float(b["mu"][k, 1]), mass_true=float(b["mass"][k, 1]),
-            solver_status=b["status"][k], solve_time_s=float(b["times"][k, 0]),
-            tick_time_s=float(b["times"][k, 1]), held=bool(b["held"][k, 0] > 0.5),
-            note=b["note"][k], events=tuple(b["events"].get(int(rec.ticks[k]), ())),
-        )  # fmt: skip
+            time=float(rec.times[k]),
+            tick=int(rec.ticks[k]),
+            stage=b["stage"][k],
+            method=str(rec.episode.get("method", "")),
+            q=b["q"][k],
+            q_target=b["q_target"][k],
+            wrist_position=b["hand"][0][k],
+            wrist_rotation=b["hand"][1][k],
+            wrist_target=b["wrist_target"][k],
+            object_position=b["object"][0][k],
+            object_rotation=b["object"][1][k],
+            in_contact=b["flags"][k, :, 0] > 0.5,
+            contact_points=b["points"][k],
+            normals=b["normals"][k],
+            measured_forces=b["measured"][k],
+            target_forces=b["target"][k],
+            has_target=b["flags"][k, :, 1] > 0.5,
+            force_ratio=b["ratio"][k],
+            at_limit=b["flags"][k, :, 2] > 0.5,
+            taxels=taxels,
+            mu_est=float(b["mu"][k, 0]),
+            mass_est=float(b["mass"][k, 0]),
+            gravity_est=b["gravity"][k],
+            mu_true=float(b["mu"][k, 1]),
+            mass_true=float(b["mass"][k, 1]),
+            solver_status=b["status"][k],
+            solve_time_s=float(b["times"][k, 0]),
+            tick_time_s=float(b["times"][k, 1]),
+            held=bool(b["held"][k, 0] > 0.5),
+            note=b["note"][k],
+            events=tuple(b["events"].get(int(rec.ticks[k]), ())),
+        )
 
     def all(self) -> list[TickRecord]:
         return [self.one(k) for k in range(self.n)]
@@ -410,15 +519,15 @@ class _Frames:
 def _taxel_shape(rec: Recording) -> tuple[int, ...]:
     """Shape of the taxel tensor when a tick has none: the recorded one, else the default."""
     for (entity, component), col in rec._columns.items():
-        if entity == L.TAXELS and component == "Tensor:data" and col.rows:
-            return tuple(np.shape(col.rows[0]))
+        if entity == L.TAXELS and component == "Tensor:data" and len(col.values):
+            return tuple(np.shape(col.values)[1:])
     from tacdexgrasp.sim.tactile import TactileConfig
 
     cfg = TactileConfig()
     return (len(FINGERS), cfg.rows, cfg.cols, 3)
 
 
-# -- reading ---------------------------------------------------------------------------------------
+# -- reading -------------------------------------------------------------------------------------
 def read_recording(path, strict: bool = False) -> Recording:
     """Read a recording written by `Recorder` (see module doc). Raises RecordingError."""
     path = Path(path)
@@ -488,7 +597,9 @@ def _read_chunks(source: Path, shown: Path) -> tuple[dict, dict]:
         except Exception as exc:  # the rerun bindings raise RuntimeError / ValueError
             raise RecordingError(f"{shown}: unreadable .rrd: {exc}") from exc
         if not stores:
-            raise RecordingError(f"{shown}: holds no recording (only {len(reader.blueprints())} blueprint(s))")
+            raise RecordingError(
+                f"{shown}: holds no recording (only {len(reader.blueprints())} blueprint(s))"
+            )
         store = next((s for s in stores if s.application_id == L.APPLICATION_ID), stores[0])
         try:
             for chunk in reader.stream(store=store):
@@ -520,11 +631,6 @@ def _take(chunk, properties: dict, columns: dict) -> None:
     else:
         times = np.full(len(ticks), np.nan)
     for f in data:
-        rows = _rows(batch.column(f.name))
+        valid, counts, items = _decode(batch.column(f.name))
         col = columns.setdefault((entity, f.name), _Column())
-        for i, row in enumerate(rows):
-            if row is None:
-                continue
-            col.ticks.append(int(ticks[i]))
-            col.times.append(float(times[i]))
-            col.rows.append(row)
+        col.add(ticks[valid], times[valid], counts, items)

@@ -5,15 +5,19 @@
         recorder.finish(result)
 
 Ticks are buffered and written every `flush_every` ticks as one Arrow batch (one chunk per
-entity, see `layout`), then flushed to the file, so that a crash or a kill loses at most the
-ticks since the last flush. `close()` runs on `finish`, on leaving the `with` block (also on
-Ctrl-C / an exception) and at interpreter exit. A SIGKILL leaves a file without Rerun's end
-marker, possibly with a partial last message; `read_recording` reads it up to there.
+entity, see `layout`), built straight from numpy (per-tick cost: a few array copies; per
+block: one Arrow batch), so a crash or a kill loses about the last block at most.
+`last_flushed_tick` is the last tick known to be in the file. `close()` runs on `finish`, on
+leaving the `with` block (also on Ctrl-C / an exception) and at interpreter exit; a SIGKILL
+leaves a file without Rerun's end marker, possibly with a partial last message, which
+`read_recording` reads up to there. SIGTERM is not handled (Python's default kills without
+cleanup): install a handler that raises SystemExit where that matters.
 """
 
 from __future__ import annotations
 
 import atexit
+import functools
 import json
 import logging
 import math
@@ -43,7 +47,7 @@ log = logging.getLogger("tacdexgrasp.recording")
 LIVE_MODES = (None, "web", "spawn")
 
 
-# -- Arrow encoding of per-tick columns -------------------------------------------------------
+# -- Arrow encoding of per-tick columns ----------------------------------------------------------
 class _Encoder:
     """Builds Rerun-typed Arrow columns straight from numpy blocks (one batch per flush).
 
@@ -66,7 +70,9 @@ class _Encoder:
         for cols in probes:
             self._learn(rr.chunk.Chunk.from_columns("probe", idx, cols))
         tensor = rr.Tensor(np.zeros(taxel_shape, np.float32), dim_names=L.TAXEL_DIMS)
-        batch = next(b for b in tensor.as_component_batches() if "data" in str(b.component_descriptor()))
+        batch = next(
+            b for b in tensor.as_component_batches() if "data" in str(b.component_descriptor())
+        )
         desc = batch.component_descriptor()
         self.fields["Tensor:data"] = pa.field(
             "Tensor:data",
@@ -98,7 +104,7 @@ class _Encoder:
     def scalars(self, values: np.ndarray) -> pa.Array:
         """(n, w) float64 -> list<double>, one row of w scalars per tick."""
         n, w = values.shape
-        offsets = pa.array(np.arange(0, n * w + 1, w, dtype=np.int32))
+        offsets = _steps(n, w)
         flat = pa.array(np.ascontiguousarray(values, dtype=np.float64).reshape(-1))
         return pa.ListArray.from_arrays(offsets, flat, type=self.fields["Scalars:scalars"].type)
 
@@ -159,21 +165,37 @@ class _Encoder:
         buffers = pa.Array.from_buffers(
             union_type,
             n,
-            [None, pa.py_buffer(np.full(n, f32_code, np.int8)),
-             pa.py_buffer(np.arange(n, dtype=np.int32))],
+            [
+                None,
+                pa.py_buffer(np.full(n, f32_code, np.int8)),
+                pa.py_buffer(np.arange(n, dtype=np.int32)),
+            ],
             children=children,
-        )  # fmt: skip
-        structs = pa.StructArray.from_arrays([shapes, names, buffers], fields=[shape_f, names_f, buffer_f])
-        return pa.ListArray.from_arrays(pa.array(np.arange(n + 1, dtype=np.int32)), structs, type=list_type)
+        )
+        structs = pa.StructArray.from_arrays(
+            [shapes, names, buffers], fields=[shape_f, names_f, buffer_f]
+        )
+        return pa.ListArray.from_arrays(
+            pa.array(np.arange(n + 1, dtype=np.int32)), structs, type=list_type
+        )
+
+
+@functools.lru_cache(maxsize=64)
+def _steps(n: int, step: int) -> pa.Array:
+    """Offsets 0, step, 2 step, ... n step (int32), shared by columns of the same shape."""
+    return pa.array(np.arange(n + 1, dtype=np.int32) * step)
 
 
 def _offsets(counts) -> pa.Array:
+    counts = np.asarray(counts)
+    if len(counts) and counts.min() == counts.max():
+        return _steps(len(counts), int(counts[0]))
     out = np.zeros(len(counts) + 1, np.int32)
     np.cumsum(counts, out=out[1:])
     return pa.array(out)
 
 
-# -- the hand's links --------------------------------------------------------------------------
+# -- the hand's links ----------------------------------------------------------------------------
 def _rpy_matrix(rpy) -> np.ndarray:
     """URDF rpy (extrinsic X, Y, Z) -> rotation matrix."""
     r, p, y = rpy
@@ -200,10 +222,22 @@ def _urdf_visuals(path: Path) -> dict[str, list[tuple[str, tuple, np.ndarray, np
         visuals = out.setdefault(link.get("name"), [])
         for vis in link.iter("visual"):
             origin = vis.find("origin")
-            xyz = np.array([float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()])
-            rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+            xyz = np.array(
+                [
+                    float(v)
+                    for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()
+                ]
+            )
+            rpy = [
+                float(v)
+                for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()
+            ]
             color = vis.find("material/color")
-            rgba = tuple(float(c) for c in color.get("rgba").split()) if color is not None else (0.5, 0.5, 0.5, 1.0)
+            rgba = (
+                tuple(float(c) for c in color.get("rgba").split())
+                if color is not None
+                else (0.5, 0.5, 0.5, 1.0)
+            )
             geom = vis.find("geometry")
             for shape in ("box", "cylinder", "sphere"):
                 g = geom.find(shape) if geom is not None else None
@@ -289,13 +323,25 @@ def _wait_for_port(port: int, proc: subprocess.Popen | None, timeout: float = 15
     raise RuntimeError(f"the rerun viewer did not listen on 127.0.0.1:{port} within {timeout} s")
 
 
+def _die_with_parent() -> None:
+    """In the viewer's process before exec: get SIGTERM when the recorder's process dies."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except OSError:
+            pass
+
+
 def _has_display() -> bool:
     if sys.platform in ("darwin", "win32"):
         return True
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-# -- the recorder ------------------------------------------------------------------------------------
+# -- the recorder --------------------------------------------------------------------------------
 def _safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "x"
 
@@ -306,14 +352,36 @@ def recording_name(object_name: str, method: str, when: datetime | None = None) 
     return f"{when:%Y%m%d-%H%M%S}_{_safe(object_name)}_{_safe(method)}.rrd"
 
 
-def _any_value(value):
-    if isinstance(value, (bool, int, float, str)):
-        return value
-    if value is None:
-        return ""
+def _reserve(directory: Path, name: str) -> Path:
+    """Create `name` in `directory` (or name-2.rrd, name-3.rrd, ... when taken) atomically,
+    so that parallel workers starting in the same second get different files."""
+    directory.mkdir(parents=True, exist_ok=True)
+    stem, k = Path(name).stem, 1
+    while True:
+        path = directory / (name if k == 1 else f"{stem}-{k}.rrd")
+        try:
+            with path.open("xb"):
+                return path
+        except FileExistsError:
+            k += 1
+
+
+def _any_value(value) -> pa.Array:
+    """A property value as an explicit Arrow array: bool, int, float and str keep their type
+    (passing arrays bypasses rerun's process-wide AnyValues type registry, which would drop a
+    field logged once as int and later as float); lists of str stay lists; the rest is JSON."""
+    if isinstance(value, bool):
+        return pa.array([value], pa.bool_())
+    if isinstance(value, (int, np.integer)):
+        return pa.array([int(value)], pa.int64())
+    if isinstance(value, (float, np.floating)):
+        return pa.array([float(value)], pa.float64())
+    if isinstance(value, str):
+        return pa.array([value], pa.string())
     if isinstance(value, (list, tuple)) and value and all(isinstance(v, str) for v in value):
-        return list(value)
-    return json.dumps(value, default=float)
+        return pa.array(list(value), pa.string())
+    text = "" if value is None else json.dumps(value, default=float)
+    return pa.array([text], pa.string())
 
 
 class Recorder:
@@ -323,7 +391,8 @@ class Recorder:
     that are not bool/int/float/str are stored as JSON). spec: the ObjectSpec, for the
     object's shape in the 3D view (optional). live: None (file only), "web" (a web viewer on
     127.0.0.1, see `viewer_url`) or "spawn" (the native viewer, when there is a display).
-    flush_every: ticks per write (about 1 s at 30 Hz; a kill loses at most that many).
+    flush_every: ticks per write (about 1 s at 30 Hz). Writes are pipelined: a kill loses
+    the ticks not yet handed over (< flush_every) and, rarely, the block still being written.
     link_every: log the link transforms every that many ticks (1 = every tick).
     """
 
@@ -396,25 +465,24 @@ class Recorder:
                 spec = None
         object_name = spec.name if spec is not None else Path(str(config.object)).stem
         if path is None:
-            directory = Path(directory)
-            path = directory / recording_name(object_name, config.method)
-            base, k = path.stem, 2
-            while path.exists():
-                path = directory / f"{base}-{k}.rrd"
-                k += 1
+            path = _reserve(Path(directory), recording_name(object_name, config.method))
         started = datetime.now().astimezone().isoformat(timespec="seconds")
         properties = {
             L.PROP_EPISODE: {
-                "object": object_name, "method": config.method, "scenario": config.scenario,
-                "seed": int(config.seed), "vary_object": bool(config.vary_object),
-                "software_version": __version__, "started": started,
+                "object": object_name,
+                "method": config.method,
+                "scenario": config.scenario,
+                "seed": int(config.seed),
+                "vary_object": bool(config.vary_object),
+                "software_version": __version__,
+                "started": started,
                 "external_grasp": config.external_grasp is not None,
             },
             L.PROP_PARAMS: config.params.to_dict(),
-        }  # fmt: skip
+        }
         return cls(path, properties=properties, spec=spec, live=live, **options)
 
-    # -- sinks --------------------------------------------------------------------------------
+    # -- sinks ------------------------------------------------------------------------------------
     def _open_sinks(self, live, web_port: int, grpc_port: int, open_browser: bool) -> None:
         sinks = [rr.FileSink(str(self.path))]
         if live == "web":
@@ -437,17 +505,29 @@ class Recorder:
         proxy = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
         binary = _rerun_binary()
         if binary is not None:
-            cmd = [binary, "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port),
-                   "--web-viewer-port", str(web_port)]  # fmt: skip
+            cmd = [
+                binary,
+                "--serve-web",
+                "--bind",
+                "127.0.0.1",
+                "--port",
+                str(grpc_port),
+                "--web-viewer-port",
+                str(web_port),
+            ]
             self._viewer = subprocess.Popen(
-                cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                cmd,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
-            )  # fmt: skip
+                preexec_fn=_die_with_parent,
+            )
+            atexit.register(self.stop_viewer)
             try:
                 _wait_for_port(grpc_port, self._viewer)
                 _wait_for_port(web_port, self._viewer)
             except RuntimeError:
-                self._stop_viewer()
+                self.stop_viewer()
                 raise
             sink = rr.GrpcSink(proxy)
         else:
@@ -466,8 +546,13 @@ class Recorder:
             webbrowser.open(self.viewer_url)
         return sink
 
-    def _stop_viewer(self) -> None:
-        if self._viewer is not None and self._viewer.poll() is None:
+    def stop_viewer(self) -> None:
+        """Stop the live web viewer (if any). It outlives `close()` so that the operator can
+        keep looking at a finished episode; it also stops at interpreter exit."""
+        if self._viewer is None:
+            return
+        atexit.unregister(self.stop_viewer)
+        if self._viewer.poll() is None:
             self._viewer.terminate()
             try:
                 self._viewer.wait(timeout=5)
@@ -475,7 +560,7 @@ class Recorder:
                 self._viewer.kill()
         self._viewer = None
 
-    # -- static data and properties ----------------------------------------------------------------
+    # -- static data and properties ---------------------------------------------------------------
     def send_property(self, name: str, values: dict) -> None:
         """A recording property: {field: value}; sent once per name (later calls are ignored)."""
         if name in self._properties_sent or self.closed:
@@ -487,30 +572,58 @@ class Recorder:
     def _send_layout_property(self) -> None:
         from tacdexgrasp.leap_hand import JOINT_NAMES
 
-        self.send_property(L.PROP_LAYOUT, {
-            "layout_name": L.LAYOUT_NAME, "layout_version": L.LAYOUT_VERSION,
-            "stages": self._stage_names, "fingers": list(FINGERS), "joints": list(JOINT_NAMES),
-            "links": self._links.links, "flush_every": self.flush_every,
-            "link_every": self.link_every,
-        })  # fmt: skip
+        self.send_property(
+            L.PROP_LAYOUT,
+            {
+                "layout_name": L.LAYOUT_NAME,
+                "layout_version": L.LAYOUT_VERSION,
+                "stages": self._stage_names,
+                "fingers": list(FINGERS),
+                "joints": list(JOINT_NAMES),
+                "links": self._links.links,
+                "flush_every": self.flush_every,
+                "link_every": self.link_every,
+            },
+        )
 
     def _log_static(self, spec) -> None:
         rec = self.rec
         rec.log(L.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        rec.log(L.WORLD, rr.AnnotationContext([
-            rr.AnnotationInfo(id=k, label=f, color=L.FINGER_COLORS[f]) for k, f in enumerate(FINGERS)
-        ]), static=True)  # fmt: skip
-        rec.log(L.TABLE, rr.Boxes3D(centers=[[0.0, 0.0, -0.01]], half_sizes=[[0.4, 0.4, 0.01]],
-                                    colors=[(150, 120, 90, 255)], fill_mode="solid"), static=True)  # fmt: skip
+        rec.log(
+            L.WORLD,
+            rr.AnnotationContext(
+                [
+                    rr.AnnotationInfo(id=k, label=f, color=L.FINGER_COLORS[f])
+                    for k, f in enumerate(FINGERS)
+                ]
+            ),
+            static=True,
+        )
+        rec.log(
+            L.TABLE,
+            rr.Boxes3D(
+                centers=[[0.0, 0.0, -0.01]],
+                half_sizes=[[0.4, 0.4, 0.01]],
+                colors=[(150, 120, 90, 255)],
+                fill_mode="solid",
+            ),
+            static=True,
+        )
         for link, visuals in self._links.visuals.items():
             boxes = [v for v in visuals if v[0] == "box"]
             if not boxes:
                 continue
-            rec.log(f"{L.link_path(link)}/visual", rr.Boxes3D(
-                centers=[b[2] for b in boxes], half_sizes=[np.asarray(b[1]) / 2 for b in boxes],
-                quaternions=[rr.Quaternion(xyzw=_quat_xyzw(b[3])) for b in boxes],
-                colors=[tuple(int(255 * c) for c in b[4]) for b in boxes], fill_mode="solid",
-            ), static=True)  # fmt: skip
+            rec.log(
+                f"{L.link_path(link)}/visual",
+                rr.Boxes3D(
+                    centers=[b[2] for b in boxes],
+                    half_sizes=[np.asarray(b[1]) / 2 for b in boxes],
+                    quaternions=[rr.Quaternion(xyzw=_quat_xyzw(b[3])) for b in boxes],
+                    colors=[tuple(int(255 * c) for c in b[4]) for b in boxes],
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
         if spec is not None:
             self._log_object_shape(spec)
         for entity, names in L.SERIES_NAMES.items():
@@ -521,7 +634,11 @@ class Recorder:
         rec.log(L.ARROWS_MEASURED, rr.Arrows3D.from_fields(radii=0.0015), static=True)
         rec.log(L.ARROWS_TARGET, rr.Arrows3D.from_fields(radii=0.0008), static=True)
         rec.log(L.CONES, rr.LineStrips3D.from_fields(radii=0.0003), static=True)
-        rec.log(L.WRIST_TARGET, rr.Points3D.from_fields(radii=0.004, colors=[(255, 0, 255)]), static=True)
+        rec.log(
+            L.WRIST_TARGET,
+            rr.Points3D.from_fields(radii=0.004, colors=[(255, 0, 255)]),
+            static=True,
+        )
 
     def _log_object_shape(self, spec) -> None:
         color = tuple(int(255 * c) for c in spec.color[:3]) + (160,)
@@ -533,12 +650,19 @@ class Recorder:
         elif spec.shape == "sphere":
             shape = rr.Ellipsoids3D(half_sizes=[[s[0]] * 3], colors=[color], fill_mode="solid")
         elif spec.shape == "cylinder":
-            shape = rr.Cylinders3D(lengths=[s[1]], radii=[s[0]], quaternions=quat, colors=[color],
-                                   fill_mode="solid")  # fmt: skip
+            shape = rr.Cylinders3D(
+                lengths=[s[1]], radii=[s[0]], quaternions=quat, colors=[color], fill_mode="solid"
+            )
         elif spec.shape == "capsule":
             start = [-(s[1] / 2 - s[0]), 0, 0] if spec.axis == "x" else [0, 0, -(s[1] / 2 - s[0])]
-            shape = rr.Capsules3D(lengths=[s[1] - 2 * s[0]], radii=[s[0]], translations=[start],
-                                  quaternions=quat, colors=[color], fill_mode="solid")  # fmt: skip
+            shape = rr.Capsules3D(
+                lengths=[s[1] - 2 * s[0]],
+                radii=[s[0]],
+                translations=[start],
+                quaternions=quat,
+                colors=[color],
+                fill_mode="solid",
+            )
         else:
             try:
                 ext = np.asarray(spec.extents)
@@ -547,7 +671,7 @@ class Recorder:
             shape = rr.Boxes3D(half_sizes=[ext / 2], colors=[color])
         self.rec.log(L.OBJECT_SHAPE, shape, static=True)
 
-    # -- per tick -----------------------------------------------------------------------------------
+    # -- per tick ---------------------------------------------------------------------------------
     def _allocate(self, record: TickRecord) -> None:
         self._encoder = _Encoder(np.shape(record.taxels))
         self._taxel_shape = np.shape(record.taxels)
@@ -558,12 +682,29 @@ class Recorder:
         encoding the previous block in its threads."""
         n = self.flush_every
         shapes = {
-            "time": (), "tick": (), "q": (16,), "q_target": (16,), "wrist_p": (3,),
-            "wrist_R": (3, 3), "wrist_target": (3,), "obj_p": (3,), "obj_R": (3, 3),
-            "in_contact": (4,), "points": (4, 3), "normals": (4, 3), "measured": (4, 3),
-            "target": (4, 3), "has_target": (4,), "ratio": (4,), "at_limit": (4,),
-            "est": (4,), "gravity": (3,), "times": (2,), "held": (), "stage_index": (),
-        }  # fmt: skip
+            "time": (),
+            "tick": (),
+            "q": (16,),
+            "q_target": (16,),
+            "wrist_p": (3,),
+            "wrist_R": (3, 3),
+            "wrist_target": (3,),
+            "obj_p": (3,),
+            "obj_R": (3, 3),
+            "in_contact": (4,),
+            "points": (4, 3),
+            "normals": (4, 3),
+            "measured": (4, 3),
+            "target": (4, 3),
+            "has_target": (4,),
+            "ratio": (4,),
+            "at_limit": (4,),
+            "est": (4,),
+            "gravity": (3,),
+            "times": (2,),
+            "held": (),
+            "stage_index": (),
+        }
         self._buf = {k: np.zeros((n, *s)) for k, s in shapes.items()}
         self._buf["taxels"] = np.zeros((n, *self._taxel_shape), np.float32)
 
@@ -596,7 +737,11 @@ class Recorder:
         except ValueError:
             b["stage_index"][i] = -1
         stamp = (record.time, record.tick)
-        for key, value in (("stage", stage), ("status", record.solver_status), ("note", record.note)):
+        for key, value in (
+            ("stage", stage),
+            ("status", record.solver_status),
+            ("note", record.note),
+        ):
             if value != self._last[key]:
                 self._sparse[key].append((*stamp, str(value)))
                 self._last[key] = value
@@ -606,7 +751,7 @@ class Recorder:
         if self._n >= self.flush_every:
             self.flush()
 
-    # -- writing --------------------------------------------------------------------------------------
+    # -- writing ----------------------------------------------------------------------------------
     def flush(self, wait: bool = False) -> None:
         """Write the buffered ticks.
 
@@ -642,18 +787,35 @@ class Recorder:
 
         ones = np.ones(n, np.int32)
         fields += [
-            pa.field(L.TIME, pa.duration("ns"), metadata={b"rerun:kind": b"index", b"rerun:index_name": L.TIME.encode()}),
-            pa.field(L.TICK, pa.int64(), metadata={b"rerun:kind": b"index", b"rerun:index_name": L.TICK.encode()}),
-        ]  # fmt: skip
+            pa.field(
+                L.TIME,
+                pa.duration("ns"),
+                metadata={b"rerun:kind": b"index", b"rerun:index_name": L.TIME.encode()},
+            ),
+            pa.field(
+                L.TICK,
+                pa.int64(),
+                metadata={b"rerun:kind": b"index", b"rerun:index_name": L.TICK.encode()},
+            ),
+        ]
         arrays += [
             pa.array(np.round(b["time"] * 1e9).astype(np.int64), pa.duration("ns")),
             pa.array(b["tick"].astype(np.int64)),
         ]
         # Poses.
-        for entity, p, R in ((L.HAND, b["wrist_p"], b["wrist_R"]), (L.OBJECT, b["obj_p"], b["obj_R"])):
+        for entity, p, R in (
+            (L.HAND, b["wrist_p"], b["wrist_R"]),
+            (L.OBJECT, b["obj_p"], b["obj_R"]),
+        ):
             add(entity, "Transform3D:translation", enc.vectors("Transform3D:translation", p, ones))
-            add(entity, "Transform3D:mat3x3", enc.vectors("Transform3D:mat3x3", _col_major(R), ones))
-        add(L.WRIST_TARGET, "Points3D:positions", enc.vectors("Points3D:positions", b["wrist_target"], ones))
+            add(
+                entity, "Transform3D:mat3x3", enc.vectors("Transform3D:mat3x3", _col_major(R), ones)
+            )
+        add(
+            L.WRIST_TARGET,
+            "Points3D:positions",
+            enc.vectors("Points3D:positions", b["wrist_target"], ones),
+        )
         rows = np.flatnonzero((b["tick"].astype(np.int64) % self.link_every) == 0)
         link_counts = np.zeros(n, np.int32)
         link_counts[rows] = 1
@@ -661,8 +823,16 @@ class Recorder:
             pos, rot = self._links.compute(b["q"][rows])
             for j, link in enumerate(self._links.links):
                 entity = L.link_path(link)
-                add(entity, "Transform3D:translation", enc.vectors("Transform3D:translation", pos[:, j], link_counts))
-                add(entity, "Transform3D:mat3x3", enc.vectors("Transform3D:mat3x3", _col_major(rot[:, j]), link_counts))
+                add(
+                    entity,
+                    "Transform3D:translation",
+                    enc.vectors("Transform3D:translation", pos[:, j], link_counts),
+                )
+                add(
+                    entity,
+                    "Transform3D:mat3x3",
+                    enc.vectors("Transform3D:mat3x3", _col_major(rot[:, j]), link_counts),
+                )
         # Contacts, arrows and cones (fingers in contact only).
         mask = b["in_contact"] > 0.5
         counts = mask.sum(axis=1).astype(np.int32)
@@ -670,24 +840,52 @@ class Recorder:
         p, nrm = b["points"][mask], b["normals"][mask]
         add(L.CONTACTS, "Points3D:positions", enc.vectors("Points3D:positions", p, counts))
         add(L.CONTACTS, "Points3D:class_ids", enc.class_ids("Points3D:class_ids", fid, counts))
-        add(L.NORMALS, "Arrows3D:origins", enc.vectors("Arrows3D:origins", p - nrm * L.NORMAL_LENGTH, counts))
-        add(L.NORMALS, "Arrows3D:vectors", enc.vectors("Arrows3D:vectors", nrm * L.NORMAL_LENGTH, counts))
+        add(
+            L.NORMALS,
+            "Arrows3D:origins",
+            enc.vectors("Arrows3D:origins", p - nrm * L.NORMAL_LENGTH, counts),
+        )
+        add(
+            L.NORMALS,
+            "Arrows3D:vectors",
+            enc.vectors("Arrows3D:vectors", nrm * L.NORMAL_LENGTH, counts),
+        )
         add(L.NORMALS, "Arrows3D:class_ids", enc.class_ids("Arrows3D:class_ids", fid, counts))
         f_meas = b["measured"][mask] * L.ARROW_SCALE
-        add(L.ARROWS_MEASURED, "Arrows3D:origins", enc.vectors("Arrows3D:origins", p - f_meas, counts))
+        add(
+            L.ARROWS_MEASURED,
+            "Arrows3D:origins",
+            enc.vectors("Arrows3D:origins", p - f_meas, counts),
+        )
         add(L.ARROWS_MEASURED, "Arrows3D:vectors", enc.vectors("Arrows3D:vectors", f_meas, counts))
-        add(L.ARROWS_MEASURED, "Arrows3D:class_ids", enc.class_ids("Arrows3D:class_ids", fid, counts))
+        add(
+            L.ARROWS_MEASURED,
+            "Arrows3D:class_ids",
+            enc.class_ids("Arrows3D:class_ids", fid, counts),
+        )
         tmask = mask & (b["has_target"] > 0.5)
         tcounts = tmask.sum(axis=1).astype(np.int32)
         f_tgt = b["target"][tmask] * L.ARROW_SCALE
         p_t = b["points"][tmask]
-        add(L.ARROWS_TARGET, "Arrows3D:origins", enc.vectors("Arrows3D:origins", p_t - f_tgt, tcounts))
+        add(
+            L.ARROWS_TARGET,
+            "Arrows3D:origins",
+            enc.vectors("Arrows3D:origins", p_t - f_tgt, tcounts),
+        )
         add(L.ARROWS_TARGET, "Arrows3D:vectors", enc.vectors("Arrows3D:vectors", f_tgt, tcounts))
-        add(L.ARROWS_TARGET, "Arrows3D:class_ids", enc.class_ids("Arrows3D:class_ids", np.nonzero(tmask)[1], tcounts))
+        add(
+            L.ARROWS_TARGET,
+            "Arrows3D:class_ids",
+            enc.class_ids("Arrows3D:class_ids", np.nonzero(tmask)[1], tcounts),
+        )
         mu = np.repeat(b["est"][:, 0], counts)
         points, strip_lengths = _cones(p, nrm, np.where(np.isfinite(mu), mu, 0.0))
         add(L.CONES, "LineStrips3D:strips", enc.strips(points, strip_lengths, counts * 5))
-        add(L.CONES, "LineStrips3D:class_ids", enc.class_ids("LineStrips3D:class_ids", np.repeat(fid, 5), counts * 5))
+        add(
+            L.CONES,
+            "LineStrips3D:class_ids",
+            enc.class_ids("LineStrips3D:class_ids", np.repeat(fid, 5), counts * 5),
+        )
         # Taxels.
         add(L.TAXELS, "Tensor:data", enc.tensors(b["taxels"]))
         # Scalars.
@@ -702,7 +900,11 @@ class Recorder:
             add(L.joints_q_target(f), "Scalars:scalars", enc.scalars(b["q_target"][:, j]))
             add(L.force_target(f), "Scalars:scalars", enc.scalars(b["target"][:, k]))
             add(L.force_measured(f), "Scalars:scalars", enc.scalars(b["measured"][:, k]))
-            add(L.force_normal(f), "Scalars:scalars", enc.scalars(np.stack([normal_t[:, k], normal_m[:, k]], 1)))
+            add(
+                L.force_normal(f),
+                "Scalars:scalars",
+                enc.scalars(np.stack([normal_t[:, k], normal_m[:, k]], 1)),
+            )
             add(L.force_ratio(f), "Scalars:scalars", enc.scalars(b["ratio"][:, k : k + 1]))
             add(L.contact_flags(f), "Scalars:scalars", enc.scalars(flags[:, k]))
         add(L.MU, "Scalars:scalars", enc.scalars(b["est"][:, 0:2]))
@@ -721,20 +923,36 @@ class Recorder:
 
         sp = self._sparse
         if sp["stage"]:
-            self.rec.send_columns(L.STAGE, index(sp["stage"]), rr.StateChange.columns(state=[r[2] for r in sp["stage"]]))
+            self.rec.send_columns(
+                L.STAGE,
+                index(sp["stage"]),
+                rr.StateChange.columns(state=[r[2] for r in sp["stage"]]),
+            )
         if sp["status"]:
-            self.rec.send_columns(L.SOLVER_STATUS, index(sp["status"]), rr.StateChange.columns(state=[r[2] for r in sp["status"]]))
+            self.rec.send_columns(
+                L.SOLVER_STATUS,
+                index(sp["status"]),
+                rr.StateChange.columns(state=[r[2] for r in sp["status"]]),
+            )
         if sp["note"]:
-            self.rec.send_columns(L.SOLVER_NOTE, index(sp["note"]), rr.TextLog.columns(
-                text=[r[2] for r in sp["note"]], level=["DEBUG"] * len(sp["note"])))  # fmt: skip
+            self.rec.send_columns(
+                L.SOLVER_NOTE,
+                index(sp["note"]),
+                rr.TextLog.columns(
+                    text=[r[2] for r in sp["note"]], level=["DEBUG"] * len(sp["note"])
+                ),
+            )
         if sp["events"]:
             levels = [_event_level(r[2]) for r in sp["events"]]
-            self.rec.send_columns(L.EVENTS, index(sp["events"]), rr.TextLog.columns(
-                text=[r[2] for r in sp["events"]], level=levels))  # fmt: skip
+            self.rec.send_columns(
+                L.EVENTS,
+                index(sp["events"]),
+                rr.TextLog.columns(text=[r[2] for r in sp["events"]], level=levels),
+            )
         for rows in sp.values():
             rows.clear()
 
-    # -- the end ---------------------------------------------------------------------------------------
+    # -- the end ----------------------------------------------------------------------------------
     def finish(self, result=None) -> Path:
         """Write the outcome (EpisodeResult.summary()) and close; returns the file's path."""
         summary = dict(result.summary()) if result is not None else {}
@@ -756,7 +974,6 @@ class Recorder:
             self.closed = True
             atexit.unregister(self.close)
             self.rec.disconnect()
-            self._stop_viewer()
 
     def __enter__(self) -> Recorder:
         return self
@@ -790,7 +1007,9 @@ def _col_major(R: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.swapaxes(R, -1, -2)).reshape(len(R), 9)
 
 
-def _cones(points: np.ndarray, normals: np.ndarray, mu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _cones(
+    points: np.ndarray, normals: np.ndarray, mu: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Friction cones as line strips: per contact its rim and 4 generators (5 strips).
 
     Apex at the contact, axis -n (out of the object), half-angle atan(mu) [rad].

@@ -1,0 +1,238 @@
+"""Replay a recorded grasp (.rrd) in the console's 3D view and monitor panel.
+
+The browser shows the same scene and plots as the live console, driven by the recording's
+TickRecords: a timeline slider, play/pause, playback speed and single steps forward and back
+replace the operator controls (nothing here touches a simulator).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import viser
+
+from app.console.frame import OVERLAYS, LoopStatus, ObjectGeometry, ViewFrame
+from app.console.panels import MonitorPanel
+from app.console.scene import SceneView
+from app.console.server import CAMERA_LOOK_AT, CAMERA_POSITION
+from tacdexgrasp.control.params import ControllerParams
+from tacdexgrasp.tick_record import TickRecord
+
+REPLAY_SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4")
+
+
+def replay_geometry(object_name: str) -> ObjectGeometry | None:
+    """The recorded object's rest surface in its object frame (deformables shown rigid)."""
+    from tacdexgrasp.sim.rig import SimRig
+
+    try:
+        rig = SimRig(object_name)
+    except (ValueError, FileNotFoundError):
+        return None
+    vertices, faces = rig.object.surface_mesh(rig.model, rig.data)
+    p, R = rig.object.pose(rig.data)
+    return ObjectGeometry((vertices - p) @ R, faces, tuple(rig.object.spec.color), False)
+
+
+def _params(values: dict) -> ControllerParams:
+    try:
+        return ControllerParams.from_dict(dict(values))
+    except (ValueError, TypeError):
+        return ControllerParams()
+
+
+class Replay:
+    """Plays TickRecords into the shared views (see module doc).
+
+    records: the recording's ticks in order; episode: its episode properties (object, method,
+    scenario, seed); params: its controller parameters.
+    """
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        records: list[TickRecord],
+        episode: dict | None = None,
+        params: dict | None = None,
+        geometry: ObjectGeometry | None = None,
+        render_hz: float = 30.0,
+    ):
+        if not records:
+            raise ValueError("the recording holds no ticks to replay")
+        self.server = server
+        self.records = records
+        self.times = np.array([r.time for r in records])
+        self.episode = episode or {}
+        self.params = _params(params or {})
+        self.geometry = geometry
+        self.period = 1.0 / render_hz
+        self.index = 0
+        self.playing = False
+        self.speed = 1.0
+        self.overlays = dict.fromkeys(OVERLAYS, True)
+        self.overlays["teleop"] = False
+        self.path = np.array([r.wrist_target for r in records])
+        self.frames = 0
+        self.problem = ""
+        self._t_anchor: tuple[float, float] | None = None
+        self._shown = -1
+        self._dirty = True
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.scene = SceneView(server)
+        self.monitor = MonitorPanel(server, capacity=450)
+        gui = server.gui
+        self.timeline = gui.add_slider("Tick", 0, len(records) - 1, 1, 0)
+        self.timeline.on_update(self._on_seek)
+        self.play = gui.add_checkbox("Play", False)
+        self.play.on_update(self._on_play)
+        self.speed_box = gui.add_dropdown("Speed [x real time]", REPLAY_SPEEDS, initial_value="1")
+        self.speed_box.on_update(self._on_speed)
+        back = gui.add_button("Step back", icon=viser.Icon.PLAYER_TRACK_PREV)
+        back.on_click(lambda event: self.step(-1))
+        forward = gui.add_button("Step", icon=viser.Icon.PLAYER_TRACK_NEXT)
+        forward.on_click(lambda event: self.step(+1))
+        with gui.add_folder("View", expand_by_default=False):
+            for key, label in OVERLAYS.items():
+                if key == "teleop":
+                    continue
+                box = gui.add_checkbox(label, True)
+                box.on_update(self._overlay_setter(key, box))
+
+    # -- GUI callbacks: plain state changes, picked up by the replay thread ---------------------
+    def _on_seek(self, event) -> None:
+        if event.client is not None:
+            self.seek(int(self.timeline.value))
+
+    def _on_play(self, event) -> None:
+        if event.client is not None:
+            self.playing = bool(self.play.value)
+            self._t_anchor = None
+
+    def _on_speed(self, event) -> None:
+        if event.client is not None:
+            self.speed = float(self.speed_box.value)
+            self._t_anchor = None
+
+    def _overlay_setter(self, key: str, box):
+        def set_overlay(event) -> None:
+            self.overlays[key] = bool(box.value)
+            self._dirty = True
+
+        return set_overlay
+
+    def seek(self, index: int) -> None:
+        self.index = int(np.clip(index, 0, len(self.records) - 1))
+        self._t_anchor = None
+        self._dirty = True
+
+    def step(self, delta: int) -> None:
+        self.playing = False
+        self.play.value = False
+        self.seek(self.index + delta)
+
+    # -- drawing ---------------------------------------------------------------------------------
+    def frame(self, index: int) -> ViewFrame:
+        r = self.records[index]
+        e = self.episode
+        status = LoopStatus(
+            rtf=self.speed if self.playing else 0.0, render_hz=0.0, speed=self.speed,
+            paused=not self.playing, estopped=r.stage == "estop",
+            object_name=str(e.get("object", "")),
+            method=str(e.get("method", r.method)), scenario=str(e.get("scenario", "")),
+            seed=int(e.get("seed", 0)), params=self.params,
+            message=f"replay: tick {r.tick} ({index + 1} / {len(self.records)})"
+            + (f"; {self.problem}" if self.problem else ""), message_is_error=bool(self.problem),
+            overlays=dict(self.overlays), mode="replay",
+        )  # fmt: skip
+        return ViewFrame(r, status, None, self.path, None, 1, self.geometry)
+
+    def draw(self) -> None:
+        index = self.index
+        if index != self._shown + 1 or self._shown < 0:
+            # a jump: refill the plots' window up to here
+            self.monitor.history.clear()
+            for r in self.records[max(0, index - self.monitor.history.capacity) : index]:
+                self.monitor.history.append(r, self.params.mu_init, self.params.mass_init)
+        frame = self.frame(index)
+        with self.server.atomic():
+            self.scene.update(frame)
+            self.monitor.update(frame)
+        self.timeline.value = index
+        self._shown = index
+        self._dirty = False
+        self.frames += 1
+
+    def advance(self, dt: float) -> None:
+        """Move the play head by dt [s] of wall time (x speed)."""
+        if not self.playing:
+            return
+        if self._t_anchor is None:
+            self._t_anchor = (time.perf_counter(), self.times[self.index])
+        wall0, sim0 = self._t_anchor
+        target = sim0 + (time.perf_counter() - wall0) * self.speed
+        index = int(np.searchsorted(self.times, target, side="right") - 1)
+        if index >= len(self.records) - 1:
+            index = len(self.records) - 1
+            self.playing = False
+            self.play.value = False
+        if index != self.index:
+            self.index = max(index, 0)
+            self._dirty = True
+
+    def run(self) -> None:
+        self._t_anchor = None
+        while not self._stop.is_set():
+            t0 = time.perf_counter()
+            self.advance(self.period)
+            if self._dirty or self._shown != self.index:
+                self.draw()
+            self._stop.wait(max(self.period - (time.perf_counter() - t0), 0.001))
+
+    def start(self) -> Replay:
+        self._thread = threading.Thread(target=self.run, name="console-replay", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+
+
+def open_replay(path, host: str = "127.0.0.1", port: int = 8080, verbose: bool = True):
+    """A server replaying the recording at `path`: (server, Replay), not yet started."""
+    from tacdexgrasp.recording import read_recording
+
+    recording = read_recording(Path(path))
+    records = recording.frames()
+    server = viser.ViserServer(host=host, port=port, verbose=verbose)
+    server.gui.configure_theme(show_share_button=False, brand_color=(230, 120, 20))
+    cam = server.initial_camera
+    cam.position, cam.look_at, cam.up = CAMERA_POSITION, CAMERA_LOOK_AT, (0.0, 0.0, 1.0)
+    geometry = replay_geometry(str(recording.episode.get("object", "")))
+    replay = Replay(server, records, recording.episode, recording.params, geometry)
+    replay.problem = recording.problem
+    return server, replay
+
+
+def run_replay(path, args) -> int:
+    """Serve a replay of the recording at `path` (blocking); Ctrl-C exits with status 0."""
+    host = getattr(args, "host", "127.0.0.1")
+    server, replay = open_replay(path, host=host, port=int(getattr(args, "port", 8080)))
+    print(
+        f"TacDexGrasp replay of {path} ({len(replay.records)} ticks) on "
+        f"http://{host}:{server.get_port()}; Ctrl-C to stop",
+        flush=True,
+    )
+    try:
+        replay.run()
+    except KeyboardInterrupt:
+        print("replay stopped", flush=True)
+    finally:
+        replay.stop()
+        server.stop()
+    return 0

@@ -36,13 +36,18 @@ def cmd_perf(args: argparse.Namespace) -> int:
             pass
         else:
             result.update(run_tick_bench())
+    elif args.what == "console":
+        from app.console.perf import run_console_bench
+
+        result = run_console_bench(seconds=args.seconds)
+    elif args.what == "record":
+        from tacdexgrasp.recording.perf import run_record_bench
+
+        result = run_record_bench()
     elif args.what == "sim":
         from tacdexgrasp.perf.sim_bench import run_sim_bench
 
         result = run_sim_bench(seconds=args.seconds)
-    else:
-        print(f"perf {args.what}: not available yet", file=sys.stderr)
-        return 2
     _print(result, args.json)
     return 0
 
@@ -61,7 +66,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         object=args.object, method=args.method, scenario=args.scenario, seed=args.seed,
         vary_object=args.seed > 0, params=params, external_grasp=grasp,
     )  # fmt: skip
-    result = Episode(config).run()
+    recorder = None
+    if args.record or args.live:
+        from tacdexgrasp.recording.recorder import Recorder
+
+        recorder = Recorder.for_episode(config, directory=args.recordings, live=args.live)
+    try:
+        result = Episode(config).run(on_tick=recorder)
+    finally:
+        if recorder is not None:
+            path = recorder.finish(locals().get("result"))
+            print(f"recording: {path}", file=sys.stderr)
     summary = result.summary()
     _print(summary, args.json)
     return 0 if result.success or not args.strict else 1
@@ -70,16 +85,40 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from tacdexgrasp.bench import run_bench
 
-    summary = run_bench(args.out, seeds=args.seeds, workers=args.workers)
+    record_dir = args.recordings if args.record else None
+    summary = run_bench(args.out, seeds=args.seeds, workers=args.workers, record_dir=record_dir)
     _print(summary, args.json)
     return 0
+
+
+def cmd_console(args: argparse.Namespace) -> int:
+    from app.console import run_console
+
+    return run_console(args)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from app.console import run_replay
+
+    return run_replay(args.file, args)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="tacdexgrasp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
+    from app.console import add_arguments
     from tacdexgrasp.control.registry import METHODS
     from tacdexgrasp.scenarios import SCENARIOS
+
+    console = sub.add_parser("console", help="serve the operator console on the simulated hand")
+    add_arguments(console)
+    console.set_defaults(func=cmd_console)
+
+    replay = sub.add_parser("replay", help="replay a recording (.rrd) in the console")
+    replay.add_argument("file", help="a recording written by --record or the console")
+    replay.add_argument("--host", default="127.0.0.1")
+    replay.add_argument("--port", type=int, default=8080)
+    replay.set_defaults(func=cmd_replay)
 
     run = sub.add_parser("run", help="run one episode headless and print its metrics")
     run.add_argument("--object", default="white_box", help="built-in name or object file")
@@ -90,6 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--grasp", help="grasp from an external planner (JSON, see README)")
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--strict", action="store_true", help="exit 1 when the episode fails")
+    run.add_argument("--record", action="store_true", help="record to Rerun (.rrd)")
+    run.add_argument("--live", choices=["web", "spawn"], help="also stream to a Rerun viewer")
+    run.add_argument("--recordings", default="recordings", help="folder for recordings")
     run.set_defaults(func=cmd_run)
 
     bench = sub.add_parser("bench", help="reproduce the paper's Tables I and II")
@@ -97,13 +139,15 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seeds", type=int, default=5, help="seeds per method and object")
     bench.add_argument("--workers", type=int, default=2, help="parallel worker processes")
     bench.add_argument("--json", action="store_true")
+    bench.add_argument("--record", action="store_true", help="record every episode (.rrd)")
+    bench.add_argument("--recordings", default="recordings", help="folder for recordings")
     bench.set_defaults(func=cmd_bench)
 
     perf = sub.add_parser("perf", help="benchmarks that print their figures")
     perf.add_argument("what", choices=["sim", "socp", "console", "record"])
     perf.add_argument("--json", action="store_true", help="print one JSON object")
     perf.add_argument("--n", type=int, default=10_000, help="solves for `perf socp`")
-    perf.add_argument("--seconds", type=float, default=5.0, help="simulated time for `perf sim`")
+    perf.add_argument("--seconds", type=float, default=5.0, help="time for `perf sim|console`")
     perf.set_defaults(func=cmd_perf)
     return parser
 

@@ -33,19 +33,29 @@ FORCE_PLOT_OBJECTS = ("apple", "soft_toy", "bottle", "shampoo")
 
 @dataclass(frozen=True)
 class Job:
+    """One episode of the bench; `record_dir` records it to Rerun there."""
+
     object: str
     method: str
     seed: int
     scenario: str = "transport"
+    record_dir: str | None = None
 
 
 def run_job(job: Job) -> EpisodeResult:
-    """Run one episode (in a worker); planning or physics errors become failed results."""
+    """Run one episode (in a worker process)."""
     config = EpisodeConfig(
         object=job.object, method=job.method, scenario=job.scenario, seed=job.seed,
         vary_object=job.seed > 0,
     )  # fmt: skip
-    return Episode(config).run()
+    if job.record_dir is None:
+        return Episode(config).run()
+    from tacdexgrasp.recording.recorder import Recorder
+
+    recorder = Recorder.for_episode(config, directory=job.record_dir)
+    result = Episode(config).run(on_tick=recorder)
+    recorder.finish(result)
+    return result
 
 
 def _progress(done: int, total: int, t0: float, stream=sys.stderr) -> None:
@@ -191,12 +201,16 @@ def plot_results(
 
 
 def run_bench(out: Path, seeds: int = 5, workers: int = 2, methods=PAPER_ORDER,
-              objects=PAPER_OBJECTS, progress: bool = True) -> dict:  # fmt: skip
+              objects=PAPER_OBJECTS, progress: bool = True, record_dir=None) -> dict:  # fmt: skip
     """Run the evaluation, print and write the tables, save the plots; return a summary."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [Job(o, m, s) for m in methods for o in objects for s in range(seeds)]
-    extra = [Job("cup", "tacdexgrasp", 0, "mass_steps"), Job("bottle", "tacdexgrasp", 0, "shake")]
+    rec = str(record_dir) if record_dir is not None else None
+    jobs = [Job(o, m, s, record_dir=rec) for m in methods for o in objects for s in range(seeds)]
+    extra = [
+        Job("cup", "tacdexgrasp", 0, "mass_steps", rec),
+        Job("bottle", "tacdexgrasp", 0, "shake", rec),
+    ]
     t0 = time.perf_counter()
     results = run_jobs(jobs + extra, workers, progress)
     wall = time.perf_counter() - t0

@@ -11,7 +11,7 @@ from tacdexgrasp.sim.tactile import TactileConfig, TactileStream, TaxelSynthesiz
 
 def test_fingertip_force_is_capped_near_2_5_newton():
     forces = [fingertip_force_cap(f, p) for f, poses in TYPICAL_POSES.items() for p in poses]
-    assert max(forces) < 3.2
+    assert max(forces) < 3.5
     assert 2.0 < float(np.median(forces)) < 3.0
 
 

@@ -29,7 +29,7 @@ def recorded(tmp_path_factory):
     """One short real episode recorded, with the TickRecords the controller produced."""
     directory = tmp_path_factory.mktemp("recordings")
     records: list[TickRecord] = []
-    with Recorder.for_episode(CONFIG, directory=directory, flush_every=25) as recorder:
+    with Recorder.for_episode(CONFIG, directory=directory) as recorder:
 
         def on_tick(record: TickRecord) -> None:
             records.append(record)
@@ -227,7 +227,7 @@ def test_sparse_signals_round_trip(tmp_path):
         _synthetic(4, stage="grasped", note="", held=True),
         _synthetic(5, stage="transport", events=("added 50 g (object now 95 g)",)),
     ]
-    recorder = Recorder(tmp_path / "s.rrd", flush_every=2)
+    recorder = Recorder(tmp_path / "s.rrd", flush_every=2, flush_interval=1e9)
     for r in records:
         recorder(r)
     recorder.close()
@@ -262,7 +262,7 @@ def test_exception_in_the_loop_still_leaves_a_complete_file(tmp_path):
 @pytest.fixture(scope="module")
 def small_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("small") / "small.rrd"
-    recorder = Recorder(path, flush_every=5)
+    recorder = Recorder(path, flush_every=5, flush_interval=1e9)
     for k in range(1, 41):
         recorder(_synthetic(k))
     recorder.close()

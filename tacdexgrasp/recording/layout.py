@@ -48,10 +48,10 @@ log/events                TextLog         `TickRecord.events`: stage changes (IN
 
 Recording properties (static, `rr.send_property`; each a column per recording):
 ``layout`` (layout_name, layout_version, stages, fingers, joints, links, flush_every,
-link_every), ``episode`` (object, method, scenario, seed, vary_object, software_version,
-started, external_grasp), ``params`` (ControllerParams.to_dict()), and, written by
-`Recorder.finish` / `close`, ``outcome`` (EpisodeResult.summary(), non-scalars as JSON, plus
-status "finished" | "closed" | "interrupted" | "error", and error).
+flush_interval, link_every), ``episode`` (object, method, scenario, seed, vary_object,
+software_version, started, external_grasp), ``params`` (ControllerParams.to_dict()), and,
+written by `Recorder.finish` / `close`, ``outcome`` (EpisodeResult.summary(), non-scalars as
+JSON, plus status "finished" | "closed" | "interrupted" | "error", and error).
 
 Precision: Scalars are float64; poses, points and arrows float32 (about 1e-7 relative, i.e.
 < 0.1 um here); taxels float32.

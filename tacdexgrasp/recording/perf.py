@@ -2,7 +2,9 @@
 
 `run_record_bench` runs the episode alternately without and with recording (`repeats` times
 each, so that drifts in machine speed hit both alike), and reports the median wall times,
-their ratio and the file size per simulated minute.
+their ratio and the file size per simulated minute. Wall times on a shared machine are noisy,
+so it also reports CPU times: of the whole process (Rerun's writer threads included) and of
+the loop's thread inside the recorder, which other processes barely disturb.
 """
 
 from __future__ import annotations
@@ -17,22 +19,40 @@ class _Stop(Exception):
     """Raised from on_tick to end an episode after `seconds` of simulated time."""
 
 
+class _Clock:
+    """Wall, process CPU and loop-thread CPU time [s] spent in a section, accumulated."""
+
+    def __init__(self):
+        self.wall = self.thread = 0.0
+
+    def __enter__(self):
+        self._t = (time.perf_counter(), time.thread_time())
+        return self
+
+    def __exit__(self, *exc):
+        self.wall += time.perf_counter() - self._t[0]
+        self.thread += time.thread_time() - self._t[1]
+
+
 def _run_once(config, seconds: float | None, directory: Path | None) -> dict:
     from tacdexgrasp.episode import Episode
     from tacdexgrasp.recording.recorder import Recorder
 
-    t0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     episode = Episode(config)
-    recorder = Recorder.for_episode(config, directory=directory) if directory else None
-    state = {"ticks": 0, "time": 0.0, "in_recorder": time.perf_counter() - t0}
+    inside = _Clock()
+    recorder = None
+    if directory is not None:
+        with inside:
+            recorder = Recorder.for_episode(config, directory=directory)
+    state = {"ticks": 0, "time": 0.0}
 
     def on_tick(record) -> None:
         state["ticks"] += 1
         state["time"] = record.time
         if recorder is not None:
-            t = time.perf_counter()
-            recorder(record)
-            state["in_recorder"] += time.perf_counter() - t
+            with inside:
+                recorder(record)
         if seconds is not None and record.time >= seconds:
             raise _Stop
 
@@ -41,19 +61,19 @@ def _run_once(config, seconds: float | None, directory: Path | None) -> dict:
         result = episode.run(on_tick=on_tick)
     except _Stop:
         pass
-    size, in_recorder = 0, 0.0
+    size = 0
     if recorder is not None:
-        t = time.perf_counter()
-        path = recorder.finish(result) if result is not None else recorder.path
-        recorder.close()
-        in_recorder = state["in_recorder"] + time.perf_counter() - t
+        with inside:
+            path = recorder.finish(result)
         size = Path(path).stat().st_size
     return {
-        "wall_s": time.perf_counter() - t0,
+        "wall_s": time.perf_counter() - wall0,
+        "cpu_s": time.process_time() - cpu0,
         "ticks": state["ticks"],
         "sim_time_s": state["time"],
         "bytes": size,
-        "in_recorder_s": in_recorder,
+        "in_recorder_s": inside.wall,
+        "in_recorder_cpu_s": inside.thread,
     }
 
 
@@ -70,11 +90,15 @@ def run_record_bench(
     at this simulation time [s] (None: run it to the end). repeats: runs of each kind,
     alternating. directory: where the recordings go (default: a temporary folder, removed).
 
-    Returns plain_wall_s and recorded_wall_s (medians [s]), overhead_ratio (recorded / plain),
-    overhead_percent, overhead_per_tick_ms; recorder_s (median time spent inside the
-    recorder: opening, every tick, finishing [s]) and recorder_percent (of plain_wall_s),
-    which is steadier than the difference of two noisy wall times; ticks, sim_time_s [s],
-    file_mb [MB, 1e6 bytes] and mb_per_sim_minute [MB/min].
+    Returns (times [s], medians over the runs):
+    plain_wall_s, recorded_wall_s, overhead_ratio (recorded / plain wall), overhead_percent,
+    overhead_per_tick_ms;
+    plain_cpu_s, recorded_cpu_s, cpu_overhead_percent: process CPU time, Rerun's threads
+    included (steadier than wall time when other processes share the machine);
+    recorder_s, recorder_cpu_s: wall and loop-thread CPU time spent inside the recorder
+    (opening, every tick, finishing), recorder_percent = recorder_cpu_s / plain_cpu_s,
+    recorder_per_tick_ms;
+    ticks, sim_time_s, file_mb [MB, 1e6 bytes], mb_per_sim_minute [MB/min].
     """
     from tacdexgrasp.episode import EpisodeConfig
 
@@ -88,29 +112,37 @@ def run_record_bench(
         for _ in range(repeats):
             plain.append(_run_once(config, seconds, None))
             recorded.append(_run_once(config, seconds, out))
-    p = statistics.median(r["wall_s"] for r in plain)
-    r = statistics.median(x["wall_s"] for x in recorded)
-    inside = statistics.median(x["in_recorder_s"] for x in recorded)
+
+    def median(runs, key):
+        return statistics.median(r[key] for r in runs)
+
+    p_wall, r_wall = median(plain, "wall_s"), median(recorded, "wall_s")
+    p_cpu, r_cpu = median(plain, "cpu_s"), median(recorded, "cpu_s")
+    inside_cpu = median(recorded, "in_recorder_cpu_s")
     last = recorded[-1]
+    ticks = max(last["ticks"], 1)
     minutes = last["sim_time_s"] / 60.0
     mb = last["bytes"] / 1e6
-    ticks = max(last["ticks"], 1)
     return {
         "object": object,
         "scenario": scenario,
         "repeats": repeats,
         "ticks": last["ticks"],
         "sim_time_s": last["sim_time_s"],
-        "plain_wall_s": p,
-        "recorded_wall_s": r,
-        "overhead_ratio": r / p,
-        "overhead_percent": 100.0 * (r / p - 1.0),
-        "overhead_per_tick_ms": 1e3 * (r - p) / ticks,
-        "recorder_s": inside,
-        "recorder_percent": 100.0 * inside / p,
-        "recorder_per_tick_ms": 1e3 * inside / ticks,
-        "plain_runs_s": [x["wall_s"] for x in plain],
-        "recorded_runs_s": [x["wall_s"] for x in recorded],
+        "plain_wall_s": p_wall,
+        "recorded_wall_s": r_wall,
+        "overhead_ratio": r_wall / p_wall,
+        "overhead_percent": 100.0 * (r_wall / p_wall - 1.0),
+        "overhead_per_tick_ms": 1e3 * (r_wall - p_wall) / ticks,
+        "plain_cpu_s": p_cpu,
+        "recorded_cpu_s": r_cpu,
+        "cpu_overhead_percent": 100.0 * (r_cpu / p_cpu - 1.0),
+        "recorder_s": median(recorded, "in_recorder_s"),
+        "recorder_cpu_s": inside_cpu,
+        "recorder_percent": 100.0 * inside_cpu / p_cpu,
+        "recorder_per_tick_ms": 1e3 * inside_cpu / ticks,
+        "plain_runs_s": [r["wall_s"] for r in plain],
+        "recorded_runs_s": [r["wall_s"] for r in recorded],
         "file_mb": mb,
         "mb_per_sim_minute": mb / minutes if minutes > 0 else float("nan"),
     }

@@ -321,7 +321,8 @@ class Recording:
         estimates and truths with NaN; poses, points, normals, forces, gravity_est, taxels
         and times with zeros; flags with False; stage, solver_status and note with "" (they
         are latest-at values of their changes); events with (). Scalars come back exactly
-        (float64); poses, points, normals and taxels from float32 (about 1e-7 relative).
+        (float64); poses, points and normals come back from float32 (about 1e-7 relative),
+        taxels stay float32.
         Link poses are not part of a TickRecord: see `transforms(layout.link_path(link))`.
         """
         if len(self.ticks) == 0:
@@ -351,8 +352,8 @@ class _Frames:
         self.n = len(rec.ticks)
         self._cache: dict = {}
 
-    def _align(self, ticks: np.ndarray, values: np.ndarray, fill) -> np.ndarray:
-        out = np.full((self.n, *values.shape[1:]), fill, dtype=float)
+    def _align(self, ticks: np.ndarray, values: np.ndarray, fill, dtype=float) -> np.ndarray:
+        out = np.full((self.n, *values.shape[1:]), fill, dtype=dtype)
         if len(ticks):
             k = np.searchsorted(self.rec.ticks, ticks)
             ok = (k < self.n) & (self.rec.ticks[np.minimum(k, self.n - 1)] == ticks)
@@ -435,7 +436,7 @@ class _Frames:
         if rec.has(L.TAXELS, "Tensor:data"):
             ticks, tx = rec.tensors(L.TAXELS)
             if len(ticks):
-                taxels = self._align(ticks, tx.astype(float), 0.0)
+                taxels = self._align(ticks, tx, 0.0, np.float32)  # float32 as stored
         events: dict[int, list[str]] = {}
         for t, _, text, _ in rec.texts(L.EVENTS):
             events.setdefault(t, []).append(text)
@@ -475,33 +476,34 @@ class _Frames:
         return self._align(col.ticks, v[:, 0].astype(float), 0.0)
 
     def one(self, k: int) -> TickRecord:
+        """The TickRecord of row k (its arrays are copies: callers may change them)."""
         b, rec = self.build(), self.rec
         shape = _taxel_shape(rec)
-        taxels = b["taxels"][k] if b["taxels"] is not None else np.zeros(shape)
+        taxels = b["taxels"][k].copy() if b["taxels"] is not None else np.zeros(shape)
         return TickRecord(
             time=float(rec.times[k]),
             tick=int(rec.ticks[k]),
             stage=b["stage"][k],
             method=str(rec.episode.get("method", "")),
-            q=b["q"][k],
-            q_target=b["q_target"][k],
-            wrist_position=b["hand"][0][k],
-            wrist_rotation=b["hand"][1][k],
-            wrist_target=b["wrist_target"][k],
-            object_position=b["object"][0][k],
-            object_rotation=b["object"][1][k],
+            q=b["q"][k].copy(),
+            q_target=b["q_target"][k].copy(),
+            wrist_position=b["hand"][0][k].copy(),
+            wrist_rotation=b["hand"][1][k].copy(),
+            wrist_target=b["wrist_target"][k].copy(),
+            object_position=b["object"][0][k].copy(),
+            object_rotation=b["object"][1][k].copy(),
             in_contact=b["flags"][k, :, 0] > 0.5,
-            contact_points=b["points"][k],
-            normals=b["normals"][k],
-            measured_forces=b["measured"][k],
-            target_forces=b["target"][k],
+            contact_points=b["points"][k].copy(),
+            normals=b["normals"][k].copy(),
+            measured_forces=b["measured"][k].copy(),
+            target_forces=b["target"][k].copy(),
             has_target=b["flags"][k, :, 1] > 0.5,
-            force_ratio=b["ratio"][k],
+            force_ratio=b["ratio"][k].copy(),
             at_limit=b["flags"][k, :, 2] > 0.5,
             taxels=taxels,
             mu_est=float(b["mu"][k, 0]),
             mass_est=float(b["mass"][k, 0]),
-            gravity_est=b["gravity"][k],
+            gravity_est=b["gravity"][k].copy(),
             mu_true=float(b["mu"][k, 1]),
             mass_true=float(b["mass"][k, 1]),
             solver_status=b["status"][k],

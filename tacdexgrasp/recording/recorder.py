@@ -4,9 +4,10 @@
         result = Episode(config).run(on_tick=recorder)
         recorder.finish(result)
 
-Ticks are buffered and written every `flush_every` ticks as one Arrow batch (one chunk per
-entity, see `layout`), built straight from numpy (per-tick cost: a few array copies; per
-block: one Arrow batch), so a crash or a kill loses about the last block at most.
+Ticks are buffered and written in blocks (every `flush_interval` seconds of wall time or
+`flush_every` ticks) as one Arrow batch with one chunk per entity (see `layout`), built
+straight from numpy: per tick a few array copies, per block one batch, so a crash or a kill
+loses about the last block at most.
 `last_flushed_tick` is the last tick known to be in the file. `close()` runs on `finish`, on
 leaving the `with` block (also on Ctrl-C / an exception) and at interpreter exit; a SIGKILL
 leaves a file without Rerun's end marker, possibly with a partial last message, which
@@ -180,6 +181,12 @@ class _Encoder:
         )
 
 
+@functools.lru_cache(maxsize=8)
+def _encoder(taxel_shape: tuple[int, ...]) -> _Encoder:
+    """One encoder per taxel shape and process (it only holds Arrow types)."""
+    return _Encoder(taxel_shape)
+
+
 @functools.lru_cache(maxsize=64)
 def _steps(n: int, step: int) -> pa.Array:
     """Offsets 0, step, 2 step, ... n step (int32), shared by columns of the same shape."""
@@ -215,6 +222,7 @@ def _quat_xyzw(R: np.ndarray) -> np.ndarray:
     return np.array([x, y, z, w])
 
 
+@functools.cache
 def _urdf_visuals(path: Path) -> dict[str, list[tuple[str, tuple, np.ndarray, np.ndarray, tuple]]]:
     """Per link: (shape, size, origin xyz, rotation, rgba) of each box/cylinder/sphere visual."""
     out: dict[str, list] = {}
@@ -324,15 +332,15 @@ def _wait_for_port(port: int, proc: subprocess.Popen | None, timeout: float = 15
 
 
 def _die_with_parent() -> None:
-    """In the viewer's process before exec: get SIGTERM when the recorder's process dies."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-        import signal
+    """Linux, in the viewer's process before exec: get SIGTERM when the thread that started
+    it dies (so a killed recorder leaves no viewer behind holding the ports)."""
+    import ctypes
+    import signal
 
-        try:
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-        except OSError:
-            pass
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
 
 
 def _has_display() -> bool:
@@ -350,6 +358,51 @@ def recording_name(object_name: str, method: str, when: datetime | None = None) 
     """'YYYYmmdd-HHMMSS_<object>_<method>.rrd'."""
     when = when or datetime.now()
     return f"{when:%Y%m%d-%H%M%S}_{_safe(object_name)}_{_safe(method)}.rrd"
+
+
+@functools.cache
+def _static_chunks(stage_names: tuple[str, ...]) -> list:
+    """The static scene and styles as Rerun chunks, built once per process."""
+    chunks = []
+    for entity, archetype in _static_archetypes(stage_names):
+        columns = [
+            rr.ComponentColumn(b.component_descriptor(), b, lengths=[len(b.as_arrow_array())])
+            for b in archetype.as_component_batches()
+        ]
+        chunks.append(rr.chunk.Chunk.from_columns(entity, [], columns))
+    return chunks
+
+
+def _static_archetypes(stage_names: tuple[str, ...]) -> list:
+    """(entity, archetype) of the static scene and styles."""
+    out = [
+        (L.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP),
+        (L.WORLD, rr.AnnotationContext([
+            rr.AnnotationInfo(id=k, label=f, color=L.FINGER_COLORS[f])
+            for k, f in enumerate(FINGERS)
+        ])),
+        (L.TABLE, rr.Boxes3D(centers=[[0.0, 0.0, -0.01]], half_sizes=[[0.4, 0.4, 0.01]],
+                             colors=[(150, 120, 90, 255)], fill_mode="solid")),
+    ]  # fmt: skip
+    for link, visuals in _urdf_visuals(URDF_PATH).items():
+        boxes = [v for v in visuals if v[0] == "box"]
+        if boxes:
+            out.append((f"{L.link_path(link)}/visual", rr.Boxes3D(
+                centers=[b[2] for b in boxes], half_sizes=[np.asarray(b[1]) / 2 for b in boxes],
+                quaternions=[rr.Quaternion(xyzw=_quat_xyzw(b[3])) for b in boxes],
+                colors=[tuple(int(255 * c) for c in b[4]) for b in boxes], fill_mode="solid",
+            )))  # fmt: skip
+    out += [(entity, rr.SeriesLines(names=names)) for entity, names in L.SERIES_NAMES.items()]
+    out += [
+        (L.STAGE, rr.StateConfiguration(values=list(stage_names))),
+        (L.CONTACTS, rr.Points3D.from_fields(radii=0.002)),
+        (L.NORMALS, rr.Arrows3D.from_fields(radii=0.0005)),
+        (L.ARROWS_MEASURED, rr.Arrows3D.from_fields(radii=0.0015)),
+        (L.ARROWS_TARGET, rr.Arrows3D.from_fields(radii=0.0008)),
+        (L.CONES, rr.LineStrips3D.from_fields(radii=0.0003)),
+        (L.WRIST_TARGET, rr.Points3D.from_fields(radii=0.004, colors=[(255, 0, 255)])),
+    ]
+    return out
 
 
 def _reserve(directory: Path, name: str) -> Path:
@@ -391,8 +444,10 @@ class Recorder:
     that are not bool/int/float/str are stored as JSON). spec: the ObjectSpec, for the
     object's shape in the 3D view (optional). live: None (file only), "web" (a web viewer on
     127.0.0.1, see `viewer_url`) or "spawn" (the native viewer, when there is a display).
-    flush_every: ticks per write (about 1 s at 30 Hz). Writes are pipelined: a kill loses
-    the ticks not yet handed over (< flush_every) and, rarely, the block still being written.
+    flush_interval [s] (wall time), flush_every [ticks]: a block is written when either is
+    reached, and at close: about twice a second in a headless run (which runs faster than
+    real time) and every 15 ticks live at 30 Hz. A kill loses the ticks not yet handed over
+    and, rarely, the block still being written (see `last_flushed_tick`).
     link_every: log the link transforms every that many ticks (1 = every tick).
     """
 
@@ -403,7 +458,8 @@ class Recorder:
         properties: dict | None = None,
         spec=None,
         live: str | None = None,
-        flush_every: int = 30,
+        flush_every: int = 300,
+        flush_interval: float = 0.5,
         link_every: int = 1,
         web_port: int = 9090,
         grpc_port: int = 9876,
@@ -413,10 +469,14 @@ class Recorder:
             raise ValueError(f"live must be one of {LIVE_MODES}, got {live!r}")
         if int(flush_every) < 1 or int(link_every) < 1:
             raise ValueError("flush_every and link_every must be integers >= 1")
+        if not flush_interval >= 0:
+            raise ValueError(f"flush_interval must be >= 0 s, got {flush_interval!r}")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.live = live
         self.flush_every = int(flush_every)
+        self.flush_interval = float(flush_interval)
+        self._next_flush = time.monotonic() + self.flush_interval
         self.link_every = int(link_every)
         self.viewer_url: str | None = None
         self._viewer: subprocess.Popen | None = None
@@ -441,7 +501,7 @@ class Recorder:
         for name, values in (properties or {}).items():
             self.send_property(name, values)
         self._log_static(spec)
-        self.rec.flush()
+        self.rec.flush(timeout_sec=0.0)
         atexit.register(self.close)
 
     @classmethod
@@ -520,7 +580,7 @@ class Recorder:
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
-                preexec_fn=_die_with_parent,
+                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
             )
             atexit.register(self.stop_viewer)
             try:
@@ -582,63 +642,15 @@ class Recorder:
                 "joints": list(JOINT_NAMES),
                 "links": self._links.links,
                 "flush_every": self.flush_every,
+                "flush_interval": self.flush_interval,
                 "link_every": self.link_every,
             },
         )
 
     def _log_static(self, spec) -> None:
-        rec = self.rec
-        rec.log(L.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        rec.log(
-            L.WORLD,
-            rr.AnnotationContext(
-                [
-                    rr.AnnotationInfo(id=k, label=f, color=L.FINGER_COLORS[f])
-                    for k, f in enumerate(FINGERS)
-                ]
-            ),
-            static=True,
-        )
-        rec.log(
-            L.TABLE,
-            rr.Boxes3D(
-                centers=[[0.0, 0.0, -0.01]],
-                half_sizes=[[0.4, 0.4, 0.01]],
-                colors=[(150, 120, 90, 255)],
-                fill_mode="solid",
-            ),
-            static=True,
-        )
-        for link, visuals in self._links.visuals.items():
-            boxes = [v for v in visuals if v[0] == "box"]
-            if not boxes:
-                continue
-            rec.log(
-                f"{L.link_path(link)}/visual",
-                rr.Boxes3D(
-                    centers=[b[2] for b in boxes],
-                    half_sizes=[np.asarray(b[1]) / 2 for b in boxes],
-                    quaternions=[rr.Quaternion(xyzw=_quat_xyzw(b[3])) for b in boxes],
-                    colors=[tuple(int(255 * c) for c in b[4]) for b in boxes],
-                    fill_mode="solid",
-                ),
-                static=True,
-            )
+        self.rec.send_chunks(_static_chunks(tuple(self._stage_names)))
         if spec is not None:
             self._log_object_shape(spec)
-        for entity, names in L.SERIES_NAMES.items():
-            rec.log(entity, rr.SeriesLines(names=names), static=True)
-        rec.log(L.STAGE, rr.StateConfiguration(values=self._stage_names), static=True)
-        rec.log(L.CONTACTS, rr.Points3D.from_fields(radii=0.002), static=True)
-        rec.log(L.NORMALS, rr.Arrows3D.from_fields(radii=0.0005), static=True)
-        rec.log(L.ARROWS_MEASURED, rr.Arrows3D.from_fields(radii=0.0015), static=True)
-        rec.log(L.ARROWS_TARGET, rr.Arrows3D.from_fields(radii=0.0008), static=True)
-        rec.log(L.CONES, rr.LineStrips3D.from_fields(radii=0.0003), static=True)
-        rec.log(
-            L.WRIST_TARGET,
-            rr.Points3D.from_fields(radii=0.004, colors=[(255, 0, 255)]),
-            static=True,
-        )
 
     def _log_object_shape(self, spec) -> None:
         color = tuple(int(255 * c) for c in spec.color[:3]) + (160,)
@@ -673,7 +685,7 @@ class Recorder:
 
     # -- per tick ---------------------------------------------------------------------------------
     def _allocate(self, record: TickRecord) -> None:
-        self._encoder = _Encoder(np.shape(record.taxels))
+        self._encoder = _encoder(tuple(np.shape(record.taxels)))
         self._taxel_shape = np.shape(record.taxels)
         self._new_block()
 
@@ -748,7 +760,7 @@ class Recorder:
         for text in record.events:
             self._sparse["events"].append((*stamp, str(text)))
         self._n += 1
-        if self._n >= self.flush_every:
+        if self._n >= self.flush_every or time.monotonic() >= self._next_flush:
             self.flush()
 
     # -- writing ----------------------------------------------------------------------------------
@@ -761,8 +773,18 @@ class Recorder:
         """
         if self.closed:
             return
+        self._next_flush = time.monotonic() + self.flush_interval
         self.rec.flush()
         self.last_flushed_tick = self._pending_tick
+        self._hand_over()
+        if wait:
+            self.rec.flush()
+            self.last_flushed_tick = self._pending_tick
+        else:
+            self.rec.flush(timeout_sec=0.0)
+
+    def _hand_over(self) -> None:
+        """Send the buffered block to Rerun (which writes it in its own threads)."""
         n = self._n
         if n:
             self.rec.send_record_batch(self._dense_batch(n))
@@ -771,11 +793,6 @@ class Recorder:
             self._pending_tick = int(self._buf["tick"][n - 1])
             self._n = 0
             self._new_block()
-        if wait:
-            self.rec.flush()
-            self.last_flushed_tick = self._pending_tick
-        else:
-            self.rec.flush(timeout_sec=0.0)
 
     def _dense_batch(self, n: int) -> pa.RecordBatch:
         enc, b = self._encoder, {k: v[:n] for k, v in self._buf.items()}
@@ -967,13 +984,13 @@ class Recorder:
         if self.closed:
             return
         try:
-            self.flush(wait=True)
+            self._hand_over()
             self.send_property(L.PROP_OUTCOME, {"status": status, **summary})
-            self.rec.flush()
         finally:
             self.closed = True
             atexit.unregister(self.close)
-            self.rec.disconnect()
+            self.rec.disconnect()  # flushes everything, writes the end marker and footer
+            self.last_flushed_tick = self._pending_tick
 
     def __enter__(self) -> Recorder:
         return self

@@ -94,12 +94,14 @@ class SimWrist:
         self._accel = m.sensor(ACCEL_SENSOR).adr[0]
         self._trajectory: Trajectory = Hold(start, 0.0)
         self._t0 = 0.0
+        self._at_end = False
         self._quat = np.zeros(4)
 
     def follow(self, trajectory: Trajectory) -> None:
         """Start following `trajectory` now."""
         self._trajectory = trajectory
         self._t0 = self._rig.data.time
+        self._at_end = False
 
     def command_pose(self, position, rotation) -> None:
         """Move to a pose at the mount's speed limits."""
@@ -120,6 +122,9 @@ class SimWrist:
 
     def update_mount(self) -> None:
         """Move the mount to the commanded pose at the current time."""
+        if self._at_end:
+            return
+        self._at_end = not self.busy
         pose = self.commanded_pose()
         d = self._rig.data
         d.mocap_pos[self._mocap] = pose.position
@@ -185,8 +190,8 @@ class SimRig:
         self.hand = SimHand(self)
         self.wrist = SimWrist(self, wrist_pose)
         self.sensors = TactileStream(self.model, self.tactile_config, seed=seed)
-        self._push_force = np.zeros(3)
         self._push_until = -1.0
+        self._pushing = False
 
     @property
     def time(self) -> float:
@@ -202,9 +207,9 @@ class SimRig:
         m, d = self.model, self.data
         for _ in range(n):
             self.wrist.update_mount()
-            if self.object is not None:
-                active = d.time < self._push_until
-                self.object.apply_force(d, self._push_force if active else np.zeros(3))
+            if self._pushing and d.time >= self._push_until:
+                self.object.clear_force(d)
+                self._pushing = False
             mujoco.mj_step(m, d)
             if self.sensors.due(d.time):
                 self.sensors.sample(m, d)
@@ -243,9 +248,9 @@ class SimRig:
             raise ValueError(f"push force must be 3 finite numbers [N], got {force!r}")
         if not duration > 0:
             raise ValueError(f"push duration must be > 0 s, got {duration!r}")
-        self._require_object()
-        self._push_force = force
+        self._require_object().apply_force(self.data, force)
         self._push_until = self.time + duration
+        self._pushing = True
 
     def set_friction(self, mu: float) -> None:
         """Use friction coefficient `mu` for the object from now on."""

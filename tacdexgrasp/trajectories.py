@@ -6,6 +6,7 @@ rotation). It is hardware-neutral: the simulated mount and a real arm follow the
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +55,7 @@ class Waypoints(Trajectory):
             raise ValueError(f"segment durations must be > 0 s, got {durations}")
         self.poses = poses
         self.times = np.concatenate(([0.0], np.cumsum(durations)))
+        self._times = self.times.tolist()
         self.duration = float(self.times[-1])
         self._same_rotation = [
             bool(np.allclose(a.rotation, b.rotation))
@@ -66,8 +68,8 @@ class Waypoints(Trajectory):
 
     def pose(self, t: float) -> Pose:
         t = min(max(t, 0.0), self.duration)
-        i = int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.poses) - 2))
-        s = min_jerk((t - self.times[i]) / (self.times[i + 1] - self.times[i]))
+        i = min(max(bisect_right(self._times, t) - 1, 0), len(self.poses) - 2)
+        s = min_jerk((t - self._times[i]) / (self._times[i + 1] - self._times[i]))
         a, b = self.poses[i], self.poses[i + 1]
         position = a.position + s * (b.position - a.position)
         if self._same_rotation[i]:
@@ -115,12 +117,13 @@ class Sequence(Trajectory):
             raise ValueError("a sequence needs at least one trajectory")
         self.parts = parts
         self.starts = np.concatenate(([0.0], np.cumsum([p.duration for p in parts])))
+        self._starts = self.starts.tolist()
         self.duration = float(self.starts[-1])
 
     def pose(self, t: float) -> Pose:
         t = min(max(t, 0.0), self.duration)
-        i = int(np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.parts) - 1))
-        return self.parts[i].pose(t - self.starts[i])
+        i = min(max(bisect_right(self._starts, t) - 1, 0), len(self.parts) - 1)
+        return self.parts[i].pose(t - self._starts[i])
 
 
 # Letter strokes in a unit box (x to the right, z up), traced as one polyline each.

@@ -8,7 +8,7 @@ loop, `run()` drives a whole headless episode and returns its metrics.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import numpy as np
@@ -190,9 +190,16 @@ class Episode:
     def estopped(self) -> bool:
         return self._estop
 
+    def update_params(self, params: ControllerParams) -> None:
+        """Use new controller parameters from the next tick on (estimates are kept)."""
+        self.method.update_params(params)
+        self.config = replace(self.config, params=params)
+        self.note_event("controller parameters changed")
+
     def _open_and_hold(self) -> None:
         q_open = self.plan.q_pregrasp if self.plan is not None else np.zeros(16)
         self.rig.hand.command(q_open)
+        self.last_report = TickReport(self.rig.hand.target)  # no stale force targets
         state = self.rig.wrist.state()
         self.rig.wrist.follow(Hold(Pose(state.position, state.rotation), 0.0))
 
@@ -204,6 +211,7 @@ class Episode:
 
     def _fail(self, reason: str) -> None:
         self.failure = reason
+        self.last_report = TickReport(self.rig.hand.target)
         self.metrics.fail(reason)
         self._set_stage(Stage.FAILED)
 

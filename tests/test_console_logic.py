@@ -45,7 +45,9 @@ def fast_forward(console: Console, predicate, max_ticks: int = 400) -> None:
 
 
 def notified(viewer: HeadlessViewer, text: str) -> bool:
-    return any(text in (n.get("title", "") + " " + n.get("body", "")) for n in viewer.notifications())
+    return any(
+        text in (n.get("title", "") + " " + n.get("body", "")) for n in viewer.notifications()
+    )
 
 
 @pytest.fixture
@@ -159,10 +161,8 @@ def test_estop_latches_until_rearm(console, viewers):
     loop.step_once()
     assert loop.episode.stage.value == "predicted"
     # any viewer may stop; this one through the hotkey command (Esc)
-    estop_command = next(
-        h for h in console.server.gui._command_handle_from_uuid.values() if h.hotkey == "escape"
-    )
-    b.trigger(estop_command)
+    assert console.estop_command.hotkey == "escape"
+    b.trigger(console.estop_command)
     pump(console, lambda: loop.episode.estopped, what="the E-stop")
     assert loop.episode.stage.value == "estop"
     wait_until(lambda: notified(a, "E-STOP") and notified(b, "E-STOP"), what="E-stop notices")
@@ -299,10 +299,10 @@ def test_teleop_gizmo_moves_the_wrist(console, viewers):
 
 
 def test_replay_shares_the_views(tmp_path):
+    import viser
+
     from app.console.replay import Replay, replay_geometry
     from tacdexgrasp.episode import Episode
-
-    import viser
 
     ep = Episode(EpisodeConfig())
     records = [ep.tick() for _ in range(5)]

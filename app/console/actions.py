@@ -163,6 +163,9 @@ def _set_speed(loop: ConsoleLoop, cmd: c.SetSpeed) -> str:
 
 # -- disturbances -----------------------------------------------------------------------------
 def _add_mass(loop: ConsoleLoop, cmd: c.AddMass) -> str:
+    if cmd.duration > 0:
+        loop.episode.pour(float(cmd.mass), float(cmd.duration))
+        return f"pouring {cmd.mass * 1000:.0f} g over {cmd.duration:g} s"
     loop.episode.add_mass(float(cmd.mass))
     return f"added {cmd.mass * 1000:.0f} g"
 

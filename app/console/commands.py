@@ -123,9 +123,10 @@ class SetSpeed(Command):
 # -- disturbances ----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class AddMass(Command):
-    """Add `mass` [kg] to the object."""
+    """Add `mass` [kg] to the object: at once, or poured over `duration` [s] (rice)."""
 
     mass: float
+    duration: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -39,8 +39,15 @@ PARAM_SLIDERS: tuple[tuple[str, str, float, float, float, float], ...] = (
 )
 """(parameter, label, min, max, step, SI per GUI unit; 0 for integer windows)."""
 
-CLOSE_VIEW = np.array([0.10, -0.16, 0.07])
+CLOSE_VIEW = np.array([0.15, -0.24, 0.10])
 """Camera offset from the grasp for "Look at the hand" [m]."""
+
+STAGE_BUTTONS = (
+    ("predict", "blue", c.Predict), ("grasp", "teal", c.Grasp),
+    ("transport", "green", c.Transport), ("release", "gray", c.Release),
+    ("reset", "gray", c.Reset),
+)  # fmt: skip
+"""(action, colour, command): the stage buttons; each is enabled only when Episode.can says so."""
 
 PUSH_DIRECTIONS = {
     "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0),
@@ -61,10 +68,7 @@ class Operator(Protocol):
 
 
 def speed_label(speed: float) -> str:
-    if speed <= 0:
-        return "max"
-    text = f"{speed:g}"
-    return text
+    return "max" if speed <= 0 else f"{speed:g}"
 
 
 def parse_speed(label: str) -> float:
@@ -101,27 +105,21 @@ class ClientControls:
             hint="Latching emergency stop: opens the hand and holds the wrist. Any viewer may "
             "press it; re-arm needs control.",
         )  # fmt: skip
-        self._on_click(self.estop, c.EStop, gated=False)
+        self._on_click(self.estop, c.EStop)
         self.rearm = gui.add_button("Re-arm", color="orange", order=3)
-        self._on_click(self.rearm, c.Rearm, gated=False)
+        self._on_click(self.rearm, c.Rearm)
 
         tabs = gui.add_tab_group(order=4)
         with tabs.add_tab("Run", icon=viser.Icon.PLAYER_PLAY):
             self.stage_buttons = {}
-            for action, label, color in (
-                ("predict", "Predict", "blue"), ("grasp", "Grasp", "teal"),
-                ("transport", "Transport", "green"), ("release", "Release", "gray"),
-                ("reset", "Reset", "gray"),
-            ):  # fmt: skip
-                button = gui.add_button(label, color=color)
-                command = {"predict": c.Predict, "grasp": c.Grasp, "transport": c.Transport,
-                           "release": c.Release, "reset": c.Reset}[action]  # fmt: skip
-                self._on_click(button, command, gated=False)
+            for action, color, command in STAGE_BUTTONS:
+                button = gui.add_button(command.__name__, color=color)
+                self._on_click(button, command)
                 self.stage_buttons[action] = button
             self.pause = self._gate(gui.add_checkbox("Pause", status.paused))
             self.pause.on_update(self._input("pause", lambda: c.SetPaused(self.pause.value)))
             self.step = gui.add_button("Single step", icon=viser.Icon.PLAYER_TRACK_NEXT)
-            self._on_click(self.step, c.Step, gated=False)
+            self._on_click(self.step, c.Step)
             options = SPEEDS if speed_label(status.speed) in SPEEDS else (
                 *SPEEDS, speed_label(status.speed))  # fmt: skip
             self.speed = self._gate(
@@ -165,10 +163,15 @@ class ClientControls:
             self.load.on_click(self._input("load", lambda: c.LoadPreset(self.preset_path.value)))
 
         with tabs.add_tab("Disturb", icon=viser.Icon.BOLT):
-            self.mass = self._gate(gui.add_slider("Mass to add [g]", 5.0, 200.0, 5.0, 30.0))
+            self.mass = self._gate(gui.add_slider("Mass to add [g]", 5.0, 200.0, 5.0, 15.0))
+            self.pour_time = self._gate(
+                gui.add_slider("Pour over [s] (0: at once)", 0.0, 5.0, 0.1, 1.5)
+            )
             self.add_mass = self._gate(gui.add_button("Add mass"))
             self.add_mass.on_click(
-                self._input("add mass", lambda: c.AddMass(self.mass.value / 1e3))
+                self._input(
+                    "add mass", lambda: c.AddMass(self.mass.value / 1e3, self.pour_time.value)
+                )
             )
             self.push_force = self._gate(gui.add_slider("Push [N]", 0.1, 3.0, 0.1, 0.5))
             self.push_dir = self._gate(
@@ -229,10 +232,9 @@ class ClientControls:
     def _input(self, what: str, make: Callable[[], c.Command]) -> Callable:
         return self._guard(what, lambda: self.console.submit(self.client_id, make()))
 
-    def _on_click(self, button, command_type, gated: bool) -> None:
+    def _on_click(self, button, command_type) -> None:
+        """A button whose enabled state sync() sets itself (stage legality, not just the lock)."""
         button.on_click(self._input(command_type.__name__, command_type))
-        if gated:
-            self._gate(button)
 
     def _gate(self, handle):
         self._gated.append(handle)
@@ -271,8 +273,8 @@ class ClientControls:
     def _look_at_hand(self) -> None:
         """Move this browser's camera close to the grasp (a view change, not a command)."""
         target = np.asarray(self.console.focus_point(), float)
-        self.client.camera.look_at = target
-        self.client.camera.position = target + CLOSE_VIEW
+        self.client.camera.position = target + CLOSE_VIEW  # viser: position first, then
+        self.client.camera.look_at = target  # look_at, to look at a fixed point
 
     @staticmethod
     def _object_choice(name: str) -> str:

@@ -13,9 +13,6 @@ import numpy as np
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.tick_record import TickRecord
 
-ACTIONS = ("predict", "grasp", "transport", "release", "reset", "rearm", "wrist")
-"""Operator actions whose legality the controls show (stage buttons, re-arm, wrist motions)."""
-
 FORCE_STAGES = ("closing", "grasped", "transport", "done")
 """Stages in which the method's force targets are live (elsewhere they are stale)."""
 

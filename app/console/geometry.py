@@ -11,14 +11,18 @@ from scipy.spatial.transform import Rotation
 from tacdexgrasp.kinematics import HandKinematics
 from tacdexgrasp.types import FINGERS
 
-TAXEL_SCALE = 0.3
-"""Taxel arrow length per newton [m/N] (a taxel carries a fraction of the pad's force)."""
+TAXEL_LENGTH = 0.008
+"""Length of the most loaded taxel's arrow [m]: the taxel field shows the pressure's shape;
+the finger arrows show its magnitude."""
+
+TAXEL_FLOOR = 0.02
+"""Taxel force [N] drawn at full length at least (so that noise on an idle pad stays short)."""
 
 TAXEL_STUB = 0.0025
 """Length of the arrow drawn at an unloaded taxel, along the pad normal [m]."""
 
-FORCE_SCALE = 0.05
-"""Finger force arrow length per newton [m/N]."""
+FORCE_SCALE = 0.03
+"""Finger force arrow length per newton [m/N] (2.5 N, the hand's limit: 7.5 cm)."""
 
 CONE_HEIGHT = 0.025
 """Height of the drawn friction cones [m]."""
@@ -90,13 +94,14 @@ def pad_poses_world(
 
 def taxel_arrows(
     taxels: np.ndarray, pad_R: np.ndarray, pad_p: np.ndarray, taxel_xy: np.ndarray,
-    scale: float = TAXEL_SCALE, stub: float = TAXEL_STUB,
+    length: float = TAXEL_LENGTH, floor: float = TAXEL_FLOOR, stub: float = TAXEL_STUB,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Arrows (4 * rows * cols, 2, 3) of each taxel's force on the object, with colours.
 
     taxels: (4, rows, cols, 3) [N] object-on-taxel forces in the sensor frame; the arrow shows
-    the finger's force on the object (the negative), from the taxel outward. Unloaded taxels
-    get a short grey stub along the pad normal so the 10 x 10 grid stays visible.
+    the finger's force on the object (the negative), from the taxel outward, `length` [m] for
+    the most loaded taxel of the frame (or for `floor` [N] if none carries more). Unloaded
+    taxels get a short grey stub along the pad normal so the 10 x 10 grid stays visible.
     """
     n_f, rows, cols, _ = taxels.shape
     local = np.zeros((rows * cols, 3))
@@ -105,10 +110,11 @@ def taxel_arrows(
     force = -np.einsum("fij,fnj->fni", pad_R, taxels.reshape(n_f, -1, 3))
     magnitude = np.linalg.norm(force, axis=-1)
     normal = pad_R[:, :, 2][:, None, :]
+    peak = max(float(magnitude.max()), floor)
+    scale = length / peak
     loaded = magnitude * scale > stub
     vec = np.where(loaded[..., None], force * scale, normal * stub)
     points = np.stack([tails, tails + vec], axis=2).reshape(-1, 2, 3)
-    peak = max(float(magnitude.max()), 1e-6)
     heat = np.clip(magnitude / peak, 0.0, 1.0).reshape(-1, 1)
     hot = (np.array([255, 140, 0]) * (0.4 + 0.6 * heat)).astype(np.uint8)
     colors = np.where(loaded.reshape(-1, 1), hot, GREY)

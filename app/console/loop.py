@@ -44,6 +44,7 @@ class Notice:
     is_error: bool = False
     client_id: int | None = None
     command: str = ""
+    alert: bool = False  # not an error, but shown in red (the E-stop)
 
 
 @dataclass(frozen=True)
@@ -58,8 +59,8 @@ class Latency:
 class ConsoleLoop:
     """Owner of the episode (see module doc).
 
-    on_frame(ViewFrame): called on the loop thread after ticks, at most `render_hz` times a
-    second and right after commands were applied. on_notice(Notice): outcomes of commands.
+    on_frame(ViewFrame): called on the loop thread on a `render_hz` schedule and right after
+    commands were applied. on_notice(Notice): outcomes of commands (errors included).
     speed: simulated seconds per wall second (0 = as fast as possible).
     """
 
@@ -86,6 +87,7 @@ class ConsoleLoop:
         self.message, self.message_is_error = "", False
         self.latencies: deque[Latency] = deque(maxlen=2000)
         self.frames = 0
+        self.periodic_frames = 0  # frames drawn on the render_hz schedule (not for commands)
         self.draw_times: deque[float] = deque(maxlen=600)  # on_frame durations [s]
         self.tick_times: deque[float] = deque(maxlen=600)  # episode.tick durations [s]
         self.last_frame: ViewFrame | None = None
@@ -131,9 +133,7 @@ class ConsoleLoop:
 
     def set_params(self, params: ControllerParams, origin: int | None) -> None:
         """New controller parameters from the next tick on (estimates are kept)."""
-        ep = self.episode
-        ep.method.update_params(params)
-        ep.config = replace(ep.config, params=params)
+        self.episode.update_params(params)
         self.params_version += 1
         self.params_origin = origin
 
@@ -153,6 +153,7 @@ class ConsoleLoop:
         episode.tick()
         self.episode = episode
         self._new_records.clear()
+        self._tick_walls.clear()  # rates must not mix two episodes' clocks
         self.object_geometry: ObjectGeometry | None = object_geometry(episode.rig)
         self.teleop_goal = None
         self.episode_id += 1
@@ -193,7 +194,7 @@ class ConsoleLoop:
             self._notify(Notice(text, True, item.client_id, name))
         else:
             if text:
-                self._notify(Notice(text, False, item.client_id, name))
+                self._notify(Notice(text, False, item.client_id, name, alert=name == "EStop"))
         self._done(item, name)
 
     def _done(self, item: c.Queued, name: str) -> None:
@@ -201,7 +202,7 @@ class ConsoleLoop:
         self._unshown.append(replace(item, applied=time.perf_counter()))
 
     def _notify(self, notice: Notice) -> None:
-        self.message, self.message_is_error = notice.text, notice.is_error
+        self.message, self.message_is_error = notice.text, notice.is_error or notice.alert
         if self.on_notice is not None:
             try:
                 self.on_notice(notice)
@@ -294,7 +295,7 @@ class ConsoleLoop:
     # -- running -------------------------------------------------------------------------------
     def _anchor(self) -> None:
         self._anchor_wall = time.perf_counter()
-        self._anchor_sim = self.episode.rig.time if hasattr(self, "episode") else 0.0
+        self._anchor_sim = self.episode.rig.time
 
     def _tick_due(self, now: float) -> float:
         """Seconds until the next tick is due (<= 0: now; inf: paused)."""
@@ -324,6 +325,7 @@ class ConsoleLoop:
             now = time.perf_counter()
             if now >= next_render:
                 self.render()
+                self.periodic_frames += 1
                 # fixed deadlines keep the average at render_hz; after a stall, start afresh
                 next_render = max(next_render + period, now)
             now = time.perf_counter()
@@ -384,6 +386,5 @@ def _object_label(obj, spec: ObjectSpec) -> str:
 
 
 def _wrist_trajectory(wrist):
-    """The trajectory the wrist follows (SimWrist keeps it private; see the issue note)."""
-    traj = getattr(wrist, "trajectory", None)
-    return traj if traj is not None else getattr(wrist, "_trajectory", None)
+    """The trajectory the wrist follows (None for hardware that does not say)."""
+    return getattr(wrist, "trajectory", None)

@@ -142,6 +142,12 @@ def _banner(stage: str, st) -> str:
 def _status_line(frame: ViewFrame) -> str:
     r, st = frame.record, frame.status
     speed = "max" if st.speed <= 0 else f"{st.speed:g}x"
+    if st.mode == "replay":
+        return (
+            f"**replay** at {speed} · **solve** {r.solve_time_s * 1e3:.2f} ms · "
+            f"t = {r.time:.2f} s  \n{html.escape(st.object_name)} · {st.method} · {st.scenario}"
+            f" · seed {st.seed}"
+        )
     return (
         f"**RTF** {st.rtf:.2f}x (speed {speed}) · **control** {st.control_hz:.1f} Hz · "
         f"**console** {st.render_hz:.0f} Hz · **solve** {r.solve_time_s * 1e3:.2f} ms · "

@@ -4,7 +4,11 @@ Prints (as a dict) the console's frame rate with every overlay shown while the r
 object in transport in real time, and the command-to-effect latency: in the process (queued
 -> applied by the loop -> the first frame showing it handed to viser) and over the wire (a
 headless viewer changes an overlay toggle -> the scene update arrives back at it). Targets:
->= 30 Hz, p95 <= 50 ms. No browser is needed.
+>= 30 Hz, p95 <= 50 ms. No browser is needed (a browser's own drawing is not measured).
+
+console_update_hz counts every frame (the 30 Hz schedule plus one right after each applied
+command); scheduled_frames_hz the schedule alone; viewer_frames_hz the taxel-arrow updates that
+reached the headless viewer (frames whose taxels did not change send none).
 """
 
 from __future__ import annotations
@@ -56,6 +60,7 @@ def run_console_bench(
         time.sleep(0.5)
         # measured window, real time, every overlay on
         frames0, ticks0, sim0 = loop.frames, loop.episode.tick_count, loop.episode.rig.time
+        periodic0 = loop.periodic_frames
         draw0 = len(loop.draw_times)
         lat0 = len(loop.latencies)
         viewer_t0 = time.perf_counter()
@@ -74,10 +79,11 @@ def run_console_bench(
             )  # fmt: skip
             if got is not None:
                 wire.append(got.time - sent)
-            loop.submit(c.SetParams.of(beta1=0.05 + 0.001 * (len(wire) % 2)), me)
+            console.submit(me, c.SetParams.of(beta1=0.05 + 0.001 * (len(wire) % 2)))
             time.sleep(max(period - (time.perf_counter() - sent), 0.0))
         wall = time.perf_counter() - start
         frames = loop.frames - frames0
+        periodic = loop.periodic_frames - periodic0
         ticks = loop.episode.tick_count - ticks0
         sim = loop.episode.rig.time - sim0
         taxel_updates = [
@@ -94,6 +100,7 @@ def run_console_bench(
             "seconds": wall,
             "stage": loop.episode.stage.value,
             "console_update_hz": frames / wall,
+            "scheduled_frames_hz": periodic / wall,
             "viewer_frames_hz": len(taxel_updates) / wall,
             "control_hz": ticks / wall,
             "real_time_factor": sim / wall,
@@ -108,7 +115,8 @@ def run_console_bench(
             "latency_wire_ms_max": _pct(wire, 100),
             "latency_samples": len(wire),
         }
-        result["meets_30hz"] = result["console_update_hz"] >= 30.0
+        # the schedule is 30 Hz exactly when the loop keeps up; 29.5 allows for window edges
+        result["meets_30hz"] = result["scheduled_frames_hz"] >= 29.5
         result["meets_50ms_p95"] = (
             max(result["latency_wire_ms_p95"], result["latency_inprocess_ms_p95"]) <= 50.0
         )

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from app.console.controls import CLOSE_VIEW
 from app.console.frame import OVERLAYS, LoopStatus, ObjectGeometry, ViewFrame
 from app.console.panels import MonitorPanel
 from app.console.scene import SceneView
@@ -95,6 +96,8 @@ class Replay:
         back.on_click(lambda event: self.step(-1))
         forward = gui.add_button("Step", icon=viser.Icon.PLAYER_TRACK_NEXT)
         forward.on_click(lambda event: self.step(+1))
+        look = gui.add_button("Look at the hand", icon=viser.Icon.FOCUS_2)
+        look.on_click(self._look_at_hand)
         with gui.add_folder("View", expand_by_default=False):
             for key, label in OVERLAYS.items():
                 if key == "teleop":
@@ -116,6 +119,14 @@ class Replay:
         if event.client is not None:
             self.speed = float(self.speed_box.value)
             self._t_anchor = None
+
+    def _look_at_hand(self, event) -> None:
+        if event.client is None:
+            return
+        r = self.records[self.index]
+        target = 0.7 * np.asarray(r.object_position) + 0.3 * np.asarray(r.wrist_position)
+        event.client.camera.position = target + CLOSE_VIEW
+        event.client.camera.look_at = target
 
     def _overlay_setter(self, key: str, box):
         def set_overlay(event) -> None:

@@ -14,6 +14,7 @@ from viser.extras import ViserUrdf
 
 from app.console import geometry as geo
 from app.console.frame import ObjectGeometry, ViewFrame
+from tacdexgrasp.kinematics import HandKinematics
 from tacdexgrasp.leap_hand import JOINT_NAMES, URDF_PATH
 from tacdexgrasp.sim.scene import TABLE_TOP_Z
 from tacdexgrasp.sim.tactile import TactileConfig
@@ -44,7 +45,7 @@ class SceneView:
         self.server = server
         scene = server.scene
         self.object_opacity = object_opacity
-        self.kin = _kinematics()
+        self.kin = HandKinematics()  # pad poses from q, for the taxel arrows
         self.taxel_xy = (tactile or TactileConfig()).taxel_positions()
         scene.set_up_direction("+z")
         self.table = scene.add_box(
@@ -164,9 +165,3 @@ class SceneView:
         if shown and mask.any():
             handle.points = geo.force_arrows(origins, forces, mask)
         handle.visible = bool(shown and mask.any())
-
-
-def _kinematics():
-    from tacdexgrasp.kinematics import HandKinematics
-
-    return HandKinematics()

@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import sys
 import threading
-import time
+from collections import deque
 
 import numpy as np
 import viser
@@ -82,7 +82,9 @@ class Console:
         cam = self.server.initial_camera
         cam.position, cam.look_at, cam.up = CAMERA_POSITION, CAMERA_LOOK_AT, (0.0, 0.0, 1.0)
         self.lock = ControlLock(self._lock_changed)
-        self.notices: list[tuple[int | None, str, str]] = []  # (client, title, body) sent
+        self.notices: deque[tuple[int | None, str, str]] = deque(
+            maxlen=200
+        )  # (client, title, body)
         self._sessions: dict[int, ClientSession] = {}
         self._mutex = threading.Lock()
         self.scene = SceneView(self.server, config.tactile)
@@ -96,6 +98,7 @@ class Console:
             hotkey="escape", icon=viser.Icon.HAND_STOP,
         )  # fmt: skip
         estop.on_trigger(self._estop_hotkey)
+        self.estop_command = estop
         self.loop.render()  # first frame before anyone connects
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -114,7 +117,7 @@ class Console:
 
     def _connect(self, client: viser.ClientHandle) -> None:
         try:
-            frame = self.loop.last_frame or self.loop.build_frame()
+            frame = self.loop.last_frame  # drawn in __init__: never None here
             session = ClientSession(client, self, frame)
             session.sync(frame, self.lock.holder)
             with self._mutex:
@@ -163,7 +166,7 @@ class Console:
     def report_error(self, client_id: int | None, text: str) -> None:
         """An exception in a GUI callback: tell that browser and show it in the monitor."""
         log.error("console callback: %s", text)
-        self.loop.message, self.loop.message_is_error = text, True
+        self.loop.message, self.loop.message_is_error = text, True  # shown at the next frame
         self.notify(client_id, "Error", text, error=True)
 
     def _lock_changed(self, previous: int | None, holder: int | None) -> None:
@@ -246,5 +249,4 @@ def run_console(args) -> int:
         console.serve_forever()
     except KeyboardInterrupt:
         print("console stopped", flush=True)
-    time.sleep(0.05)
     return 0

@@ -24,10 +24,11 @@ class ControllerParams:
     maximum gives mu~ = mu, and the lower bound |f_t| / mu~ then equals the present normal
     force: nothing raises the grip and the slide goes on.
     mu_window, weight_window: sliding-window lengths [ticks]. mu_smoothing: consecutive
-    friction observations averaged before the window maximum (1 = the paper's raw maximum). contact_threshold [N]: normal
-    force above which a pad counts as in contact. friction_threshold [N]: normal force above
-    which a contact's |f_t| / f_n is used to estimate mu (small forces give noisy ratios, and
-    a window maximum of noise over-estimates mu). kp [rad/(N*m)], ki [rad/(N*m*s)],
+    friction observations averaged before the window maximum (1 = the paper's raw maximum).
+    contact_threshold [N]: normal force above which a pad counts as in contact.
+    friction_threshold [N]: normal force above which a contact's |f_t| / f_n is used to
+    estimate mu (small forces give noisy ratios, and a window maximum of noise over-estimates
+    mu). kp [rad/(N*m)], ki [rad/(N*m*s)],
     kd [rad*s/(N*m)]: force-PID gains. max_step [rad]: joint target change per tick.
     tracking: which part of each force error f~ - f the PID drives to zero: "normal" (the
     paper's text: only normal components are regulated, tangential forces arise passively,

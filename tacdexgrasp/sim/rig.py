@@ -112,6 +112,11 @@ class SimWrist:
         duration = max(1.875 * distance / self.max_speed, 1.875 * angle / self.max_rate, 0.05)
         self.follow(Waypoints([start, goal], [duration]))
 
+    @property
+    def trajectory(self) -> Trajectory:
+        """The trajectory being followed (a Hold when idle)."""
+        return self._trajectory
+
     def commanded_pose(self) -> Pose:
         return self._trajectory.pose(self._rig.data.time - self._t0)
 

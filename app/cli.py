@@ -10,6 +10,7 @@ tacdexgrasp replay recordings/FILE.rrd
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 
@@ -39,7 +40,8 @@ def cmd_perf(args: argparse.Namespace) -> int:
     elif args.what == "console":
         from app.console.perf import run_console_bench
 
-        result = run_console_bench(seconds=args.seconds)
+        with contextlib.redirect_stdout(sys.stderr):  # viser's banner is not a figure
+            result = run_console_bench(seconds=args.seconds)
     elif args.what == "record":
         from tacdexgrasp.recording.perf import run_record_bench
 

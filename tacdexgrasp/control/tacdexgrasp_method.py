@@ -75,6 +75,7 @@ class TacDexGrasp(GraspMethod):
         pid = self.pid
         pid.kp[:], pid.ki[:], pid.kd[:] = params.kp, params.ki, params.kd
         pid.max_step = params.max_step
+        pid.normal_only = params.tracking == "normal"
 
     # -- blocks the ablations replace -----------------------------------------------------
     def compute_targets(self, obs: Observation) -> tuple[dict[str, np.ndarray], str, float]:

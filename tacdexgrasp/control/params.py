@@ -10,6 +10,7 @@ from pathlib import Path
 
 ALLOCATORS = ("socp", "pyramid")
 TRACKING = ("normal", "full")
+PID_BASES = ("command", "measured")
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,9 @@ class ControllerParams:
     torque-blind split, and elongated objects then turn in the grasp).
     pid_abduction: let the force PID move the fingers' abduction joints (False holds them at
     the grasp, so the PID acts in each finger's flexion plane).
+    pid_base: "command" (q_cmd = q_cmd_prev + kp tau + ...: the command holds the servo
+    deflection that carries the load) or "measured" (q_cmd = q + kp tau + ..., the paper's and
+    the issue's formula, which re-bases that deflection away every tick).
     n1: closing steps of the grasping stage. closing_overshoot: how far beyond the planned
     grasp (in units of dq_grasp) a finger keeps closing while it finds no contact.
     allocator: "socp" (exact cone) or "pyramid" (linearised cone, for comparison).
@@ -60,6 +64,7 @@ class ControllerParams:
     max_step: float = 0.05
     tracking: str = "normal"
     pid_abduction: bool = False
+    pid_base: str = "command"
     n1: int = 20
     closing_overshoot: float = 1.0
     allocator: str = "socp"
@@ -67,6 +72,10 @@ class ControllerParams:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name == "pid_base":
+                if value not in PID_BASES:
+                    raise ValueError(f"pid_base must be one of {PID_BASES}, got {value!r}")
+                continue
             if f.name == "tracking":
                 if value not in TRACKING:
                     raise ValueError(f"tracking must be one of {TRACKING}, got {value!r}")

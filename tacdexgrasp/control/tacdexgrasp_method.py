@@ -49,7 +49,7 @@ class TacDexGrasp(GraspMethod):
         )
         self.pid = ForcePID(
             16, self.lower, self.upper, kp=p.kp, ki=p.ki, kd=p.kd, max_step=p.max_step,
-            normal_only=p.tracking == "normal", finger_joints=FINGER_GROUPS, base="command",
+            normal_only=p.tracking == "normal", finger_joints=FINGER_GROUPS, base=p.pid_base,
         )  # fmt: skip
         self.f_prev: dict[str, np.ndarray] = {}
         self.last_targets: dict[str, np.ndarray] = {}
@@ -76,6 +76,7 @@ class TacDexGrasp(GraspMethod):
         pid.kp[:], pid.ki[:], pid.kd[:] = params.kp, params.ki, params.kd
         pid.max_step = params.max_step
         pid.normal_only = params.tracking == "normal"
+        pid.base = params.pid_base
 
     # -- blocks the ablations replace -----------------------------------------------------
     def compute_targets(self, obs: Observation) -> tuple[dict[str, np.ndarray], str, float]:

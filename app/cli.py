@@ -29,14 +29,10 @@ def _print(result: dict, as_json: bool) -> None:
 def cmd_perf(args: argparse.Namespace) -> int:
     if args.what == "socp":
         from tacdexgrasp.perf.socp_bench import run_socp_bench
+        from tacdexgrasp.perf.tick_bench import run_tick_bench
 
         result = run_socp_bench(n_solves=args.n)
-        try:
-            from tacdexgrasp.perf.tick_bench import run_tick_bench
-        except ImportError:
-            pass
-        else:
-            result.update(run_tick_bench())
+        result.update(run_tick_bench())
     elif args.what == "console":
         from app.console.perf import run_console_bench
 
@@ -73,12 +69,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         from tacdexgrasp.recording.recorder import Recorder
 
         recorder = Recorder.for_episode(config, directory=args.recordings, live=args.live)
+    result = None
     try:
         result = Episode(config).run(on_tick=recorder)
     finally:
         if recorder is not None:
-            path = recorder.finish(locals().get("result"))
-            print(f"recording: {path}", file=sys.stderr)
+            print(f"recording: {recorder.finish(result)}", file=sys.stderr)
     summary = result.summary()
     _print(summary, args.json)
     return 0 if result.success or not args.strict else 1

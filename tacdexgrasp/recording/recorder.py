@@ -18,19 +18,11 @@ cleanup): install a handler that raises SystemExit where that matters.
 from __future__ import annotations
 
 import atexit
-import functools
-import json
 import logging
 import math
-import os
-import re
-import shutil
-import socket
 import subprocess
-import sys
 import time
 import uuid
-import xml.etree.ElementTree as ET
 from datetime import datetime
 from pathlib import Path
 
@@ -38,403 +30,43 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 
-from tacdexgrasp.leap_hand import URDF_PATH
 from tacdexgrasp.recording import layout as L
+
+# Re-exported: these lived here before the split, and callers import them from this module.
+from tacdexgrasp.recording.encoding import (  # noqa: F401
+    _any_value,
+    _col_major,
+    _Encoder,
+    _encoder,
+    _offsets,
+    _steps,
+)
+from tacdexgrasp.recording.link_poses import (  # noqa: F401
+    _LinkPoses,
+    _quat_xyzw,
+    _rpy_matrix,
+    _urdf_visuals,
+)
+from tacdexgrasp.recording.naming import _reserve, _safe, recording_name  # noqa: F401
+from tacdexgrasp.recording.scene import _cones, _static_archetypes, _static_chunks  # noqa: F401
+from tacdexgrasp.recording.viewer import (  # noqa: F401
+    _die_with_parent,
+    _free_port,
+    _has_display,
+    _rerun_binary,
+    _wait_for_port,
+    serve_web_in_process,
+    spawn_native,
+    start_web_process,
+    stop_process,
+    web_viewer_url,
+)
 from tacdexgrasp.tick_record import TickRecord
 from tacdexgrasp.types import FINGERS
 
 log = logging.getLogger("tacdexgrasp.recording")
 
 LIVE_MODES = (None, "web", "spawn")
-
-
-# -- Arrow encoding of per-tick columns ----------------------------------------------------------
-class _Encoder:
-    """Builds Rerun-typed Arrow columns straight from numpy blocks (one batch per flush).
-
-    The Arrow types and component metadata are copied from one-row chunks made with the
-    official archetype API, so the columns match what `rr.log` would write.
-    """
-
-    def __init__(self, taxel_shape: tuple[int, ...]):
-        idx = [rr.TimeColumn(L.TICK, sequence=[0])]
-        z3 = np.zeros((1, 3))
-        probes = [
-            rr.Scalars.columns(scalars=[0.0]),
-            rr.Transform3D.columns(translation=z3, mat3x3=np.eye(3)[None]),
-            rr.Points3D.columns(positions=z3, class_ids=[0]),
-            rr.Arrows3D.columns(vectors=z3, origins=z3, class_ids=[0]),
-            rr.LineStrips3D.columns(strips=[np.zeros((2, 3))], class_ids=[0]),
-        ]
-        self.fields: dict[str, pa.Field] = {}
-        self._cache: dict[tuple[str, str], pa.Field] = {}
-        for cols in probes:
-            self._learn(rr.chunk.Chunk.from_columns("probe", idx, cols))
-        tensor = rr.Tensor(np.zeros(taxel_shape, np.float32), dim_names=L.TAXEL_DIMS)
-        batch = next(
-            b for b in tensor.as_component_batches() if "data" in str(b.component_descriptor())
-        )
-        desc = batch.component_descriptor()
-        self.fields["Tensor:data"] = pa.field(
-            "Tensor:data",
-            pa.list_(batch.as_arrow_array().type),
-            metadata={
-                b"rerun:kind": b"data",
-                b"rerun:archetype": desc.archetype.encode(),
-                b"rerun:component": desc.component.encode(),
-                b"rerun:component_type": desc.component_type.encode(),
-            },
-        )
-
-    def _learn(self, chunk) -> None:
-        for f in chunk.to_record_batch().schema:
-            if (f.metadata or {}).get(b"rerun:kind") == b"data":
-                self.fields[f.name] = f
-
-    def field(self, entity: str, component: str) -> pa.Field:
-        """The Arrow field of `component` on `entity` (cached)."""
-        key = (entity, component)
-        if key not in self._cache:
-            t = self.fields[component]
-            meta = dict(t.metadata)
-            meta[b"rerun:entity_path"] = ("/" + entity).encode()
-            self._cache[key] = pa.field(f"/{entity}:{component}", t.type, metadata=meta)
-        return self._cache[key]
-
-    # Arrays ------------------------------------------------------------------------------
-    def scalars(self, values: np.ndarray) -> pa.Array:
-        """(n, w) float64 -> list<double>, one row of w scalars per tick."""
-        n, w = values.shape
-        offsets = _steps(n, w)
-        flat = pa.array(np.ascontiguousarray(values, dtype=np.float64).reshape(-1))
-        return pa.ListArray.from_arrays(offsets, flat, type=self.fields["Scalars:scalars"].type)
-
-    def vectors(self, component: str, flat: np.ndarray, counts: np.ndarray) -> pa.Array:
-        """(m, k) values split into rows of `counts` items -> list<fixed_size_list<f32>[k]>."""
-        list_type = self.fields[component].type
-        inner = pa.FixedSizeListArray.from_arrays(
-            pa.array(np.ascontiguousarray(flat, dtype=np.float32).reshape(-1)),
-            type=list_type.value_type,
-        )
-        return pa.ListArray.from_arrays(_offsets(counts), inner, type=list_type)
-
-    def class_ids(self, component: str, ids: np.ndarray, counts: np.ndarray) -> pa.Array:
-        list_type = self.fields[component].type
-        values = pa.array(np.asarray(ids, dtype=np.uint16), type=list_type.value_type)
-        return pa.ListArray.from_arrays(_offsets(counts), values, type=list_type)
-
-    def strips(self, points: np.ndarray, strip_lengths: np.ndarray, counts: np.ndarray):
-        """Line strips: points (p, 3), points per strip, strips per row."""
-        list_type = self.fields["LineStrips3D:strips"].type
-        strip_type = list_type.value_type
-        point_type = strip_type.value_type
-        inner = pa.FixedSizeListArray.from_arrays(
-            pa.array(np.ascontiguousarray(points, dtype=np.float32).reshape(-1)), type=point_type
-        )
-        strips = pa.ListArray.from_arrays(_offsets(strip_lengths), inner, type=strip_type)
-        return pa.ListArray.from_arrays(_offsets(counts), strips, type=list_type)
-
-    def tensors(self, block: np.ndarray) -> pa.Array:
-        """(n, *shape) float32 -> list<TensorData>, one tensor per tick."""
-        list_type = self.fields["Tensor:data"].type
-        struct_type = list_type.value_type
-        n, shape = block.shape[0], block.shape[1:]
-        size = int(np.prod(shape))
-        shape_f, names_f, buffer_f = (struct_type.field(i) for i in range(3))
-        shapes = pa.ListArray.from_arrays(
-            pa.array(np.arange(0, n * len(shape) + 1, len(shape), dtype=np.int32)),
-            pa.array(np.tile(np.asarray(shape, np.uint64), n), type=shape_f.type.value_type),
-            type=shape_f.type,
-        )
-        names = pa.ListArray.from_arrays(
-            pa.array(np.arange(0, n * len(shape) + 1, len(shape), dtype=np.int32)),
-            pa.array(list(L.TAXEL_DIMS) * n, type=names_f.type.value_type),
-            type=names_f.type,
-        )
-        union_type = buffer_f.type
-        children = []
-        f32_code = None
-        for i in range(union_type.num_fields):
-            child = union_type.field(i)
-            if child.name == "F32":
-                f32_code = union_type.type_codes[i]
-                values = pa.array(np.ascontiguousarray(block, np.float32).reshape(-1))
-                offsets = pa.array(np.arange(0, n * size + 1, size, dtype=np.int32))
-                children.append(pa.ListArray.from_arrays(offsets, values, type=child.type))
-            else:
-                children.append(pa.array([], type=child.type))
-        buffers = pa.Array.from_buffers(
-            union_type,
-            n,
-            [
-                None,
-                pa.py_buffer(np.full(n, f32_code, np.int8)),
-                pa.py_buffer(np.arange(n, dtype=np.int32)),
-            ],
-            children=children,
-        )
-        structs = pa.StructArray.from_arrays(
-            [shapes, names, buffers], fields=[shape_f, names_f, buffer_f]
-        )
-        return pa.ListArray.from_arrays(
-            pa.array(np.arange(n + 1, dtype=np.int32)), structs, type=list_type
-        )
-
-
-@functools.lru_cache(maxsize=8)
-def _encoder(taxel_shape: tuple[int, ...]) -> _Encoder:
-    """One encoder per taxel shape and process (it only holds Arrow types)."""
-    return _Encoder(taxel_shape)
-
-
-@functools.lru_cache(maxsize=64)
-def _steps(n: int, step: int) -> pa.Array:
-    """Offsets 0, step, 2 step, ... n step (int32), shared by columns of the same shape."""
-    return pa.array(np.arange(n + 1, dtype=np.int32) * step)
-
-
-def _offsets(counts) -> pa.Array:
-    counts = np.asarray(counts)
-    if len(counts) and counts.min() == counts.max():
-        return _steps(len(counts), int(counts[0]))
-    out = np.zeros(len(counts) + 1, np.int32)
-    np.cumsum(counts, out=out[1:])
-    return pa.array(out)
-
-
-# -- the hand's links ----------------------------------------------------------------------------
-def _rpy_matrix(rpy) -> np.ndarray:
-    """URDF rpy (extrinsic X, Y, Z) -> rotation matrix."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
-def _quat_xyzw(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix -> quaternion (x, y, z, w)."""
-    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
-    return np.array([x, y, z, w])
-
-
-@functools.cache
-def _urdf_visuals(path: Path) -> dict[str, list[tuple[str, tuple, np.ndarray, np.ndarray, tuple]]]:
-    """Per link: (shape, size, origin xyz, rotation, rgba) of each box/cylinder/sphere visual."""
-    out: dict[str, list] = {}
-    for link in ET.parse(path).getroot().iter("link"):
-        visuals = out.setdefault(link.get("name"), [])
-        for vis in link.iter("visual"):
-            origin = vis.find("origin")
-            xyz = np.array(
-                [
-                    float(v)
-                    for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()
-                ]
-            )
-            rpy = [
-                float(v)
-                for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()
-            ]
-            color = vis.find("material/color")
-            rgba = (
-                tuple(float(c) for c in color.get("rgba").split())
-                if color is not None
-                else (0.5, 0.5, 0.5, 1.0)
-            )
-            geom = vis.find("geometry")
-            for shape in ("box", "cylinder", "sphere"):
-                g = geom.find(shape) if geom is not None else None
-                if g is None:
-                    continue
-                if shape == "box":
-                    size = tuple(float(v) for v in g.get("size").split())
-                elif shape == "cylinder":
-                    size = (float(g.get("radius")), float(g.get("length")))
-                else:
-                    size = (float(g.get("radius")),)
-                visuals.append((shape, size, xyz, _rpy_matrix(rpy), rgba))
-    return out
-
-
-class _LinkPoses:
-    """Palm-frame poses of the hand's links from q, through HandKinematics' Pinocchio model."""
-
-    def __init__(self):
-        import pinocchio as pin
-
-        from tacdexgrasp.kinematics import HandKinematics
-
-        self._pin = pin
-        self.kin = HandKinematics()
-        model = self.kin.model
-        self.visuals = _urdf_visuals(URDF_PATH)
-        # The root link (the palm) is the palm frame itself: no transform to log.
-        self.links = [n for n in self.visuals if model.existFrame(n) and n != "palm"]
-        self._ids = [model.getFrameId(n) for n in self.links]
-
-    def compute(self, q_block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """q (n, 16) -> positions (n, links, 3), rotations (n, links, 3, 3) in the palm frame."""
-        pin, model, data, ids = self._pin, self.kin.model, self.kin.data, self._ids
-        H = np.empty((len(q_block), len(ids), 4, 4))
-        for i, q in enumerate(q_block):
-            pin.framesForwardKinematics(model, data, self.kin.to_pinocchio(q))
-            frames = data.oMf
-            H[i] = [frames[fid].homogeneous for fid in ids]
-        return H[:, :, :3, 3], H[:, :, :3, :3]
-
-
-# -- live viewers --------------------------------------------------------------------------------
-def _rerun_binary() -> str | None:
-    """The `rerun` CLI shipped in the rerun-sdk wheel, or on PATH; None if missing."""
-    if os.environ.get("RERUN_CLI_PATH"):
-        return os.environ["RERUN_CLI_PATH"]
-    try:
-        import rerun_cli
-
-        here = Path(rerun_cli.__file__).parent
-        suffix = ".exe" if sys.platform.startswith("win") else ""
-        for cand in (here / "Rerun.app" / "Contents" / "MacOS" / "Rerun", here / f"rerun{suffix}"):
-            if cand.exists():
-                return str(cand)
-    except ImportError:
-        pass
-    return shutil.which("rerun")
-
-
-def _free_port(preferred: int) -> int:
-    """`preferred` if it is free on 127.0.0.1, else any free port (0 asks for any)."""
-    for port in (preferred, 0) if preferred else (0,):
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-            return s.getsockname()[1]
-    raise OSError("no free TCP port on 127.0.0.1")
-
-
-def _wait_for_port(port: int, proc: subprocess.Popen | None, timeout: float = 15.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if proc is not None and proc.poll() is not None:
-            raise RuntimeError(f"the rerun viewer process exited with code {proc.returncode}")
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            s.settimeout(0.2)
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.05)
-    raise RuntimeError(f"the rerun viewer did not listen on 127.0.0.1:{port} within {timeout} s")
-
-
-def _die_with_parent() -> None:
-    """Linux, in the viewer's process before exec: get SIGTERM when the thread that started
-    it dies (so a killed recorder leaves no viewer behind holding the ports)."""
-    import ctypes
-    import signal
-
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
-
-
-def _has_display() -> bool:
-    if sys.platform in ("darwin", "win32"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-# -- the recorder --------------------------------------------------------------------------------
-def _safe(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "x"
-
-
-def recording_name(object_name: str, method: str, when: datetime | None = None) -> str:
-    """'YYYYmmdd-HHMMSS_<object>_<method>.rrd'."""
-    when = when or datetime.now()
-    return f"{when:%Y%m%d-%H%M%S}_{_safe(object_name)}_{_safe(method)}.rrd"
-
-
-@functools.cache
-def _static_chunks(stage_names: tuple[str, ...]) -> list:
-    """The static scene and styles as Rerun chunks, built once per process."""
-    chunks = []
-    for entity, archetype in _static_archetypes(stage_names):
-        columns = [
-            rr.ComponentColumn(b.component_descriptor(), b, lengths=[len(b.as_arrow_array())])
-            for b in archetype.as_component_batches()
-        ]
-        chunks.append(rr.chunk.Chunk.from_columns(entity, [], columns))
-    return chunks
-
-
-def _static_archetypes(stage_names: tuple[str, ...]) -> list:
-    """(entity, archetype) of the static scene and styles."""
-    out = [
-        (L.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP),
-        (L.WORLD, rr.AnnotationContext([
-            rr.AnnotationInfo(id=k, label=f, color=L.FINGER_COLORS[f])
-            for k, f in enumerate(FINGERS)
-        ])),
-        (L.TABLE, rr.Boxes3D(centers=[[0.0, 0.0, -0.01]], half_sizes=[[0.4, 0.4, 0.01]],
-                             colors=[(150, 120, 90, 255)], fill_mode="solid")),
-    ]  # fmt: skip
-    for link, visuals in _urdf_visuals(URDF_PATH).items():
-        boxes = [v for v in visuals if v[0] == "box"]
-        if boxes:
-            out.append((f"{L.link_path(link)}/visual", rr.Boxes3D(
-                centers=[b[2] for b in boxes], half_sizes=[np.asarray(b[1]) / 2 for b in boxes],
-                quaternions=[rr.Quaternion(xyzw=_quat_xyzw(b[3])) for b in boxes],
-                colors=[tuple(int(255 * c) for c in b[4]) for b in boxes], fill_mode="solid",
-            )))  # fmt: skip
-    out += [(entity, rr.SeriesLines(names=names)) for entity, names in L.SERIES_NAMES.items()]
-    out += [
-        (L.STAGE, rr.StateConfiguration(values=list(stage_names))),
-        (L.CONTACTS, rr.Points3D.from_fields(radii=0.002)),
-        (L.NORMALS, rr.Arrows3D.from_fields(radii=0.0005)),
-        (L.ARROWS_MEASURED, rr.Arrows3D.from_fields(radii=0.0015)),
-        (L.ARROWS_TARGET, rr.Arrows3D.from_fields(radii=0.0008)),
-        (L.CONES, rr.LineStrips3D.from_fields(radii=0.0003)),
-        (L.WRIST_TARGET, rr.Points3D.from_fields(radii=0.004, colors=[(255, 0, 255)])),
-    ]
-    return out
-
-
-def _reserve(directory: Path, name: str) -> Path:
-    """Create `name` in `directory` (or name-2.rrd, name-3.rrd, ... when taken) atomically,
-    so that parallel workers starting in the same second get different files."""
-    directory.mkdir(parents=True, exist_ok=True)
-    stem, k = Path(name).stem, 1
-    while True:
-        path = directory / (name if k == 1 else f"{stem}-{k}.rrd")
-        try:
-            with path.open("xb"):
-                return path
-        except FileExistsError:
-            k += 1
-
-
-def _any_value(value) -> pa.Array:
-    """A property value as an explicit Arrow array: bool, int, float and str keep their type
-    (passing arrays bypasses rerun's process-wide AnyValues type registry, which would drop a
-    field logged once as int and later as float); lists of str stay lists; the rest is JSON."""
-    if isinstance(value, bool):
-        return pa.array([value], pa.bool_())
-    if isinstance(value, (int, np.integer)):
-        return pa.array([int(value)], pa.int64())
-    if isinstance(value, (float, np.floating)):
-        return pa.array([float(value)], pa.float64())
-    if isinstance(value, str):
-        return pa.array([value], pa.string())
-    if isinstance(value, (list, tuple)) and value and all(isinstance(v, str) for v in value):
-        return pa.array(list(value), pa.string())
-    text = "" if value is None else json.dumps(value, default=float)
-    return pa.array([text], pa.string())
 
 
 class Recorder:
@@ -548,15 +180,10 @@ class Recorder:
         if live == "web":
             sinks.append(self._start_web(web_port, grpc_port, open_browser))
         elif live == "spawn":
-            binary = _rerun_binary()
-            if binary is None or not _has_display():
-                why = "no rerun binary" if binary is None else "no display"
-                log.warning("live='spawn': %s; recording to %s only", why, self.path)
-            else:
-                port = _free_port(grpc_port)
-                rr.spawn(port=port, connect=False, executable_path=binary, recording=self.rec)
-                sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
-                self.viewer_url = f"rerun+http://127.0.0.1:{port}/proxy"
+            spawned = spawn_native(self.rec, grpc_port, self.path)
+            if spawned is not None:
+                sink, self.viewer_url = spawned
+                sinks.append(sink)
         self.rec.set_sinks(*sinks)
 
     def _start_web(self, web_port: int, grpc_port: int, open_browser: bool):
@@ -565,23 +192,7 @@ class Recorder:
         proxy = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
         binary = _rerun_binary()
         if binary is not None:
-            cmd = [
-                binary,
-                "--serve-web",
-                "--bind",
-                "127.0.0.1",
-                "--port",
-                str(grpc_port),
-                "--web-viewer-port",
-                str(web_port),
-            ]
-            self._viewer = subprocess.Popen(
-                cmd,
-                stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
-            )
+            self._viewer = start_web_process(binary, grpc_port, web_port)
             atexit.register(self.stop_viewer)
             try:
                 _wait_for_port(grpc_port, self._viewer)
@@ -591,15 +202,8 @@ class Recorder:
                 raise
             sink = rr.GrpcSink(proxy)
         else:
-            log.warning(
-                "rerun CLI not found: serving in-process; rerun 0.41's web viewer HTTP server "
-                "listens on all interfaces (the data itself stays on 127.0.0.1)"
-            )
-            sink = rr.GrpcServerSink(bind_ip="127.0.0.1", port=grpc_port)
-            rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=proxy)
-        from urllib.parse import quote
-
-        self.viewer_url = f"http://127.0.0.1:{web_port}/?url={quote(proxy, safe='')}"
+            sink = serve_web_in_process(grpc_port, web_port, proxy)
+        self.viewer_url = web_viewer_url(web_port, proxy)
         if open_browser:
             import webbrowser
 
@@ -612,12 +216,7 @@ class Recorder:
         if self._viewer is None:
             return
         atexit.unregister(self.stop_viewer)
-        if self._viewer.poll() is None:
-            self._viewer.terminate()
-            try:
-                self._viewer.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._viewer.kill()
+        stop_process(self._viewer)
         self._viewer = None
 
     # -- static data and properties ---------------------------------------------------------------
@@ -1017,37 +616,3 @@ def _event_level(text: str) -> str:
     if text.startswith(("added ", "push ", "friction")):
         return "WARN"
     return "INFO"
-
-
-def _col_major(R: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) rotations -> (n, 9) column-major, Rerun's Mat3x3 storage."""
-    return np.ascontiguousarray(np.swapaxes(R, -1, -2)).reshape(len(R), 9)
-
-
-def _cones(
-    points: np.ndarray, normals: np.ndarray, mu: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Friction cones as line strips: per contact its rim and 4 generators (5 strips).
-
-    Apex at the contact, axis -n (out of the object), half-angle atan(mu) [rad].
-    Returns points (m * (SEG + 1 + 8), 3) and the strip lengths (m * 5,).
-    """
-    m, seg = len(points), L.CONE_SEGMENTS
-    lengths = np.tile(np.array([seg + 1, 2, 2, 2, 2], np.int32), m)
-    if m == 0:
-        return np.zeros((0, 3)), lengths
-    n = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
-    a = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    t1 = np.cross(n, a)
-    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    t2 = np.cross(n, t1)
-    h, r = L.CONE_HEIGHT, L.CONE_HEIGHT * mu
-    center = points - n * h
-    ang = np.linspace(0.0, 2 * np.pi, seg + 1)
-    rim = center[:, None] + r[:, None, None] * (
-        np.cos(ang)[None, :, None] * t1[:, None] + np.sin(ang)[None, :, None] * t2[:, None]
-    )
-    quarter = rim[:, [0, seg // 4, seg // 2, 3 * seg // 4]]
-    gens = np.stack([np.repeat(points[:, None], 4, axis=1), quarter], axis=2)  # (m, 4, 2, 3)
-    out = np.concatenate([rim, gens.reshape(m, 8, 3)], axis=1)
-    return out.reshape(-1, 3), lengths

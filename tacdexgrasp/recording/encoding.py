@@ -1,0 +1,189 @@
+"""Arrow encoding for recordings: Rerun-typed Arrow columns built straight from numpy blocks,
+and recording-property values as explicit Arrow arrays."""
+
+from __future__ import annotations
+
+import functools
+import json
+
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+
+from tacdexgrasp.recording import layout as L
+
+
+class _Encoder:
+    """Builds Rerun-typed Arrow columns straight from numpy blocks (one batch per flush).
+
+    The Arrow types and component metadata are copied from one-row chunks made with the
+    official archetype API, so the columns match what `rr.log` would write.
+    """
+
+    def __init__(self, taxel_shape: tuple[int, ...]):
+        idx = [rr.TimeColumn(L.TICK, sequence=[0])]
+        z3 = np.zeros((1, 3))
+        probes = [
+            rr.Scalars.columns(scalars=[0.0]),
+            rr.Transform3D.columns(translation=z3, mat3x3=np.eye(3)[None]),
+            rr.Points3D.columns(positions=z3, class_ids=[0]),
+            rr.Arrows3D.columns(vectors=z3, origins=z3, class_ids=[0]),
+            rr.LineStrips3D.columns(strips=[np.zeros((2, 3))], class_ids=[0]),
+        ]
+        self.fields: dict[str, pa.Field] = {}
+        self._cache: dict[tuple[str, str], pa.Field] = {}
+        for cols in probes:
+            self._learn(rr.chunk.Chunk.from_columns("probe", idx, cols))
+        tensor = rr.Tensor(np.zeros(taxel_shape, np.float32), dim_names=L.TAXEL_DIMS)
+        batch = next(
+            b for b in tensor.as_component_batches() if "data" in str(b.component_descriptor())
+        )
+        desc = batch.component_descriptor()
+        self.fields["Tensor:data"] = pa.field(
+            "Tensor:data",
+            pa.list_(batch.as_arrow_array().type),
+            metadata={
+                b"rerun:kind": b"data",
+                b"rerun:archetype": desc.archetype.encode(),
+                b"rerun:component": desc.component.encode(),
+                b"rerun:component_type": desc.component_type.encode(),
+            },
+        )
+
+    def _learn(self, chunk) -> None:
+        for f in chunk.to_record_batch().schema:
+            if (f.metadata or {}).get(b"rerun:kind") == b"data":
+                self.fields[f.name] = f
+
+    def field(self, entity: str, component: str) -> pa.Field:
+        """The Arrow field of `component` on `entity` (cached)."""
+        key = (entity, component)
+        if key not in self._cache:
+            t = self.fields[component]
+            meta = dict(t.metadata)
+            meta[b"rerun:entity_path"] = ("/" + entity).encode()
+            self._cache[key] = pa.field(f"/{entity}:{component}", t.type, metadata=meta)
+        return self._cache[key]
+
+    # Arrays ------------------------------------------------------------------------------
+    def scalars(self, values: np.ndarray) -> pa.Array:
+        """(n, w) float64 -> list<double>, one row of w scalars per tick."""
+        n, w = values.shape
+        offsets = _steps(n, w)
+        flat = pa.array(np.ascontiguousarray(values, dtype=np.float64).reshape(-1))
+        return pa.ListArray.from_arrays(offsets, flat, type=self.fields["Scalars:scalars"].type)
+
+    def vectors(self, component: str, flat: np.ndarray, counts: np.ndarray) -> pa.Array:
+        """(m, k) values split into rows of `counts` items -> list<fixed_size_list<f32>[k]>."""
+        list_type = self.fields[component].type
+        inner = pa.FixedSizeListArray.from_arrays(
+            pa.array(np.ascontiguousarray(flat, dtype=np.float32).reshape(-1)),
+            type=list_type.value_type,
+        )
+        return pa.ListArray.from_arrays(_offsets(counts), inner, type=list_type)
+
+    def class_ids(self, component: str, ids: np.ndarray, counts: np.ndarray) -> pa.Array:
+        list_type = self.fields[component].type
+        values = pa.array(np.asarray(ids, dtype=np.uint16), type=list_type.value_type)
+        return pa.ListArray.from_arrays(_offsets(counts), values, type=list_type)
+
+    def strips(self, points: np.ndarray, strip_lengths: np.ndarray, counts: np.ndarray):
+        """Line strips: points (p, 3), points per strip, strips per row."""
+        list_type = self.fields["LineStrips3D:strips"].type
+        strip_type = list_type.value_type
+        point_type = strip_type.value_type
+        inner = pa.FixedSizeListArray.from_arrays(
+            pa.array(np.ascontiguousarray(points, dtype=np.float32).reshape(-1)), type=point_type
+        )
+        strips = pa.ListArray.from_arrays(_offsets(strip_lengths), inner, type=strip_type)
+        return pa.ListArray.from_arrays(_offsets(counts), strips, type=list_type)
+
+    def tensors(self, block: np.ndarray) -> pa.Array:
+        """(n, *shape) float32 -> list<TensorData>, one tensor per tick."""
+        list_type = self.fields["Tensor:data"].type
+        struct_type = list_type.value_type
+        n, shape = block.shape[0], block.shape[1:]
+        size = int(np.prod(shape))
+        shape_f, names_f, buffer_f = (struct_type.field(i) for i in range(3))
+        shapes = pa.ListArray.from_arrays(
+            pa.array(np.arange(0, n * len(shape) + 1, len(shape), dtype=np.int32)),
+            pa.array(np.tile(np.asarray(shape, np.uint64), n), type=shape_f.type.value_type),
+            type=shape_f.type,
+        )
+        names = pa.ListArray.from_arrays(
+            pa.array(np.arange(0, n * len(shape) + 1, len(shape), dtype=np.int32)),
+            pa.array(list(L.TAXEL_DIMS) * n, type=names_f.type.value_type),
+            type=names_f.type,
+        )
+        union_type = buffer_f.type
+        children = []
+        f32_code = None
+        for i in range(union_type.num_fields):
+            child = union_type.field(i)
+            if child.name == "F32":
+                f32_code = union_type.type_codes[i]
+                values = pa.array(np.ascontiguousarray(block, np.float32).reshape(-1))
+                offsets = pa.array(np.arange(0, n * size + 1, size, dtype=np.int32))
+                children.append(pa.ListArray.from_arrays(offsets, values, type=child.type))
+            else:
+                children.append(pa.array([], type=child.type))
+        buffers = pa.Array.from_buffers(
+            union_type,
+            n,
+            [
+                None,
+                pa.py_buffer(np.full(n, f32_code, np.int8)),
+                pa.py_buffer(np.arange(n, dtype=np.int32)),
+            ],
+            children=children,
+        )
+        structs = pa.StructArray.from_arrays(
+            [shapes, names, buffers], fields=[shape_f, names_f, buffer_f]
+        )
+        return pa.ListArray.from_arrays(
+            pa.array(np.arange(n + 1, dtype=np.int32)), structs, type=list_type
+        )
+
+
+@functools.lru_cache(maxsize=8)
+def _encoder(taxel_shape: tuple[int, ...]) -> _Encoder:
+    """One encoder per taxel shape and process (it only holds Arrow types)."""
+    return _Encoder(taxel_shape)
+
+
+@functools.lru_cache(maxsize=64)
+def _steps(n: int, step: int) -> pa.Array:
+    """Offsets 0, step, 2 step, ... n step (int32), shared by columns of the same shape."""
+    return pa.array(np.arange(n + 1, dtype=np.int32) * step)
+
+
+def _offsets(counts) -> pa.Array:
+    counts = np.asarray(counts)
+    if len(counts) and counts.min() == counts.max():
+        return _steps(len(counts), int(counts[0]))
+    out = np.zeros(len(counts) + 1, np.int32)
+    np.cumsum(counts, out=out[1:])
+    return pa.array(out)
+
+
+def _col_major(R: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotations -> (n, 9) column-major, Rerun's Mat3x3 storage."""
+    return np.ascontiguousarray(np.swapaxes(R, -1, -2)).reshape(len(R), 9)
+
+
+def _any_value(value) -> pa.Array:
+    """A property value as an explicit Arrow array: bool, int, float and str keep their type
+    (passing arrays bypasses rerun's process-wide AnyValues type registry, which would drop a
+    field logged once as int and later as float); lists of str stay lists; the rest is JSON."""
+    if isinstance(value, bool):
+        return pa.array([value], pa.bool_())
+    if isinstance(value, (int, np.integer)):
+        return pa.array([int(value)], pa.int64())
+    if isinstance(value, (float, np.floating)):
+        return pa.array([float(value)], pa.float64())
+    if isinstance(value, str):
+        return pa.array([value], pa.string())
+    if isinstance(value, (list, tuple)) and value and all(isinstance(v, str) for v in value):
+        return pa.array(list(value), pa.string())
+    text = "" if value is None else json.dumps(value, default=float)
+    return pa.array([text], pa.string())

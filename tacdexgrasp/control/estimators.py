@@ -53,7 +53,36 @@ def _screen(contacts: Sequence[Contact], force_threshold: float):
     return world, local, loaded
 
 
-class FrictionEstimator:
+class _WindowEstimator:
+    """Shared state of the sliding-window estimators: the accepted observations and counters
+    of rejected (invalid) and skipped (unusable) samples."""
+
+    def __init__(self, window: int) -> None:
+        self.window = _check_window(window)
+        self._obs: deque[float] = deque(maxlen=self.window)
+        self.rejected = 0
+        self.skipped = 0
+        self.last_observation: float | None = None
+        """The last accepted raw observation (None before any)."""
+
+    def reset(self) -> None:
+        """Forget all observations (the estimate returns to its initial value) and counters."""
+        self._obs.clear()
+        self.rejected = self.skipped = 0
+        self.last_observation = None
+
+    def resize(self, window: int) -> None:
+        """Change the window length [samples], keeping the most recent observations."""
+        self.window = _check_window(window)
+        self._obs = deque(self._obs, maxlen=self.window)
+
+    @property
+    def n_samples(self) -> int:
+        """Accepted samples in the window."""
+        return len(self._obs)
+
+
+class FrictionEstimator(_WindowEstimator):
     """mu~ = max(mu_init, max over the last `window` observations of mu^).
 
     Per accepted tick, mu^ = mean over loaded contacts (f_n > force_threshold [N]) of
@@ -77,7 +106,7 @@ class FrictionEstimator:
         mu_max: float = 2.0,
         smoothing: int = 1,
     ) -> None:
-        self.window = _check_window(window)
+        super().__init__(window)
         if not (math.isfinite(mu_init) and mu_init > 0.0):
             raise ValueError(f"mu_init must be finite and > 0, got {mu_init!r}")
         if not (math.isfinite(force_threshold) and force_threshold >= 0.0):
@@ -89,33 +118,16 @@ class FrictionEstimator:
         self.mu_max = float(mu_max)
         self.smoothing = _check_window(smoothing)
         self._raw: deque[float] = deque(maxlen=self.smoothing)
-        self._obs: deque[float] = deque(maxlen=self.window)
-        self.rejected = 0
-        self.skipped = 0
-        self.last_observation: float | None = None
-        """mu^ of the last accepted sample (None before any)."""
 
     def reset(self) -> None:
         """Forget all observations (mu~ back to mu_init) and the counters."""
-        self._obs.clear()
+        super().reset()
         self._raw.clear()
-        self.rejected = self.skipped = 0
-        self.last_observation = None
-
-    def resize(self, window: int) -> None:
-        """Change the window length [samples], keeping the most recent observations."""
-        self.window = _check_window(window)
-        self._obs = deque(self._obs, maxlen=self.window)
 
     @property
     def mu(self) -> float:
         """Current estimate mu~ (>= mu_init)."""
         return max(self.mu_init, max(self._obs, default=self.mu_init))
-
-    @property
-    def n_samples(self) -> int:
-        """Accepted samples in the window."""
-        return len(self._obs)
 
     def update(self, contacts: Sequence[Contact]) -> bool:
         """Add one tick's contacts; True if the sample was used (see module doc)."""
@@ -136,7 +148,7 @@ class FrictionEstimator:
         return True
 
 
-class WeightEstimator:
+class WeightEstimator(_WindowEstimator):
     """G~ = m~ g UP with m~ = max(mass_init, mean of the last `window` samples of m^).
 
     Per accepted tick, with F = sum of the measured world contact forces [N] (all contacts of
@@ -160,7 +172,7 @@ class WeightEstimator:
         min_effective_gravity: float = 0.2 * GRAVITY,
         gravity: float = GRAVITY,
     ) -> None:
-        self.window = _check_window(window)
+        super().__init__(window)
         if not (math.isfinite(mass_init) and mass_init >= 0.0):
             raise ValueError(f"mass_init must be finite and >= 0 [kg], got {mass_init!r}")
         if not (math.isfinite(force_threshold) and force_threshold >= 0.0):
@@ -174,22 +186,6 @@ class WeightEstimator:
         self.mass_max = float(mass_max)
         self.min_effective_gravity = float(min_effective_gravity)
         self.gravity = float(gravity)
-        self._obs: deque[float] = deque(maxlen=self.window)
-        self.rejected = 0
-        self.skipped = 0
-        self.last_observation: float | None = None
-        """m^ [kg] of the last accepted sample (None before any)."""
-
-    def reset(self) -> None:
-        """Forget all observations (mass back to mass_init) and the counters."""
-        self._obs.clear()
-        self.rejected = self.skipped = 0
-        self.last_observation = None
-
-    def resize(self, window: int) -> None:
-        """Change the window length [samples], keeping the most recent observations."""
-        self.window = _check_window(window)
-        self._obs = deque(self._obs, maxlen=self.window)
 
     @property
     def mass(self) -> float:
@@ -202,11 +198,6 @@ class WeightEstimator:
     def gravity_support(self) -> np.ndarray:
         """(3,) [N] G~ = m~ g UP, the force the grasp must supply (pointing up)."""
         return self.mass * self.gravity * UP
-
-    @property
-    def n_samples(self) -> int:
-        """Accepted samples in the window."""
-        return len(self._obs)
 
     def update(self, contacts: Sequence[Contact], acceleration=(0.0, 0.0, 0.0)) -> bool:
         """Add one tick's contacts and object acceleration [m/s^2]; True if used."""

@@ -53,7 +53,9 @@ def target_sum(console: Console, seconds: float) -> float:
 
 
 def test_operator_runs_a_grasp_in_the_browser():
-    console = Console(EpisodeConfig(scenario="lift_hold"), port=0, speed=2.0, verbose=False)
+    # the tissue pack holds 5 of 5 in the bench, so the pour tests the response, not luck
+    config = EpisodeConfig(object="tissue", scenario="lift_hold")
+    console = Console(config, port=0, speed=2.0, verbose=False)
     console.start()
     loop = console.loop
     shots = Path(tempfile.mkdtemp(prefix="tdg-console-"))

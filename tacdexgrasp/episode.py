@@ -113,7 +113,6 @@ class Episode:
         self.last_report = TickReport(self.rig.hand.target)
         self.last_record: TickRecord | None = None
         self._events: list[str] = []
-        self._stage_t0 = 0.0
         self._transport_t0 = 0.0
         self._pending_events: list = []
         self._pours: list[list[float]] = []
@@ -207,7 +206,6 @@ class Episode:
         if stage != self.stage:
             self._events.append(f"stage {self.stage.value} -> {stage.value}")
         self.stage = stage
-        self._stage_t0 = self.rig.time
 
     def _fail(self, reason: str) -> None:
         self.failure = reason

@@ -9,10 +9,9 @@ import json
 import mujoco
 import numpy as np
 import pytest
+from pinch_scene import PAD_HALF, table_scene
 
-from tacdexgrasp.sim import physics
 from tacdexgrasp.sim.object_builder import add_object
-from tacdexgrasp.sim.object_state import ObjectHandle
 from tacdexgrasp.sim.objects import (
     BUILTIN_OBJECTS,
     PAPER_OBJECTS,
@@ -25,48 +24,13 @@ from tacdexgrasp.sim.objects import (
 G = 9.81
 POSITION = (0.01, -0.02, 0.0)
 YAW = 0.3
-PAD_HALF = (0.01, 0.0025, 0.01)
 DEFORMABLES = [n for n, o in BUILTIN_OBJECTS.items() if o.deformable]
 
 
 def _scene(obj: ObjectSpec, yaw: float = YAW, pads: bool = False):
-    """Table (top at z = 0) with `obj` on it; optionally two squeeze pads across its y axis
-    (slide joints, force actuators: ctrl = inward force [N])."""
-    spec = mujoco.MjSpec()
-    physics.apply_options(spec)
-    spec.worldbody.add_geom(
-        name="table",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[0.3, 0.3, 0.02],
-        pos=[0, 0, -0.02],
-        friction=[physics.HAND_FRICTION, 0.005, 0.0001],
-        condim=physics.CONTACT_CONDIM,
-    )
-    add_object(spec, obj, POSITION if not pads else (0, 0, 0), yaw)
-    if pads:
-        w, h = obj.extents[1], obj.height
-        for s in (1, -1):
-            body = spec.worldbody.add_body(
-                name=f"pad{s}", pos=[0, s * (w / 2 + PAD_HALF[1] + 0.002), h / 2]
-            )
-            joint = body.add_joint(
-                name=f"slide{s}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, -s, 0]
-            )
-            joint.damping[0] = 1.0
-            body.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=list(PAD_HALF),
-                mass=0.02,
-                friction=[physics.HAND_FRICTION, 0.005, 0.0001],
-                condim=physics.CONTACT_CONDIM,
-            )
-            act = spec.add_actuator(name=f"squeeze{s}", target=f"slide{s}")
-            act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-            act.gainprm[0] = 1.0
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    return model, data, ObjectHandle(model, data, obj)
+    """Table (top at z = 0) with `obj` on it; optionally the two squeeze pads."""
+    position = POSITION if not pads else (0, 0, 0)
+    return table_scene(obj, position, yaw, pads=pads, gap=0.002)
 
 
 def _bottom_z(model, data, handle) -> float:

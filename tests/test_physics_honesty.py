@@ -11,54 +11,19 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from pinch_scene import PAD_HALF, table_scene
 
 from tacdexgrasp.sim import physics
-from tacdexgrasp.sim.object_builder import add_object
-from tacdexgrasp.sim.object_state import ObjectHandle
 from tacdexgrasp.sim.objects import BUILTIN_OBJECTS, ObjectSpec
 
 G = 9.81
-PAD_HALF = (0.01, 0.0025, 0.01)
-"""Pad half sizes [m]: 20 mm along x and z, 5 mm thick along y (the squeeze axis)."""
 T_LIFT = 0.4
 """Time [s] at which the table is removed (the squeeze ramps up over the first 0.2 s)."""
 T_END = 1.4
 
 
 def _squeeze_scene(obj: ObjectSpec, pad_x: float = 0.0, noslip_iterations: int | None = None):
-    spec = mujoco.MjSpec()
-    physics.apply_options(spec)
-    if noslip_iterations is not None:
-        spec.option.noslip_iterations = noslip_iterations
-    spec.worldbody.add_geom(
-        name="table",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[0.3, 0.3, 0.02],
-        pos=[0, 0, -0.02],
-        friction=[physics.HAND_FRICTION, 0.005, 0.0001],
-        condim=physics.CONTACT_CONDIM,
-    )
-    add_object(spec, obj, (0.0, 0.0, 0.0), 0.0)
-    w, h = obj.extents[1], obj.height
-    for s in (1, -1):
-        body = spec.worldbody.add_body(
-            name=f"pad{s}", pos=[pad_x, s * (w / 2 + PAD_HALF[1] + 0.001), h / 2]
-        )
-        joint = body.add_joint(name=f"slide{s}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, -s, 0])
-        joint.damping[0] = 1.0
-        body.add_geom(
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=list(PAD_HALF),
-            mass=0.02,
-            friction=[physics.HAND_FRICTION, 0.005, 0.0001],
-            condim=physics.CONTACT_CONDIM,
-        )
-        act = spec.add_actuator(name=f"squeeze{s}", target=f"slide{s}")
-        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        act.gainprm[0] = 1.0  # ctrl = pad force [N], pushing inward
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    return model, data, ObjectHandle(model, data, obj)
+    return table_scene(obj, pads=True, pad_x=pad_x, noslip_iterations=noslip_iterations)
 
 
 def _squeeze(

@@ -365,6 +365,9 @@ def build_parser() -> argparse.ArgumentParser:
     from app.whatif_cli import add_parser as add_whatif_parser
 
     add_whatif_parser(sub)  # tacdexgrasp whatif FILE.rrd --params PRESET [--json] [--out DIR]
+    from app.sweep_cli import add_parser as add_sweep_parser
+
+    add_sweep_parser(sub)  # tacdexgrasp sweep SWEEP.toml --workers N --out DIR | sweep report
     return parser
 
 

@@ -125,13 +125,16 @@ def pending_tasks(spec: SweepSpec, store: ResultsFile, retry_errors: bool = Fals
 class Progress:
     """A one-line progress bar with an ETA on `stream`."""
 
-    def __init__(self, total: int, resumed: int, stream=sys.stderr, enabled: bool = True):
+    def __init__(self, total: int, resumed: int, stream=None, enabled: bool = True):
+        stream = sys.stderr if stream is None else stream
         self.total, self.resumed, self.stream, self.enabled = total, resumed, stream, enabled
         self.t0 = time.perf_counter()
         self._last = -math.inf
         self._ran = 0
-        isatty = getattr(stream, "isatty", None)
-        self.tty = bool(isatty and isatty())
+        try:
+            self.tty = bool(enabled and stream.isatty())
+        except (AttributeError, ValueError):
+            self.tty = False
 
     def update(self, ran: int, errors: int, final: bool = False) -> None:
         """Redraw (a terminal: at most twice a second; a log: one line per finished episode,
@@ -163,7 +166,7 @@ class Progress:
 
 def run_sweep(spec: SweepSpec, out, workers: int | None = None, address: str | None = None,
               max_episodes: int | None = None, retry_errors: bool = False,
-              progress: bool = True, stream=sys.stderr) -> dict:
+              progress: bool = True, stream=None) -> dict:
     """Run the episodes of `spec` not yet in `out/results.parquet`; return a summary.
 
     workers: episodes at once (default: the machine's cores, or the cluster's CPUs).
@@ -246,12 +249,15 @@ def run_sweep(spec: SweepSpec, out, workers: int | None = None, address: str | N
         finally:
             store.flush()
             elapsed = time.perf_counter() - t0
-            bar.update(ran, errors, final=True)
             summary.update(ran=ran, errors=errors, left=total - resumed - ran,
                            elapsed_s=elapsed, episode_wall_s=wall_sum,
                            episodes_per_s=ran / elapsed if elapsed > 0 else 0.0,
                            ray_overhead=1.0 - wall_sum / (workers * elapsed)
                            if elapsed > 0 else float("nan"))
+            try:
+                bar.update(ran, errors, final=True)
+            except Exception:  # a closed stream: the rows are safe, the summary stands
+                pass
     finally:
         if started:
             ray.shutdown()

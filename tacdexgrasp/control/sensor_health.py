@@ -28,6 +28,7 @@ command and, after `set_down_after` without a good frame, lowers the object to t
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -154,18 +155,70 @@ class _PadState:
     noisy: bool = False  # it has shown noise: exact zeros then mean a dead sensor
 
 
+_FINGER_JOINTS = {
+    f: slice(j[0], j[-1] + 1) if list(j) == list(range(j[0], j[-1] + 1)) else np.array(j)
+    for f, j in FINGER_JOINTS.items()
+}
+"""Each finger's joints as an index (a slice where they are consecutive: a view, no copy)."""
+
+_SQRT2 = float(np.sqrt(2.0))
+
+
+def _finite(value) -> bool:
+    """Whether every value of an array (or array-like) is finite."""
+    if type(value) is not np.ndarray or value.dtype != np.float64:
+        value = np.asarray(value, float)
+    return bool(np.isfinite(value).all())
+
+
 def pad_is_finite(reading: PadReading) -> bool:
     """Whether every value of a pad reading is finite."""
-    parts = [reading.taxel_forces, reading.taxel_positions]
-    parts += [p for p in (reading.normal, reading.resultant_force) if p is not None]
-    return all(np.all(np.isfinite(np.asarray(p, float))) for p in parts)
+    if not (_finite(reading.taxel_forces) and _finite(reading.taxel_positions)):
+        return False
+    normal, resultant = reading.normal, reading.resultant_force
+    return (normal is None or _finite(normal)) and (resultant is None or _finite(resultant))
+
+
+def _median_inplace(a: np.ndarray) -> float:
+    """np.median of a 1-D float array, exactly (the same partition of the middle and the
+    same mean of two), without its overhead; `a` is reordered."""
+    n = a.size
+    if n == 0:
+        return float(np.median(a))
+    h = n // 2
+    if n % 2:
+        a.partition((h, n - 1))
+        m = a[h]
+    else:
+        a.partition((h - 1, h, n - 1))
+        m = (a[h - 1] + a[h]) / 2
+    return math.nan if math.isnan(a[n - 1]) else float(m)  # NaNs partition to the end
+
+
+def _median_list(values) -> float:
+    """np.median of a few Python numbers, exactly (the mean of the middle two as np.mean
+    takes it: their sum over 2), in Python."""
+    s = sorted(values)
+    n = len(s)
+    if n == 0 or any(v != v for v in s):
+        return float(np.median(np.asarray(s, float)))  # empty or NaN: numpy's answer
+    h = n // 2
+    return float(s[h]) if n % 2 else float((s[h - 1] + s[h]) / 2)
 
 
 def noise_sigma(taxels: np.ndarray, previous: np.ndarray) -> float:
     """Per-taxel noise std [N] from two consecutive frames' taxel forces (robust: the median
     absolute deviation of their difference, over sqrt 2)."""
-    d = (np.asarray(taxels, float) - np.asarray(previous, float)).ravel()
-    return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0))
+    d = np.subtract(taxels, previous, dtype=float).ravel()
+    med = _median_inplace(d.copy())
+    np.subtract(d, med, out=d)
+    np.abs(d, out=d)
+    return float(1.4826 * _median_inplace(d) / _SQRT2)
+
+
+def _any(value) -> bool:
+    """np.any, for an array without the wrapper's cost."""
+    return bool(value.any()) if type(value) is np.ndarray else bool(np.any(value))
 
 
 class SensorHealth:
@@ -254,7 +307,7 @@ class SensorHealth:
             usable = self._check_pads(frame, now, q, dq, command, closing, engaged)
             self._last_usable = usable
         if len(self._ages) == self._ages.maxlen:
-            median = float(np.median(self._ages))
+            median = _median_list(self._ages)
             if median > p.latency_warning:
                 self.report("latency", "", now, f"frames arrive {median * 1e3:.0f} ms old")
             else:
@@ -315,9 +368,8 @@ class SensorHealth:
 
     def _dead(self, finger, reading, state, now, q, dq, command, closing, engaged) -> bool:
         p = self.params
-        flat = not np.any(reading.taxel_forces) and (
-            reading.resultant_force is None or not np.any(reading.resultant_force)
-        )
+        resultant = reading.resultant_force
+        flat = not _any(reading.taxel_forces) and (resultant is None or not _any(resultant))
         state.flat = state.flat + 1 if flat else 0
         if state.flat >= p.flatline_frames and state.noisy:
             self._latch("dead_pad", finger, now, "reads exactly 0 N on every taxel")
@@ -325,9 +377,13 @@ class SensorHealth:
         if not engaged or q is None or command is None or closing is None:
             state.pressing = 0
             return False
-        idx = list(FINGER_JOINTS[finger])
-        deflection = float(np.sum(np.maximum(0.0, (command[idx] - q[idx]) * closing[idx])))
-        still = dq is None or float(np.max(np.abs(dq[idx]))) < p.dead_speed
+        idx = _FINGER_JOINTS[finger]
+        if not (type(q) is type(command) is type(closing) is np.ndarray):
+            q, command, closing = np.asarray(q), np.asarray(command), np.asarray(closing)
+        deflection = float(np.maximum(0.0, (command[idx] - q[idx]) * closing[idx]).sum())
+        if dq is not None and type(dq) is not np.ndarray:
+            dq = np.asarray(dq)
+        still = dq is None or float(np.abs(dq[idx]).max()) < p.dead_speed
         fn = reading.normal_force
         pressing = fn < p.dead_force and deflection > p.dead_deflection and still
         state.pressing = state.pressing + 1 if pressing else 0
@@ -349,7 +405,7 @@ class SensorHealth:
         if state.floor is None:
             state.sigmas.append(sigma)
             if len(state.sigmas) >= p.noise_baseline_frames:
-                median = float(np.median(state.sigmas))
+                median = _median_list(state.sigmas)
                 state.noisy = median > 0.0
                 state.floor = max(median, p.noise_floor_min)
             return False
@@ -358,7 +414,7 @@ class SensorHealth:
             state.recent.popleft()
         if len(state.recent) < p.noise_window:
             return False
-        level = float(np.median(state.recent))
+        level = _median_list(state.recent)
         if level > p.noise_factor * state.floor:
             self._latch(
                 "noise", finger, now,

@@ -162,6 +162,8 @@ class ResultsFile:
         self._dirty = False
         self._last = -math.inf
         self._cost = 0.0
+        self._table = None  # the first `_converted` rows as an Arrow table
+        self._converted = 0
         if self.path.exists():
             self.rows, old = read_rows(self.path)
             self.meta = {**old, **self.meta}
@@ -173,6 +175,7 @@ class ResultsFile:
     def drop(self, keys: set) -> None:
         """Remove the rows with these keys (errors about to be retried)."""
         self.rows = [r for r in self.rows if row_key(r) not in keys]
+        self._table, self._converted = None, 0
         self._dirty = True
 
     def maybe_flush(self) -> None:
@@ -187,7 +190,10 @@ class ResultsFile:
         pa, pq = import_pyarrow()
         t0 = time.monotonic()
         self.folder.mkdir(parents=True, exist_ok=True)
-        table = pa.Table.from_pylist(self.rows, schema=schema(self.meta))
+        sch = schema(self.meta)
+        new = pa.Table.from_pylist(self.rows[self._converted:], schema=sch)
+        table = new if self._table is None else pa.concat_tables([self._table, new])
+        self._table, self._converted = table, len(self.rows)  # rows only ever append
         fd, tmp = tempfile.mkstemp(prefix=".results-", suffix=".parquet.tmp", dir=self.folder)
         os.close(fd)
         try:

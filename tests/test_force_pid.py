@@ -331,3 +331,38 @@ def test_caller_bugs_raise_clear_errors():
             make_pid(**kwargs)
     with pytest.raises(ValueError):
         new_pid(2, [1.0, 0.0], [0.0, 1.0])
+
+
+def _pinch_step(internal_only: bool, normals) -> np.ndarray:
+    """tau of one tick: two opposing contacts whose pads read 7 % high and 5 % low, each
+    contact driven by its own three joints (J = I), targets 1 N each along the normals."""
+    pid = ForcePID(
+        6, -np.ones(6), np.ones(6), kp=0.1, ki=0.0, kd=0.0, max_step=0.5, integral_limit=1.0,
+        normal_only=True, base="command", internal_only=internal_only,
+    )
+    n = np.asarray(normals, float)
+    target = n * 1.0
+    measured = n * np.array([[1.07], [0.95]])
+    return pid.step(np.zeros(6), np.eye(6), target, measured, n).tau.reshape(2, 3)
+
+
+def test_squeeze_only_tracking_removes_the_net_force_error():
+    normals = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]
+    plain = _pinch_step(False, normals)
+    # the plain PID opens one finger and closes the other: both move along -x together
+    assert plain[0, 0] < 0 and plain[1, 0] < 0
+    tau = _pinch_step(True, normals)
+    # squeeze only: the mean squeeze error (+0.01 N too much) is taken off both fingers
+    np.testing.assert_allclose(tau.sum(axis=0), 0.0, atol=1e-12)
+    np.testing.assert_allclose(tau[:, 0], [-0.01, 0.01], atol=1e-12)
+
+
+def test_squeeze_only_tracking_keeps_a_consistent_squeeze_error():
+    # both pads read 10 % low: that is a squeeze error, realisable, and kept whole
+    n = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    pid = ForcePID(
+        6, -np.ones(6), np.ones(6), kp=0.1, ki=0.0, kd=0.0, max_step=0.5, integral_limit=1.0,
+        normal_only=True, base="command", internal_only=True,
+    )
+    tau = pid.step(np.zeros(6), np.eye(6), n, 0.9 * n, n).tau.reshape(2, 3)
+    np.testing.assert_allclose(tau, 0.1 * n, atol=1e-12)

@@ -12,6 +12,14 @@ along +f increases f and positive gains close the loop. With `normal_only` (the 
 in the paper, where only normal components are regulated) each contact's error is projected
 on its inward normal first: e_i <- (n_i . e_i) n_i.
 
+With `internal_only` the part of the errors that would push the object as a whole is removed
+too: the errors e_i (each in its projection P_i, n_i n_i^T or I) give the net force error
+d = (sum P_i)^+ sum P_i e_i, and e_i <- P_i (e_i - d), so that sum e_i = 0. The net force on
+a held object is set by its weight and acceleration, not by the fingers: with pads that read
+a few percent high or low, targets that balance in the sensors' readings cannot all be met,
+and integrating that remainder moves every finger the same way while the squeeze stays put
+(the grasp creeps through the hand). What is left is the squeeze, which the fingers can set.
+
 Then: anti-windup (the integral is clamped to +-integral_limit [N*m*s] and frozen on joints
 whose command saturated in the error's direction), the per-tick step limit
 |q_cmd - q_cmd_prev| <= max_step [rad] and the joint limits. Per-finger integrators reset
@@ -69,6 +77,22 @@ def _vector(value, n: int, name: str) -> np.ndarray:
     return arr
 
 
+NET_FORCE_RCOND = 0.1
+"""Directions in which the contacts' projections sum to less than this fraction of the
+largest are left out of the net force (a pinch has no normal component along its faces)."""
+
+
+def _internal_part(err: np.ndarray, unit: np.ndarray | None, act: np.ndarray) -> np.ndarray:
+    """(m, 3) errors without their net force part (module doc); unit None = full errors."""
+    if unit is None:
+        proj = np.broadcast_to(np.eye(3), (err.shape[0], 3, 3))
+    else:
+        proj = unit[:, :, None] * unit[:, None, :]
+    proj = proj * act[:, None, None]
+    net = np.linalg.pinv(proj.sum(axis=0), rcond=NET_FORCE_RCOND) @ err.sum(axis=0)
+    return np.einsum("mij,mj->mi", proj, err - net)
+
+
 class ForcePID:
     """Contact-force PID producing joint position targets (see module doc).
 
@@ -79,6 +103,7 @@ class ForcePID:
     integral_limit: [N*m*s] clamp of each joint's int(tau dt).
     dt: [s] default tick period (tactile rate).
     normal_only: regulate only the normal component of each contact's error (paper).
+    internal_only: also remove the net force part of the errors (see module doc).
     base: "measured" (q_cmd built on the measured q, paper) or "command" (on the last
         command; see module doc for the trade-off).
     finger_joints: joint indices driven by each contact/finger, in contact order; None means
@@ -98,6 +123,7 @@ class ForcePID:
         integral_limit: float,
         normal_only: bool,
         base: str,
+        internal_only: bool = False,
         dt: float = 1.0 / 30.0,
         finger_joints: Sequence[Sequence[int]] | None = None,
     ) -> None:
@@ -120,6 +146,7 @@ class ForcePID:
         self.integral_limit = float(integral_limit)
         self.dt = float(dt)
         self.normal_only = bool(normal_only)
+        self.internal_only = bool(internal_only)
         if base not in ("measured", "command"):
             raise ValueError(f"base must be 'measured' or 'command', got {base!r}")
         self.base = base
@@ -134,13 +161,14 @@ class ForcePID:
         self.reset()
 
     @classmethod
-    def from_params(cls, n_joints: int, q_min, q_max, params, finger_joints=None) -> ForcePID:
+    def from_params(cls, n_joints: int, q_min, q_max, params, finger_joints=None,
+                    internal_only: bool = False) -> ForcePID:
         """A PID with the gains, limits and modes of a `params.TrackerParams`."""
         return cls(
             n_joints, q_min, q_max, kp=params.kp, ki=params.ki, kd=params.kd,
             max_step=params.max_step, integral_limit=params.integral_limit,
             normal_only=params.tracking == "normal", base=params.pid_base,
-            finger_joints=finger_joints,
+            internal_only=internal_only, finger_joints=finger_joints,
         )
 
     # ---- state ----------------------------------------------------------------------------
@@ -256,10 +284,13 @@ class ForcePID:
         if self.q_cmd_prev is None:
             self.q_cmd_prev = np.clip(q, self.q_min, self.q_max)
         err = np.where(act[:, None], ft - fr, 0.0)
+        unit = None
         if nrm is not None:
             unit = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
             err = np.sum(err * unit, axis=1, keepdims=True) * unit
             err[~act] = 0.0
+        if self.internal_only and act.sum() > 1:
+            err = _internal_part(err, unit, act)
         Jm = np.where(np.repeat(act, 3)[:, None], J, 0.0)
         tau = Jm.T @ err.reshape(-1)
 

@@ -215,6 +215,10 @@ class RobustParams:
         normal force, each tick it slips.
     grip_relax [N per tick]: how fast a grip floor falls again while its contact sticks.
     gate_timeout [s]: longest the lift waits at its first centimetre for a settled grip.
+    track_squeeze_only: the force PID drives only the squeeze part of the force errors, not
+        their net force on the object (`force_pid` module doc): with pads that read a few
+        percent off, the net part cannot be met and integrating it moves the grasp through
+        the hand.
     """
 
     mu_quantile: float = bounded(1.0, 0.5, 1.0)
@@ -227,9 +231,14 @@ class RobustParams:
     slip_gain: float = bounded(0.0, 0.0, 1.0)
     grip_relax: float = bounded(0.005, 0.0, 0.5)
     gate_timeout: float = bounded(3.0, 0.0, 10.0)
+    track_squeeze_only: bool = True
 
     def __post_init__(self) -> None:
         _check_numbers(self, ("mu_average", "weight_rise_window", "settle_window"))
+        if not isinstance(self.track_squeeze_only, bool):
+            raise ValueError(
+                f"track_squeeze_only must be true or false, got {self.track_squeeze_only!r}"
+            )
 
 
 BLOCKS: dict[str, type] = {

@@ -2,7 +2,7 @@
 
 | method      | closing        | estimator  | allocator        | tracker          |
 |-------------|----------------|------------|------------------|------------------|
-| robust      | contact        | robust     | robust cone      | force PID        |
+| robust      | contact        | robust     | robust cone      | squeeze PID      |
 | tacdexgrasp | contact        | tactile    | cone (SOCP)      | force PID        |
 | no-pid      | contact        | tactile    | cone (SOCP)      | open loop        |
 | no-socp     | contact        | tactile    | heuristic split  | force PID        |
@@ -68,6 +68,10 @@ def pid_tracker(p: ControllerParams, lower, upper):
     return PidTracker(p.tracker, lower, upper)
 
 
+def squeeze_pid_tracker(p: ControllerParams, lower, upper):
+    return PidTracker(p.tracker, lower, upper, internal_only=p.robust.track_squeeze_only)
+
+
 def open_loop_tracker(p: ControllerParams, lower, upper):
     return OpenLoopTracker(p.tracker, lower, upper)
 
@@ -76,9 +80,9 @@ _PAPER_READS = {"estimator": ("estimator",), "allocator": ("allocator",), "track
 
 COMPOSITIONS: dict[str, Composition] = {
     "robust": Composition(
-        "robust", contact_closing, robust_estimator, robust_allocation, pid_tracker,
+        "robust", contact_closing, robust_estimator, robust_allocation, squeeze_pid_tracker,
         {"estimator": ("estimator", "robust"), "allocator": ("allocator", "robust"),
-         "tracker": ("tracker",)},
+         "tracker": ("tracker", "robust")},
         gates_lift=True,
     ),
     "tacdexgrasp": Composition(

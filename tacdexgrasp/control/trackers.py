@@ -23,11 +23,14 @@ FLEXION_MASK[[FINGER_JOINTS[f][0] for f in ("index", "middle", "ring")]] = 0.0
 
 
 class PidTracker:
-    """tau = J^T (f~ - f) on the measured forces, q_cmd from the force PID (see force_pid)."""
+    """tau = J^T (f~ - f) on the measured forces, q_cmd from the force PID (see force_pid);
+    `internal_only`: drive only the squeeze part of the errors (`force_pid` module doc)."""
 
-    def __init__(self, params: TrackerParams, lower, upper) -> None:
+    def __init__(self, params: TrackerParams, lower, upper, internal_only: bool = False) -> None:
         self.params = params
-        self.pid = ForcePID.from_params(16, lower, upper, params, finger_joints=FINGER_GROUPS)
+        self.pid = ForcePID.from_params(
+            16, lower, upper, params, finger_joints=FINGER_GROUPS, internal_only=internal_only
+        )
 
     def reset(self) -> None:
         self.pid.reset()

@@ -3,7 +3,7 @@ scaling efficiency and the fraction of time lost to Ray.
 
     python -m tacdexgrasp.perf.sweep_bench [--episodes 10] [--workers 1 2] [--repeat 3]
         [--object white_box] [--scenario transport] [--rig realistic] [--method robust]
-        [--json] [--out FILE]
+        [--baseline] [--json] [--out FILE]
 
 For each worker count it starts a local Ray instance of that many CPUs (`start_ray`, timed:
 ray_init_s), runs one warm-up task per worker that imports the episode's modules (timed:
@@ -21,7 +21,9 @@ load average before and after (the machine may be shared: compare the CPU and th
 per episode). efficiency = episodes_per_s(2) / (2 x episodes_per_s(1)) for the first two
 counts, from the medians over --repeat rounds (each round runs every count in turn), and per
 round. flush_10k_s: how long one flush of a 10,000-row results file takes here (one new row
-converted, the whole file rewritten).
+converted, the whole file rewritten). --baseline: the same episodes in the bench's process
+pool without Ray, at each count, right after the Ray run (like against like on a shared
+machine).
 """
 
 from __future__ import annotations
@@ -90,6 +92,24 @@ def measure(workers: int, episodes: int, object_: str, scenario: str, rig: str,
     }
 
 
+def measure_pool(workers: int, episodes: int, object_: str, scenario: str, rig: str,
+                 method: str) -> dict:
+    """The same episodes without Ray: the bench's process pool (`bench.run_jobs`)."""
+    from tacdexgrasp.bench import run_jobs
+    from tacdexgrasp.sweep.spec import parse_sweep
+
+    spec = parse_sweep({"objects": [object_], "methods": [method], "scenarios": [scenario],
+                        "rigs": [rig], "seeds": episodes})
+    jobs = [t.job() for t in spec.tasks()]
+    load_before = _loadavg()
+    t0 = time.perf_counter()
+    run_jobs(jobs, workers, progress=False)
+    elapsed = time.perf_counter() - t0
+    return {"workers": workers, "episodes": len(jobs), "elapsed_s": round(elapsed, 2),
+            "episodes_per_s": len(jobs) / elapsed, "load_before": load_before,
+            "load_after": _loadavg()}
+
+
 def flush_cost(rows: int = 10_000) -> float:
     """Seconds of one flush of a results file of `rows` rows after a new row (the runner's)."""
     from tacdexgrasp.metrics import EpisodeResult
@@ -126,16 +146,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=1,
                     help="rounds, each running every worker count in turn (the machine's load "
                     "changes: the medians compare like with like)")
+    ap.add_argument("--baseline", action="store_true",
+                    help="also run the same episodes without Ray, in the bench's process pool "
+                    "(tacdexgrasp.bench.run_jobs; worker start-up included), after each Ray run")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--out", help="also write the JSON to this file")
     args = ap.parse_args(argv)
-    runs = []
+    runs, pool = [], []
     for k in range(args.repeat):
         for w in args.workers:
             print(f"sweep_bench: round {k + 1}/{args.repeat}: {args.episodes} episodes on {w} "
                   "worker(s) ...", file=sys.stderr)
             runs.append(measure(w, args.episodes, args.object, args.scenario, args.rig,
                                 args.method))
+            if args.baseline:
+                print(f"sweep_bench: ... and without Ray (the bench's pool of {w})",
+                      file=sys.stderr)
+                pool.append(measure_pool(w, args.episodes, args.object, args.scenario,
+                                         args.rig, args.method))
     out = {"object": args.object, "scenario": args.scenario, "rig": args.rig,
            "method": args.method, "cpus": os.cpu_count(), "runs": runs,
            "flush_10k_s": round(flush_cost(), 3)}
@@ -146,6 +174,10 @@ def main(argv: list[str] | None = None) -> int:
                       for key in ("episodes_per_s", "ray_overhead", "ray_overhead_cold",
                                   "episode_wall_mean_s", "episode_cpu_mean_s")}
     out["median"] = medians
+    if pool:
+        out["pool"] = pool
+        out["pool_median"] = {w: statistics.median(r["episodes_per_s"] for r in pool
+                                                   if r["workers"] == w) for w in args.workers}
     if len(args.workers) >= 2:
         a, b = args.workers[:2]
         per_worker = [medians[w]["episodes_per_s"] / w for w in (a, b)]
@@ -174,6 +206,16 @@ def main(argv: list[str] | None = None) -> int:
             rounds = ", ".join(f"{e:.0%}" for e in out["efficiency_per_round"])
             print(f"scaling efficiency {args.workers[0]} -> {args.workers[1]} workers (medians): "
                   f"{out['efficiency']:.1%}; per round: {rounds}")
+        if pool:
+            pm = out["pool_median"]
+            for r in pool:
+                print(f"without Ray, pool of {r['workers']}: {r['episodes_per_s']:.4f} "
+                      f"episodes/s ({r['episodes']} in {r['elapsed_s']:.1f} s), load "
+                      f"{r['load_before']} -> {r['load_after']}")
+            if len(args.workers) >= 2:
+                a, b = args.workers[:2]
+                print(f"without Ray, efficiency {a} -> {b} (medians): "
+                      f"{(pm[b] / b) / (pm[a] / a):.1%}")
         print(f"one rewrite of a 10,000-row results file: {out['flush_10k_s']:.3f} s")
     return 0
 

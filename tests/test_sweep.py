@@ -8,17 +8,21 @@ documented parameter sets.
 With Ray (skipped without it): a real two-worker local sweep of 2 parameter values x 2
 objects x 1 seed (short episodes: lift and hold on the ideal rig), plus an object that
 cannot be built (a soft strip MuJoCo refuses: its episodes raise inside their tasks). It is
-stopped after 3 episodes (--max-episodes), resumed and interrupted by a Ctrl-C after one
-more episode, then finished by the CLI; no finished episode runs twice, the failing
-episodes are rows with their error, and the report writes the plots and a best preset that
---params and the console's preset loader accept.
+stopped after 3 episodes (max_episodes), resumed by the CLI and stopped by a SIGTERM after
+one more episode (exit status 143), then finished; no finished episode runs twice, the
+failing episodes are rows with their error, and the report writes the plots and a best
+preset that --params and the console's preset loader accept.
 """
 
 from __future__ import annotations
 
 import io
+import os
+import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -216,14 +220,23 @@ def test_the_report_picks_by_objective(tmp_path):
     assert ControllerParams.load(summary["best"]["preset"]).get("beta1") == 0.1
 
 
-class _CtrlC(io.StringIO):
-    """A progress stream that raises KeyboardInterrupt at its first line: a Ctrl-C right
-    after the first episode of the run finished."""
+def _sigterm_at(rows: int, path: Path, stop: threading.Event) -> threading.Thread:
+    """A thread that sends this process SIGTERM once `path` holds `rows` rows."""
+    import pyarrow.parquet as pq
 
-    def write(self, text):
-        if "episodes" in text:
-            raise KeyboardInterrupt
-        return super().write(text)
+    def watch():
+        while not stop.is_set():
+            try:
+                if pq.read_metadata(path).num_rows >= rows:
+                    os.kill(os.getpid(), signal.SIGTERM)
+                    return
+            except OSError:
+                pass
+            time.sleep(0.2)
+
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    return thread
 
 
 def test_a_two_worker_sweep_resumes_reports_errors_and_writes_the_best_preset(tmp_path,
@@ -244,22 +257,29 @@ def test_a_two_worker_sweep_resumes_reports_errors_and_writes_the_best_preset(tm
         assert (first["ran"], first["left"], first["workers"]) == (3, 3, 2)
         rows1, _ = read_rows(out / "results.parquet")
         assert len(rows1) == 3
-        with pytest.raises(KeyboardInterrupt):
-            run_sweep(spec, out, workers=2, stream=_CtrlC())
+        # SIGTERM once a fourth row is written: the CLI stops cleanly (exit status 143)
+        previous = signal.signal(signal.SIGTERM, lambda *a: None)  # a late signal: harmless
+        stop = threading.Event()
+        try:
+            _sigterm_at(4, out / "results.parquet", stop)
+            code = main(["sweep", str(path), "--workers", "2", "--out", str(out),
+                         "--no-progress"])
+        finally:
+            stop.set()
+            signal.signal(signal.SIGTERM, previous)
+        assert code == 143 and "interrupted (SIGTERM)" in capsys.readouterr().err
         rows2, _ = read_rows(out / "results.parquet")
-        assert len(rows2) == 4 and rows2[:3] == rows1  # flushed on the interruption
+        assert 4 <= len(rows2) < 6 and rows2[:3] == rows1  # flushed on the interruption
+        rest = run_sweep(spec, out, workers=2, stream=io.StringIO())
+        assert (rest["ran"], rest["resumed"], rest["left"]) == (6 - len(rows2), len(rows2), 0)
         capsys.readouterr()
-        code = main(["sweep", str(path), "--workers", "2", "--out", str(out), "--json",
-                     "--no-progress"])
-        assert code == 0
-        assert '"ran": 2' in capsys.readouterr().out
-        again = run_sweep(spec, out, workers=2, stream=io.StringIO())
-        assert (again["ran"], again["resumed"]) == (0, 6)
+        code = main(["sweep", str(path), "--out", str(out), "--json"])
+        assert code == 0 and '"ran": 0' in capsys.readouterr().out  # nothing left to run
     finally:
         if started:
             ray.shutdown()
     rows, meta = read_rows(out / "results.parquet")
-    assert len(rows) == 6 and rows[:4] == rows2  # no finished episode ran again
+    assert len(rows) == 6 and rows[:len(rows2)] == rows2  # no finished episode ran again
     keys = {(r["param_set"], r["object"], r["method"], r["scenario"], r["rig"], r["seed"])
             for r in rows}
     assert keys == {t.key for t in spec.tasks()}

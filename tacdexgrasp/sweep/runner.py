@@ -106,6 +106,36 @@ def start_ray(workers: int | None = None, address: str | None = None) -> bool:
     return True
 
 
+class _SigtermWatch:
+    """While inside, note a SIGTERM before the process's own handler runs: Ray's blocking
+    calls turn whatever that handler raises into a plain KeyboardInterrupt, and `replay`
+    raises the handler's own exception again (the CLI's: exit status 143, not 130)."""
+
+    def __init__(self):
+        self.seen = False
+        self.previous = None
+
+    def _handler(self, signum, frame):
+        self.seen = True
+        if callable(self.previous):
+            self.previous(signum, frame)
+        raise KeyboardInterrupt("SIGTERM")
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.getsignal(signal.SIGTERM)
+            signal.signal(signal.SIGTERM, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGTERM, self.previous)
+
+    def replay(self) -> None:
+        if self.seen and callable(self.previous):
+            self.previous(signal.SIGTERM, None)
+
+
 def _cost(spec: SweepSpec) -> dict[str, float]:
     from tacdexgrasp.sim.objects import get_object
 
@@ -220,7 +250,9 @@ def run_sweep(spec: SweepSpec, out, workers: int | None = None, address: str | N
                 inflight[run.remote(task)] = task
 
         t0 = time.perf_counter()
+        watch = _SigtermWatch()
         try:
+            watch.__enter__()
             for _ in range(workers):
                 submit()
             while inflight:
@@ -245,8 +277,11 @@ def run_sweep(spec: SweepSpec, out, workers: int | None = None, address: str | N
                     ray.cancel(ref, force=True)
                 except Exception:
                     pass
+            watch.__exit__()
+            watch.replay()  # a SIGTERM: the process's own handler's exception
             raise
         finally:
+            watch.__exit__()
             store.flush()
             elapsed = time.perf_counter() - t0
             summary.update(ran=ran, errors=errors, left=total - resumed - ran,

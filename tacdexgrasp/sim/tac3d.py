@@ -108,23 +108,23 @@ class Tac3DStream(TactileStream):
         self._next_event = min(self.next_sample_time, pending)
 
     def _capture(self, model, data, now: float) -> None:
-        readings = self.synth.readings(model, data)
+        taxels, normals = self.synth.taxel_forces(model, data)
         cfg = self.config
         # all pads at once, (pad, row, col, xyz): the same numbers as pad by pad (the noise
         # of one normal(0, sigma_k) draw per pad in order: sigma times a standard normal,
         # normal's + 0 changes no sum)
-        taxels = np.stack([readings[f].taxel_forces for f in FINGERS])
         taxels *= self._force_scale
         noise = self._rng.standard_normal((len(FINGERS), cfg.rows, cfg.cols, 3))
         noise *= self._noise_scale
         taxels += noise
-        totals = taxels.reshape(len(FINGERS), -1, 3).sum(axis=1)
-        pads = {}
-        for k, finger in enumerate(FINGERS):
-            r = readings[finger]
-            pads[finger] = PadReading(
-                finger, taxels[k], r.taxel_positions, r.normal, self._calibration[k] @ totals[k]
+        totals = np.add.reduce(taxels.reshape(len(FINGERS), -1, 3), axis=1)  # .sum(axis=1)
+        positions, calibration = self.synth.positions, self._calibration
+        pads = {
+            finger: PadReading(
+                finger, taxels[k], positions, normals[k], calibration[k] @ totals[k]
             )
+            for k, finger in enumerate(FINGERS)
+        }
         self._sequence += 1
         frame = TactileFrame(now, self._sequence, pads)
         self._in_flight.append((now + self.config.latency, frame))

@@ -8,6 +8,7 @@ the finger, or outside the face, are not sensed, as on the real sensor.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -85,6 +86,18 @@ class TaxelSynthesizer:
         self._is_pad[list(self._pad_geom)] = True
         self._positions = config.taxel_positions()
         self._force = np.zeros(6)
+        # the patch on the grid's axes: the taxel at (i, j) is at (xs[i], ys[j])
+        self._xs = np.ascontiguousarray(self._positions[:, 0, 0]).reshape(-1, 1)
+        self._ys = np.ascontiguousarray(self._positions[0, :, 1]).reshape(1, -1)
+        self._spread2 = config.spread**2
+        self._cos_max = float(np.cos(config.max_normal_angle))
+        self._half = PAD_SIZE / 2 + EDGE_TOLERANCE
+        self._finger_index = {f: k for k, f in enumerate(FINGERS)}
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(rows, cols, 2) taxel centres in the pad plane [m] (every reading's, shared)."""
+        return self._positions
 
     def pad_contacts(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[PadContact]:
         """Every contact touching a pad geom, with the force the pad applies [N]."""
@@ -92,68 +105,89 @@ class TaxelSynthesizer:
             return []
         contacts = data.contact
         geoms = contacts.geom
-        touching = np.flatnonzero(self._is_pad[geoms].any(axis=1))
+        touching = np.flatnonzero(np.logical_or.reduce(self._is_pad[geoms], axis=1))
         if len(touching) == 0:
             return []
         frames, points = contacts.frame, contacts.pos
+        pad_geom, force, contact_force = self._pad_geom, self._force, mujoco.mj_contactForce
         out = []
         for i in touching.tolist():
-            g1, g2 = int(geoms[i, 0]), int(geoms[i, 1])
-            if g1 in self._pad_geom:
-                finger, sign = self._pad_geom[g1], 1.0
+            g1 = int(geoms[i, 0])
+            if g1 in pad_geom:
+                finger, sign = pad_geom[g1], 1.0
             else:
-                finger, sign = self._pad_geom[g2], -1.0
-            mujoco.mj_contactForce(model, data, i, self._force)
+                finger, sign = pad_geom[int(geoms[i, 1])], -1.0
+            contact_force(model, data, i, force)
             frame = frames[i].reshape(3, 3)
             # frame rows: normal (geom1 -> geom2), tangents; the force acts on geom2.
-            force_on_geom2 = frame.T @ self._force[:3]
-            normal = sign * frame[0]
-            out.append(PadContact(finger, points[i].copy(), sign * force_on_geom2, normal))
+            force_on_geom2 = frame.T @ force[:3]
+            out.append(PadContact(finger, points[i].copy(), sign * force_on_geom2, sign * frame[0]))
         return out
 
     def readings(self, model, data, contacts: list[PadContact] | None = None) -> dict:
         """Noise-free PadReading per finger from the current state."""
+        taxels, normals = self.taxel_forces(model, data, contacts)
+        return {
+            f: PadReading(f, taxels[k], self._positions, normals[k])
+            for k, f in enumerate(FINGERS)
+        }
+
+    def taxel_forces(
+        self, model, data, contacts: list[PadContact] | None = None
+    ) -> tuple[np.ndarray, list[np.ndarray | None]]:
+        """The noise-free taxel forces [N] of the current state, all pads in one new array
+        (fingers, rows, cols, 3) in FINGERS order, and each pad's contact normal (None where
+        nothing touches it); the numbers `readings` gives."""
         if contacts is None:
             contacts = self.pad_contacts(model, data)
         cfg = self.config
-        cos_max = np.cos(cfg.max_normal_angle)
-        half = PAD_SIZE / 2 + EDGE_TOLERANCE
-        out = {}
-        for finger in FINGERS:
-            taxels = np.zeros((cfg.rows, cfg.cols, 3))
-            mine = [c for c in contacts if c.finger == finger]
+        out = np.zeros((len(FINGERS), cfg.rows, cfg.cols, 3))
+        normals: list[np.ndarray | None] = [None] * len(FINGERS)
+        if not contacts:
+            return out, normals
+        groups: list[list[PadContact]] = [[] for _ in FINGERS]
+        index = self._finger_index
+        for c in contacts:
+            groups[index[c.finger]].append(c)
+        cos_max, half, depth = self._cos_max, self._half, cfg.face_depth
+        for k, mine in enumerate(groups):
             if not mine:
-                out[finger] = PadReading(finger, taxels, self._positions, None)
                 continue
-            body = self._pad_body[finger]
-            R = data.xmat[body].reshape(3, 3)  # world-from-sensor
+            taxels = out[k]
+            body = self._pad_body[FINGERS[k]]
+            Rt = data.xmat[body].reshape(3, 3).T  # sensor-from-world
             origin = data.xpos[body]
             normal_sum = np.zeros(3)
             for c in mine:
-                local = R.T @ (c.position - origin)
-                n_local = R.T @ c.normal
+                local = Rt @ (c.position - origin)
+                n_local = Rt @ c.normal
+                x, y, z = local.tolist()
                 on_face = (
-                    abs(local[0]) <= half
-                    and abs(local[1]) <= half
-                    and abs(local[2]) <= cfg.face_depth
+                    abs(x) <= half and abs(y) <= half and abs(z) <= depth
                     and n_local[2] >= cos_max
-                )
+                )  # fmt: skip
                 if not on_face:
                     continue
-                weights = self._patch(local[:2])
-                force = R.T @ c.force_on_object
+                weights = self._patch_at(x, y)
+                force = Rt @ c.force_on_object
                 # taxels report the force of the object on the sensor
                 taxels -= weights[..., None] * force
                 normal_sum += n_local * max(float(n_local @ force), 0.0)
-            norm = np.linalg.norm(normal_sum)
-            normal = normal_sum / norm if norm > 1e-9 else None
-            out[finger] = PadReading(finger, taxels, self._positions, normal)
-        return out
+            norm = math.sqrt(normal_sum.dot(normal_sum))  # np.linalg.norm, exactly
+            if norm > 1e-9:
+                normals[k] = normal_sum / norm
+        return out, normals
 
     def _patch(self, centre: np.ndarray) -> np.ndarray:
-        d2 = np.sum((self._positions - centre) ** 2, axis=-1)
-        w = np.exp(-0.5 * d2 / self.config.spread**2)
-        return w / w.sum()
+        return self._patch_at(float(centre[0]), float(centre[1]))
+
+    def _patch_at(self, x: float, y: float) -> np.ndarray:
+        """The normalised Gaussian patch around (x, y) [m] in the pad plane: the squared
+        distances on the grid's axes, added per taxel (as summing the taxel's two squared
+        offsets)."""
+        d2 = np.square(self._xs - x) + np.square(self._ys - y)
+        w = np.exp(-0.5 * d2 / self._spread2)
+        return w / np.add.reduce(w, axis=None)  # w.sum(), without its wrapper
 
 
 class TactileStream:
@@ -182,18 +216,15 @@ class TactileStream:
         self.next_sample_time += self.period
         if self.next_sample_time < data.time:
             self.next_sample_time = data.time + self.period
-        readings = self.synth.readings(model, data)
+        taxels, normals = self.synth.taxel_forces(model, data)
         if self.config.noise_std > 0:
-            readings = {
-                f: PadReading(
-                    f,
-                    r.taxel_forces
-                    + self._rng.normal(0.0, self.config.noise_std, r.taxel_forces.shape),
-                    r.taxel_positions,
-                    r.normal,
-                )
-                for f, r in readings.items()
-            }
+            # one draw for all pads: the same numbers as one normal(0, std) draw per pad in
+            # FINGERS order
+            taxels = taxels + self._rng.normal(0.0, self.config.noise_std, taxels.shape)
+        positions = self.synth.positions
+        readings = {
+            f: PadReading(f, taxels[k], positions, normals[k]) for k, f in enumerate(FINGERS)
+        }
         self._sequence += 1
         self._pending.append(TactileFrame(float(data.time), self._sequence, readings))
         while len(self._pending) > self.config.latency_frames:

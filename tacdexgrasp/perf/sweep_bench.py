@@ -16,11 +16,15 @@ submission to the last row, after the warm-up); ray_overhead = 1 - (sum of the e
 wall times inside their tasks) / (workers x elapsed): the share of the workers' time that
 was not an episode (scheduling, transfers, the driver's round trip, the rows; and idle
 workers at the tail when the episodes do not divide evenly); ray_overhead_cold also counts
-the warm-up. Also the mean episode wall and CPU time inside the tasks and the machine's
-load average before and after (the machine may be shared: compare the CPU and the wall time
-per episode). efficiency = episodes_per_s(2) / (2 x episodes_per_s(1)) for the first two
-counts, from the medians over --repeat rounds (each round runs every count in turn), and per
-round. flush_10k_s: how long one flush of a 10,000-row results file takes here (one new row
+the warm-up; ray_overhead_no_tail leaves out the tail (tail_idle_s: for each worker, the
+time from its last episode's end to the sweep's last one, when no episode was left for it),
+which is the episodes' uneven lengths, not Ray. Also the mean episode wall and CPU time
+inside the tasks and the machine's load average before and after (the machine may be
+shared: compare the CPU and the wall time per episode).
+
+efficiency = episodes_per_s(2) / (2 x episodes_per_s(1)) for the first two counts, from the
+medians over --repeat rounds (each round runs every count in turn), and per round.
+flush_10k_s: how long one flush of a 10,000-row results file takes here (one new row
 converted, the whole file rewritten). --baseline: the same episodes in the bench's process
 pool without Ray, at each count, right after the Ray run (like against like on a shared
 machine).
@@ -73,6 +77,12 @@ def measure(workers: int, episodes: int, object_: str, scenario: str, rig: str,
     n = summary["ran"]
     elapsed = summary["elapsed_s"]
     wall = summary["episode_wall_s"]
+    # the tail: a worker whose last episode ended before the sweep's last one sat idle
+    last: dict[int, float] = {}
+    for r in rows:
+        last[r["worker_pid"]] = max(last.get(r["worker_pid"], 0.0), r["finished_at"])
+    end = max(last.values())
+    tail = sum(end - t for t in last.values()) + (workers - len(last)) * elapsed
     return {
         "workers": workers,
         "episodes": n,
@@ -86,6 +96,8 @@ def measure(workers: int, episodes: int, object_: str, scenario: str, rig: str,
         "episode_cpu_mean_s": sum(r["cpu_s"] for r in rows) / n,
         "ray_overhead": summary["ray_overhead"],
         "ray_overhead_cold": 1.0 - wall / (workers * (elapsed + warmup_s)),
+        "tail_idle_s": round(tail, 2),
+        "ray_overhead_no_tail": 1.0 - wall / (workers * elapsed - tail),
         "worker_pids": len({r["worker_pid"] for r in rows}),
         "load_before": load_before,
         "load_after": _loadavg(),
@@ -172,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         mine = [r for r in runs if r["workers"] == w]
         medians[w] = {key: statistics.median(r[key] for r in mine)
                       for key in ("episodes_per_s", "ray_overhead", "ray_overhead_cold",
-                                  "episode_wall_mean_s", "episode_cpu_mean_s")}
+                                  "episode_wall_mean_s", "episode_cpu_mean_s",
+                                  "ray_overhead_no_tail")}
     out["median"] = medians
     if pool:
         out["pool"] = pool
@@ -197,8 +210,10 @@ def main(argv: list[str] | None = None) -> int:
                   f"({r['episodes']} in {r['elapsed_s']:.1f} s), episode wall "
                   f"{r['episode_wall_mean_s']:.2f} s, CPU {r['episode_cpu_mean_s']:.2f} s, "
                   f"Ray overhead {r['ray_overhead']:.1%} (with warm-up "
-                  f"{r['ray_overhead_cold']:.1%}), init {r['ray_init_s']:.1f} s, warm-up "
-                  f"{r['warmup_s']:.1f} s, load {r['load_before']} -> {r['load_after']}")
+                  f"{r['ray_overhead_cold']:.1%}; without the tail's "
+                  f"{r['tail_idle_s']:.1f} idle worker-s {r['ray_overhead_no_tail']:.1%}), "
+                  f"init {r['ray_init_s']:.1f} s, warm-up {r['warmup_s']:.1f} s, "
+                  f"load {r['load_before']} -> {r['load_after']}")
         for w, m in medians.items():
             print(f"median, {w} worker(s): {m['episodes_per_s']:.4f} episodes/s, Ray overhead "
                   f"{m['ray_overhead']:.1%} (with warm-up {m['ray_overhead_cold']:.1%})")

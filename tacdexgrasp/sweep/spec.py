@@ -92,8 +92,8 @@ class Range:
 @dataclass(frozen=True)
 class ParamSet:
     """One parameter set: the swept fields' values (`changes`, flat names) on the base, and
-    `key`, a digest of every field's value (the same parameters give the same key, however
-    the file wrote them)."""
+    `key`, a digest of the values that differ from the defaults (the same parameters give
+    the same key, however the file wrote them)."""
 
     key: str
     changes: dict
@@ -109,8 +109,12 @@ def _fmt(value) -> str:
 
 
 def params_key(params: ControllerParams) -> str:
-    """A short stable digest of every field of `params`."""
-    text = json.dumps(params.flat(), sort_keys=True, default=str)
+    """A short stable digest of `params`: of the fields whose values differ from the
+    defaults (a field added to ControllerParams later, at its default, keeps the keys of
+    earlier results)."""
+    default = ControllerParams().flat()
+    changed = {k: v for k, v in params.flat().items() if default.get(k) != v}
+    text = json.dumps(changed, sort_keys=True, default=str)
     return "p" + hashlib.sha1(text.encode()).hexdigest()[:10]
 
 

@@ -258,6 +258,9 @@ class XC330Drive:
         self._half_gap = np.asarray(draw.backlash, float) / 2
         self._rotor_inertia = config.armature
         self._static = np.asarray(draw.static_friction, float)
+        self._neg_static = -self._static
+        self._neg_tau_max = -self._tau_max
+        self._pushed = np.empty(N_JOINTS, dtype=bool)
         self._zeros = np.zeros(N_JOINTS)
         self.goal = np.zeros(N_JOINTS)
         self.face = np.ones(N_JOINTS)
@@ -371,8 +374,9 @@ class XC330Drive:
             np.add(b, self._viscous, out=self._joint_damping)
         force = self._joint_force
         x = np.multiply(self.face, self._force[self._act] if force is None else force, out=self._x)
-        x += self._static
-        if np.count_nonzero(x >= self._zeros) < N_JOINTS:
+        # face * force + static >= 0, exactly (a sum of two doubles rounds to a number >= 0
+        # iff it is >= 0; NaN, a crossing rotor, fails both)
+        if np.count_nonzero(np.greater_equal(x, self._neg_static, out=self._pushed)) < N_JOINTS:
             self._backlash()
         elif self._parked:
             self._tick += 1
@@ -387,18 +391,21 @@ class XC330Drive:
         """The firmware's torque [N*m] for true angles q and velocities dq (as the actuator)."""
         target = self._data.ctrl[self._act]
         tau = self._kp * (target - q) - self._kd * dq
-        return np.minimum(np.maximum(tau, -self._tau_max), self._tau_max)
+        return np.minimum(np.maximum(tau, self._neg_tau_max, out=tau), self._tau_max, out=tau)
 
     def _unpark(self) -> None:
         """Set rotors parked in their gaps moving again where the torque beats the friction."""
         self._tick = 0
         tau = self._law(self._qpos[self._qadr], self._qvel[self._vadr])
-        parked = self.face == 0.0
+        face = self.face
+        parked = face == 0.0
         self._free_torque = np.where(parked, tau, self._free_torque)
-        moving = parked & (np.abs(tau) > self._static)
-        if moving.any():
-            self.face[moving] = np.nan
-        self._parked = int(np.count_nonzero(self.face == 0.0))
+        moving = np.abs(tau, out=tau) > self._static
+        moving &= parked
+        if np.count_nonzero(moving):
+            face[moving] = np.nan
+            parked &= ~moving
+        self._parked = int(np.count_nonzero(parked))
 
     def _set_engaged(self, engaged: np.ndarray) -> None:
         """Gate the actuators (no motor torque reaches a link whose rotor is in the gap)."""
@@ -423,16 +430,16 @@ class XC330Drive:
         against = face * self._force[self._act] + self._static < self._zeros
         against &= ~self._arrived  # a face just reached holds for one step
         self._arrived[:] = False
-        if against.any():
+        if np.count_nonzero(against):
             force = self._force[self._act] - self._rotor_inertia * self._qacc[self._vadr]
             leaving = against & (face * force < 0.0) & (face * tau < -self._static)
-            if leaving.any():  # the rotor leaves its face with the joint's velocity
+            if np.count_nonzero(leaving):  # the rotor leaves its face with the joint's velocity
                 self.slack = np.where(leaving, face * h, self.slack)
                 self.rotor_velocity = np.where(leaving, dq, self.rotor_velocity)
                 face[leaving] = np.nan
                 changed = True
         crossing = np.isnan(face)
-        if crossing.any():
+        if np.count_nonzero(crossing):
             fs = self._static
             w = self.rotor_velocity
             direction = np.where(w != 0.0, np.sign(w), np.sign(tau))
@@ -444,7 +451,7 @@ class XC330Drive:
             s = np.where(crossing, self.slack + self.dt * (w_new - dq), self.slack)
             up, down = crossing & (s >= h), crossing & (s <= -h)
             landed = up | down
-            if landed.any():  # inelastic impact of rotor and link: momentum is kept
+            if np.count_nonzero(landed):  # inelastic impact of rotor and link: momentum is kept
                 J, link = self._rotor_inertia, self._link_inertia[landed]
                 common = (J * w_new[landed] + link * dq[landed]) / (J + link)
                 self._qvel[self._vadr[landed]] = common
@@ -453,7 +460,7 @@ class XC330Drive:
                 w_new = np.where(landed, 0.0, w_new)
                 changed = True
             parked = crossing & ~landed & (w_new == 0.0)
-            if parked.any():
+            if np.count_nonzero(parked):
                 face[parked] = 0.0
                 self._parked = int(np.count_nonzero(face == 0.0))
             self.slack = np.minimum(np.maximum(s, -h), h)

@@ -440,3 +440,58 @@ def test_tighten_lower_bounds():
         tighten_lower_bounds([0.1], mu=0.0, gamma_up=2.5)
     with pytest.raises(ValueError, match="margin"):
         tighten_lower_bounds([0.1], mu=0.5, gamma_up=2.5, margin=3.0)
+
+
+# ---- moment balance (the improved method's addition) -------------------------------------
+
+
+def off_centre_pinch(torque_weight):
+    """A thumb at +y pushing -y, two fingers at -y 4 cm apart along x pushing +y; the load
+    (1 N) acts 3 cm off the contacts' centroid along x, so the grasp must supply a torque
+    about the pinch's normal axis (y): T = r x S with r = (0.03, 0, 0), S = (0, 0, 1)."""
+    pos = np.array([[0.0, 0.02, 0.0], [-0.02, -0.02, 0.0], [0.02, -0.02, 0.0]])
+    normals = [[0, -1, 0], [0, 1, 0], [0, 1, 0]]
+    bases = np.array([basis(n) for n in normals])
+    support = np.array([0.0, 0.0, 1.0])
+    arms = pos - pos.mean(axis=0)
+    torque = np.cross([0.03, 0.0, 0.0], support)
+    return AllocationProblem(
+        bases, 0.8, support, np.zeros((3, 3)), 0.0, 2.5, 0.0, 0.01,
+        torque_arms=arms, torque_support=torque, torque_weight=torque_weight,
+    )
+
+
+@pytest.mark.parametrize("name", ["socp", "pyramid"])
+def test_moment_balance_loads_the_far_finger(name, request):
+    allocator = request.getfixturevalue(name)
+    plain = allocator.solve(off_centre_pinch(0.0))
+    balanced = allocator.solve(off_centre_pinch(400.0))
+    p = off_centre_pinch(400.0)
+    # the torque-blind split leaves the torque unsupplied; the balanced one supplies it
+    missing = np.linalg.norm(p.torque_residual(plain.forces_local))
+    assert missing > 0.02
+    assert np.linalg.norm(p.torque_residual(balanced.forces_local)) < 0.25 * missing
+    # the finger on the load's side (+x) carries more of the weight, and is squeezed harder
+    assert balanced.forces_world[2, 2] > balanced.forces_world[1, 2] + 0.2
+    assert balanced.normal_forces[2] > balanced.normal_forces[1]
+    assert np.all(p.cone_violation(balanced.forces_local) <= CONE_TOL)
+
+
+def test_moment_balance_off_is_the_papers_problem(socp):
+    p = off_centre_pinch(0.0)
+    paper = AllocationProblem(p.bases, p.mu, p.gravity_support, p.f_prev, p.gamma_low,
+                              p.gamma_up, p.beta1, p.beta2)
+    np.testing.assert_array_equal(socp.solve(p).forces_local, socp.solve(paper).forces_local)
+    H, g, c = p.quadratic()
+    H0, g0, c0 = paper.quadratic()
+    np.testing.assert_array_equal(H, H0)
+    np.testing.assert_array_equal(g, g0)
+
+
+def test_moment_balance_round_trip_and_old_files(tmp_path):
+    p = off_centre_pinch(400.0)
+    assert AllocationProblem.load(p.save(tmp_path / "m.json")) == p
+    old = {k: v for k, v in p.to_dict().items() if not k.startswith("torque")}
+    assert AllocationProblem.from_dict(old).torque_weight == 0.0
+    with pytest.raises(ValueError, match="torque_weight"):
+        AllocationProblem(p.bases, p.mu, p.gravity_support, p.f_prev, 0.0, torque_weight=-1.0)

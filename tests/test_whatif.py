@@ -55,23 +55,32 @@ def recordings(tmp_path_factory):
     return {m: _record(directory, m) for m in ("tacdexgrasp", "robust")}
 
 
+FAITHFUL = {"tacdexgrasp": 1e-6, "robust": 1e-4}
+"""[N] largest target difference of a replay with the recorded parameters. The paper's
+blocks read only what the recording keeps exactly; the improved method's force caps read the
+contacts' Jacobians, which the replay recomputes from the float32 hand pose and contact
+points of the recording (and the solver returns a perturbed problem's answer to its own
+tolerance, about 1e-5 N)."""
+
+
 @pytest.mark.parametrize("method", ["tacdexgrasp", "robust"])
 def test_replay_with_the_recorded_parameters_reproduces_the_targets(recordings, method):
     path, _ = recordings[method]
+    tolerance = FAITHFUL[method]
     stream = load_stream(path)
     trace = replay(stream, reuse_estimates=False)  # both blocks stepped
     assert not trace.reused_estimates
     assert trace.stepped.sum() > 40  # the transport ticks were replayed
     assert np.abs(stream.targets[trace.stepped]).max() > 0.1  # with real targets
-    assert faithfulness(stream, trace) <= 1e-6
+    assert faithfulness(stream, trace) <= tolerance
     assert np.allclose(trace.mu[trace.stepped], stream.mu_est[trace.stepped], atol=1e-9)
     assert np.allclose(trace.gravity[trace.stepped], stream.gravity_est[trace.stepped], atol=1e-9)
     reused = replay(stream)  # the recorded estimates stand in for the estimator
-    assert reused.reused_estimates and faithfulness(stream, reused) <= 1e-6
+    assert reused.reused_estimates and faithfulness(stream, reused) <= tolerance
     result = run_whatif(path, "recorded", check=True)
-    assert result.faithfulness_n <= 1e-6
+    assert result.faithfulness_n <= tolerance
     assert result.comparison.changed == {}
-    assert result.comparison.max_target_change_n <= 1e-6
+    assert result.comparison.max_target_change_n <= tolerance
 
 
 @pytest.mark.parametrize("method", ["tacdexgrasp", "robust"])

@@ -9,6 +9,11 @@ subject to ||(f_d, f_c)|| <= mu~ f_n and gamma_low_i <= f_n <= gamma_up, where B
 is the world-from-local basis of contact i and G~ [N] the support the grasp must supply
 (pointing up). Building a problem is separate from solving it: an `AllocationProblem` can be
 inspected, saved and replayed without a solver.
+
+Moment balance (an addition of the improved method; off by default, the paper's problem):
+with `torque_weight` w > 0 [1/m^2] the objective also has w ||sum_i r_i x B_i f_i - T~||^2,
+r_i [m] contact i's position relative to a reference point and T~ [N*m] the torque about it
+the grasp must supply (an object held off its centre of mass).
 """
 
 from __future__ import annotations
@@ -70,8 +75,12 @@ class AllocationProblem:
     f_prev: (m, 3) [N] previous local targets (f_n, f_d, f_c), for the smoothness term.
     gamma_low: (m,) [N] per-contact lower bounds on f_n (>= 0; a scalar is broadcast).
         gamma_low_i > gamma_up is representable but infeasible: the solvers report it.
-    gamma_up: [N] upper bound on every f_n (> 0).
+    gamma_up: [N] upper bound on every f_n (> 0): a number, or (m,) one per contact (the
+        improved method's per-finger force caps).
     beta1, beta2: weights (>= 0) of the smoothness and force-penalty terms.
+    torque_arms: (m, 3) [m] contact positions relative to the torque's reference point
+        (None = zeros); torque_support: (3,) [N*m] T~ (None = zeros); torque_weight:
+        [1/m^2] w >= 0 of the moment-balance term (0 = the paper's problem; module doc).
 
     Arrays are copied and made read-only. Equality compares values exactly.
     """
@@ -84,6 +93,9 @@ class AllocationProblem:
     gamma_up: float = DEFAULT_GAMMA_UP
     beta1: float = DEFAULT_BETA1
     beta2: float = DEFAULT_BETA2
+    torque_arms: np.ndarray | None = None
+    torque_support: np.ndarray | None = None
+    torque_weight: float = 0.0
 
     def __post_init__(self) -> None:
         try:
@@ -107,9 +119,14 @@ class AllocationProblem:
         mu = _finite_scalar(self.mu, "mu")
         if mu <= 0.0:
             raise ValueError(f"mu must be > 0, got {mu}")
-        gamma_up = _finite_scalar(self.gamma_up, "gamma_up")
-        if gamma_up <= 0.0:
-            raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up}")
+        if np.ndim(self.gamma_up) == 0:
+            gamma_up = _finite_scalar(self.gamma_up, "gamma_up")
+            if gamma_up <= 0.0:
+                raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up}")
+        else:
+            gamma_up = _frozen_array(self.gamma_up, "gamma_up", (m,))
+            if np.any(gamma_up <= 0.0):
+                raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up.tolist()}")
         gl = np.array(self.gamma_low, dtype=float)
         if gl.ndim == 0:
             gl = np.full(m, float(gl))
@@ -120,6 +137,11 @@ class AllocationProblem:
         beta2 = _finite_scalar(self.beta2, "beta2")
         if beta1 < 0.0 or beta2 < 0.0:
             raise ValueError(f"beta1 and beta2 must be >= 0, got {beta1}, {beta2}")
+        torque_weight = _finite_scalar(self.torque_weight, "torque_weight")
+        if torque_weight < 0.0:
+            raise ValueError(f"torque_weight must be >= 0 [1/m^2], got {torque_weight}")
+        arms = np.zeros((m, 3)) if self.torque_arms is None else self.torque_arms
+        torque = np.zeros(3) if self.torque_support is None else self.torque_support
         sets = {
             "bases": bases,
             "mu": mu,
@@ -129,6 +151,9 @@ class AllocationProblem:
             "gamma_up": gamma_up,
             "beta1": beta1,
             "beta2": beta2,
+            "torque_arms": _frozen_array(arms, "torque_arms", (m, 3)),
+            "torque_support": _frozen_array(torque, "torque_support", (3,)),
+            "torque_weight": torque_weight,
         }
         for key, value in sets.items():
             object.__setattr__(self, key, value)
@@ -146,12 +171,18 @@ class AllocationProblem:
         gamma_up: float = DEFAULT_GAMMA_UP,
         beta1: float = DEFAULT_BETA1,
         beta2: float = DEFAULT_BETA2,
+        torque_arms=None,
+        torque_support=None,
+        torque_weight: float = 0.0,
     ) -> AllocationProblem:
         """Problem from a sequence of `contact.Contact` (their `basis`); f_prev None = zeros."""
         bases = np.array([c.basis for c in contacts], dtype=float).reshape(-1, 3, 3)
         if f_prev is None:
             f_prev = np.zeros((bases.shape[0], 3))
-        return cls(bases, mu, gravity_support, f_prev, gamma_low, gamma_up, beta1, beta2)
+        return cls(
+            bases, mu, gravity_support, f_prev, gamma_low, gamma_up, beta1, beta2,
+            torque_arms, torque_support, torque_weight,
+        )
 
     # ---- views of the problem -------------------------------------------------------------
 
@@ -164,18 +195,37 @@ class AllocationProblem:
         """(3, 3m) map from stacked local forces to the net world force [B_1 ... B_m]."""
         return self.bases.transpose(1, 0, 2).reshape(3, 3 * self.n_contacts)
 
+    def torque_matrix(self) -> np.ndarray:
+        """(3, 3m) map from stacked local forces to the net torque [m] [r_i]x B_i."""
+        r = self.torque_arms
+        skew = np.zeros((self.n_contacts, 3, 3))
+        skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+        skew -= skew.transpose(0, 2, 1)
+        return (skew @ self.bases).transpose(1, 0, 2).reshape(3, 3 * self.n_contacts)
+
+    def balance_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A, y): the balance terms as ||A f - y||^2; the grasp matrix and G~, with
+        sqrt(w) times the torque rows and T~ below them when torque_weight w > 0."""
+        B = self.grasp_matrix()
+        if self.torque_weight == 0.0:
+            return B, self.gravity_support
+        root = math.sqrt(self.torque_weight)
+        A = np.vstack([B, root * self.torque_matrix()])
+        return A, np.concatenate([self.gravity_support, root * self.torque_support])
+
     def quadratic(self) -> tuple[np.ndarray, np.ndarray, float]:
         """(H, g, c) with objective(f) = 0.5 f^T H f + g^T f + c, f stacked (3m,) [N].
 
-        H = 2 (B^T B + (beta1 + beta2) I), g = -2 (B^T G~ + beta1 f_prev),
-        c = |G~|^2 + beta1 |f_prev|^2.
+        H = 2 (A^T A + (beta1 + beta2) I), g = -2 (A^T y + beta1 f_prev),
+        c = |y|^2 + beta1 |f_prev|^2, with (A, y) = `balance_rows()` (B and G~ without the
+        moment balance).
         """
-        B = self.grasp_matrix()
+        A, y = self.balance_rows()
         fp = self.f_prev.reshape(-1)
-        H = 2.0 * (B.T @ B)
+        H = 2.0 * (A.T @ A)
         H[np.diag_indices_from(H)] += 2.0 * (self.beta1 + self.beta2)
-        g = -2.0 * (B.T @ self.gravity_support + self.beta1 * fp)
-        c = float(self.gravity_support @ self.gravity_support + self.beta1 * (fp @ fp))
+        g = -2.0 * (A.T @ y + self.beta1 * fp)
+        c = float(y @ y + self.beta1 * (fp @ fp))
         return H, g, c
 
     def world_forces(self, forces_local) -> np.ndarray:
@@ -186,13 +236,21 @@ class AllocationProblem:
         """(3,) [N] sum_i B_i f_i - G~."""
         return self.world_forces(forces_local).sum(axis=0) - self.gravity_support
 
+    def torque_residual(self, forces_local) -> np.ndarray:
+        """(3,) [N*m] sum_i r_i x B_i f_i - T~."""
+        world = self.world_forces(forces_local)
+        return np.cross(self.torque_arms, world).sum(axis=0) - self.torque_support
+
     def objective(self, forces_local) -> float:
-        """The paper's objective E_eq + beta1 E_smt + beta2 E_pen [N^2] at `forces_local`."""
+        """The objective E_eq + beta1 E_smt + beta2 E_pen [N^2] at `forces_local` (plus the
+        weighted moment balance when torque_weight > 0)."""
         f = np.asarray(forces_local, float)
         r = self.balance_residual(f)
-        return float(
-            r @ r + self.beta1 * np.sum((f - self.f_prev) ** 2) + self.beta2 * np.sum(f**2)
-        )
+        value = r @ r + self.beta1 * np.sum((f - self.f_prev) ** 2) + self.beta2 * np.sum(f**2)
+        if self.torque_weight > 0.0:
+            t = self.torque_residual(f)
+            value += self.torque_weight * (t @ t)
+        return float(value)
 
     def cone_violation(self, forces_local) -> np.ndarray:
         """(m,) [N] ||(f_d, f_c)|| - mu f_n per contact (<= 0 inside the cone)."""
@@ -200,7 +258,7 @@ class AllocationProblem:
         return np.hypot(f[:, 1], f[:, 2]) - self.mu * f[:, 0]
 
     def bound_violation(self, forces_local) -> np.ndarray:
-        """(m,) [N] how far each f_n lies outside [gamma_low_i, gamma_up] (0 inside)."""
+        """(m,) [N] how far each f_n lies outside [gamma_low_i, gamma_up_i] (0 inside)."""
         fn = np.asarray(forces_local, float)[:, 0]
         return np.maximum.reduce([self.gamma_low - fn, fn - self.gamma_up, np.zeros_like(fn)])
 
@@ -219,11 +277,12 @@ class AllocationProblem:
 
     @classmethod
     def from_dict(cls, data: dict) -> AllocationProblem:
-        """Inverse of `to_dict`; raises ValueError naming missing keys."""
-        missing = [k for k in _FIELDS if k not in data]
+        """Inverse of `to_dict`; raises ValueError naming missing keys (the moment-balance
+        keys may be missing: files written before them hold the paper's problem)."""
+        missing = [k for k in _FIELDS if k not in data and k not in _OPTIONAL_FIELDS]
         if missing:
             raise ValueError(f"allocation problem data lacks {missing}; expected keys {_FIELDS}")
-        return cls(**{k: data[k] for k in _FIELDS})
+        return cls(**{k: data[k] for k in _FIELDS if k in data})
 
     def save(self, path) -> Path:
         """Write to `path`: ``.json`` as text, anything else as ``.npz`` (exact floats)."""
@@ -246,7 +305,11 @@ class AllocationProblem:
             return cls.from_dict({k: data[k] for k in data.files})
 
 
-_FIELDS = ("bases", "mu", "gravity_support", "f_prev", "gamma_low", "gamma_up", "beta1", "beta2")
+_OPTIONAL_FIELDS = ("torque_arms", "torque_support", "torque_weight")
+_FIELDS = (
+    "bases", "mu", "gravity_support", "f_prev", "gamma_low", "gamma_up", "beta1", "beta2",
+    *_OPTIONAL_FIELDS,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -300,6 +363,9 @@ class AllocationSolution:
         diff = flat - prev
         objective = residual @ residual + problem.beta1 * (diff @ diff)
         objective += problem.beta2 * (flat @ flat)
+        if problem.torque_weight > 0.0:
+            t = problem.torque_residual(f)
+            objective += problem.torque_weight * (t @ t)
         return cls(
             forces_local=f,
             forces_world=world,

@@ -203,6 +203,7 @@ class RobustParams:
     mu_quantile: mu~ is this quantile of the window of smoothed friction observations instead
         of their maximum (a maximum of noisy ratios errs high; 1 = the maximum).
     mu_average [ticks]: friction observations averaged before the window quantile.
+    mu_floor: the least mu~ once friction has been observed (mu_init is the first value).
     weight_rise_window [ticks]: m~ follows the mean of this many latest samples when it lies
         above the long-window mean (the weight arrives faster than a long mean can follow).
     settle_window [ticks], settle_tolerance: G~ counts as settled when the last
@@ -215,6 +216,13 @@ class RobustParams:
         normal force, each tick it slips.
     grip_relax [N per tick]: how fast a grip floor falls again while its contact sticks.
     gate_timeout [s]: longest the lift waits at its first centimetre for a settled grip.
+    joint_torque_cap [N*m]: the servos' torque at their current limit (LEAP API 350 mA times
+        the XC330's 0.517 N*m/A); cap_fraction: the share of each finger's tip force at that
+        torque the allocation may ask for (the rest covers gear friction, about 0.02 N*m,
+        and the servos' spread); see `robust_allocation`.
+    moment_length [m]: > 0 adds the moment balance about the contacts' centroid to the
+        allocation, torque residuals weighted as forces at this arm (`robust_allocation`);
+        0 leaves it out. moment_window [ticks]: levers averaged for it.
     track_squeeze_only: the force PID drives only the squeeze part of the force errors, not
         their net force on the object (`force_pid` module doc): with pads that read a few
         percent off, the net part cannot be met and integrating it moves the grasp through
@@ -223,6 +231,7 @@ class RobustParams:
 
     mu_quantile: float = bounded(1.0, 0.5, 1.0)
     mu_average: int = bounded(5, 1, 100)
+    mu_floor: float = bounded(0.4, 0.05, 2.0)
     weight_rise_window: int = bounded(3, 1, 100)
     settle_window: int = bounded(10, 2, 300)
     settle_tolerance: float = bounded(0.05, 0.001, 1.0)
@@ -231,10 +240,16 @@ class RobustParams:
     slip_gain: float = bounded(0.0, 0.0, 1.0)
     grip_relax: float = bounded(0.005, 0.0, 0.5)
     gate_timeout: float = bounded(3.0, 0.0, 10.0)
+    joint_torque_cap: float = bounded(0.181, 0.01, 2.0)
+    cap_fraction: float = bounded(0.8, 0.1, 1.0)
+    moment_length: float = bounded(0.0, 0.0, 1.0)
+    moment_window: int = bounded(10, 1, 300)
     track_squeeze_only: bool = True
 
     def __post_init__(self) -> None:
-        _check_numbers(self, ("mu_average", "weight_rise_window", "settle_window"))
+        _check_numbers(
+            self, ("mu_average", "weight_rise_window", "settle_window", "moment_window")
+        )
         if not isinstance(self.track_squeeze_only, bool):
             raise ValueError(
                 f"track_squeeze_only must be true or false, got {self.track_squeeze_only!r}"

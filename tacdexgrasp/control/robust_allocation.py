@@ -12,6 +12,20 @@ tick and the slide goes on. Here instead each contact has a grip floor g_i [N]:
 - sticking: g_i falls by grip_relax per tick (towards 0: the least squeeze that holds);
 
 and the program asks the targets to support (1 + load_margin) G~ within the same cones.
+
+Per-finger force caps: each contact's normal force is bounded by what its finger can push
+along the normal at the servos' current limit, f_cap = cap_fraction * joint_torque_cap /
+max_j |(J^T n)_j| over the finger's joints (and by gamma_up). One thumb opposes three fingers
+and so carries their summed squeeze: asked beyond its cap, it gives way and the object is
+pushed out of the grasp (oreo box: 3/5 held, 0/5 when the squeeze was raised by any margin).
+
+Moment balance (`robust.moment_length` > 0): the measured contact forces give the line the
+load acts along, relative to the contacts' centroid: with F = sum f_i and
+T = sum (p_i - c) x f_i, the lever is r = F x T / |F|^2 (the part of the arm that makes a
+torque), averaged over `moment_window` ticks (restarted when the contact set changes) and at
+most MAX_LEVER long. The program then also asks for the torque r x (1 + load_margin) G~
+about c, weighted by 1 / moment_length^2: an object held off its centre of mass gets the
+normal forces whose cones hold that torque's tangential forces too.
 """
 
 from __future__ import annotations
@@ -24,9 +38,17 @@ from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import AllocatorParams, RobustParams
 from tacdexgrasp.control.pyramid import PyramidAllocator
 from tacdexgrasp.control.socp import SocpAllocator
+from tacdexgrasp.leap_hand import FINGER_JOINTS
 
 BOUND_GAP = 0.01
 """[N] the grip floors stay this far below gamma_up (the bounds must leave a feasible set)."""
+
+MAX_LEVER = 0.15
+"""[m] longest lever the moment balance believes (about the hand's span: a longer one comes
+from a net force too small to divide by)."""
+
+MIN_NET_FORCE = 0.05
+"""[N] below this measured net force the lever is not updated (nothing is held yet)."""
 
 
 class RobustAllocation:
@@ -41,18 +63,52 @@ class RobustAllocation:
         self.f_prev: dict[str, np.ndarray] = {}
         self.floor: dict[str, float] = {}
         """Grip floor per finger [N]."""
+        self.levers: list[np.ndarray] = []
+        """The last moment_window levers [m] (world) of the load about the contacts' centroid."""
+        self._lever_fingers: tuple[str, ...] = ()
 
     def adopt_state(self, old: RobustAllocation) -> None:
         self.f_prev, self.floor = dict(old.f_prev), dict(old.floor)
+        self.levers, self._lever_fingers = list(old.levers), old._lever_fingers
+
+    def _lever(self, contacts) -> tuple[np.ndarray, np.ndarray]:
+        """(arms (m, 3) [m] about the contacts' centroid, mean lever (3,) [m]; module doc)."""
+        pos = np.array([c.position for c in contacts], float)
+        arms = pos - pos.mean(axis=0)
+        fingers = tuple(c.finger for c in contacts)
+        if fingers != self._lever_fingers:
+            self.levers, self._lever_fingers = [], fingers
+        f = np.array([c.force_world for c in contacts], float)
+        net = f.sum(axis=0)
+        nn = float(net @ net)
+        if len(contacts) > 1 and nn > MIN_NET_FORCE**2 and np.all(np.isfinite(arms)):
+            lever = np.cross(net, np.cross(arms, f).sum(axis=0)) / nn
+            length = float(np.linalg.norm(lever))
+            if length > MAX_LEVER:
+                lever *= MAX_LEVER / length
+            self.levers = [*self.levers, lever][-self.robust.moment_window :]
+        mean = np.mean(self.levers, axis=0) if self.levers else np.zeros(3)
+        return arms, mean
 
     def observe(self, obs: Observation, dt: float) -> None:
         return None
 
-    def _update_floors(self, obs: Observation, mu_plan: float) -> tuple[str, ...]:
+    def _caps(self, obs: Observation) -> np.ndarray:
+        """(m,) [N] each contact's normal-force cap (module doc)."""
+        r = self.robust
+        caps = np.full(len(obs.contacts.contacts), float(self.params.gamma_up))
+        for i, c in enumerate(obs.contacts.contacts):
+            J = obs.contacts.jacobians[i][:, list(FINGER_JOINTS[c.finger])]
+            lever = float(np.max(np.abs(J.T @ c.normal)))
+            if np.isfinite(lever) and lever > 0.0:
+                caps[i] = min(caps[i], r.cap_fraction * r.joint_torque_cap / lever)
+        return caps
+
+    def _update_floors(self, obs: Observation, mu_plan: float, caps) -> tuple[str, ...]:
         r = self.robust
         slipping = []
         seen = set()
-        for c in obs.contacts.contacts:
+        for c, cap in zip(obs.contacts.contacts, caps, strict=True):
             seen.add(c.finger)
             fn = float(c.force_local[0])
             floor = self.floor.get(c.finger, 0.0)
@@ -61,7 +117,7 @@ class RobustAllocation:
                 floor = max(floor, (1.0 + r.slip_gain) * fn)
             else:
                 floor = max(floor - r.grip_relax, 0.0)
-            self.floor[c.finger] = min(floor, self.params.gamma_up - BOUND_GAP)
+            self.floor[c.finger] = max(min(floor, cap - BOUND_GAP), 0.0)
         for finger in list(self.floor):
             if finger not in seen:
                 del self.floor[finger]
@@ -71,12 +127,22 @@ class RobustAllocation:
         p = self.params
         contacts = obs.contacts.contacts
         mu = p.friction_margin * estimate.mu
-        slipping = self._update_floors(obs, mu)
+        caps = self._caps(obs)
+        slipping = self._update_floors(obs, mu, caps)
         gamma_low = np.array([max(self.floor[c.finger], p.gamma_low) for c in contacts])
+        gamma_low = np.minimum(gamma_low, np.maximum(caps - BOUND_GAP, 0.0))
         support = (1.0 + self.robust.load_margin) * np.asarray(estimate.gravity_support, float)
         f_prev = np.array([c.basis.T @ self.f_prev.get(c.finger, np.zeros(3)) for c in contacts])
+        moment = {}
+        if self.robust.moment_length > 0.0:
+            arms, lever = self._lever(contacts)
+            moment = {
+                "torque_arms": arms,
+                "torque_support": np.cross(lever, support),
+                "torque_weight": 1.0 / self.robust.moment_length**2,
+            }
         problem = AllocationProblem.from_contacts(
-            contacts, mu, support, f_prev, gamma_low, p.gamma_up, p.beta1, p.beta2
+            contacts, mu, support, f_prev, gamma_low, caps, p.beta1, p.beta2, **moment
         )
         solution = self.solver.solve(problem)
         targets = {c.finger: solution.forces_world[i] for i, c in enumerate(contacts)}

@@ -1,8 +1,10 @@
 """The improved method's estimator: mu~ that errs low, G~ that keeps up with the load.
 
 - mu~ is a quantile (RobustParams.mu_quantile) of the window of friction observations, each
-  first averaged over `mu_average` ticks, floored by mu_init. The paper's window maximum of
-  raw ratios rides on the noise's peaks and ends above the true mu on most objects.
+  first averaged over `mu_average` ticks, floored by `mu_floor` (mu_init until the first
+  observation). The paper's window maximum of raw ratios rides on the noise's peaks and ends
+  above the true mu on most objects; its floor, mu_init = 0.4, lies above some objects' own
+  friction (a shampoo bottle's 0.35-0.4).
 - m~ is the larger of the long-window mean (the paper's) and the mean of the last
   `weight_rise_window` samples: it rises as fast as the load arrives and falls as slowly as
   the paper's, floored by mass_init.
@@ -50,11 +52,12 @@ class RobustEstimator:
 
     @property
     def mu(self) -> float:
-        """mu~: the window quantile of averaged observations, at least mu_init."""
+        """mu~: the window quantile of averaged observations, at least mu_floor (mu_init
+        before the first observation)."""
         samples = self.friction.samples
         if samples.size == 0:
             return self.params.mu_init
-        return max(self.params.mu_init, float(np.quantile(samples, self.robust.mu_quantile)))
+        return max(self.robust.mu_floor, float(np.quantile(samples, self.robust.mu_quantile)))
 
     @property
     def mass(self) -> float:

@@ -8,8 +8,9 @@ K = R_+^{2m} x SOC(3)^m:
 - rows 2m + 3i .. 2m + 3i + 2 (SecondOrderConeT(3)): s = (mu~ f_n, f_d, f_c), i.e.
   ||(f_d, f_c)|| <= mu~ f_n.
 
-P is the dense upper triangle of 2 (B^T B + (beta1 + beta2) I) with a fixed CSC pattern
-(explicit zeros kept), so one solver per contact count is reused through
+P is the dense upper triangle of 2 (B^T B + (beta1 + beta2) I) (B with the torque rows
+below it when the problem has a moment balance, `AllocationProblem.balance_rows`) with a
+fixed CSC pattern (explicit zeros kept), so one solver per contact count is reused through
 `DefaultSolver.update(P=, q=, A=, b=)` with value arrays only. Clarabel forbids updates when
 the presolver has removed rows (it does so for infinite bounds), so presolve is off and every
 bound is finite. Only `mu~` changes inside A.
@@ -86,11 +87,14 @@ class _Structure:
 
     def values(self, problem: AllocationProblem):
         """(P data, q, A data, b) for `problem` (hot path; equals `problem.quadratic()`)."""
-        B = problem.bases.transpose(1, 0, 2).reshape(3, self.n)
+        if problem.torque_weight > 0.0:
+            B, y = problem.balance_rows()
+        else:
+            B, y = problem.bases.transpose(1, 0, 2).reshape(3, self.n), problem.gravity_support
         p_data = (B.T @ B).ravel()[self.p_take]
         p_data[self.p_diag] += problem.beta1 + problem.beta2
         p_data *= 2.0
-        q = problem.gravity_support @ B
+        q = y @ B
         q += problem.beta1 * problem.f_prev.ravel()
         q *= -2.0
         a_data = self.a_template.copy()

@@ -44,8 +44,10 @@ needs. A recording lacking any of them is refused (`MissingObservations`)."""
 COMPARED = ("target_forces", "has_target", "mu_est", "mass_est", "gravity_est")
 """TickRecord fields of the recorded controller's answers (compared with the replay)."""
 
-CONTEXT = ("stage", "method", "contact_points", "mu_true", "mass_true")
-"""TickRecord fields read for context (the stage after the tick, the truth where simulated)."""
+CONTEXT = ("stage", "method", "contact_points", "mu_true", "mass_true", "q", "wrist_position",
+           "wrist_rotation")
+"""TickRecord fields read for context (the stage after the tick, the truth where simulated)
+and for the contacts' Jacobians (measured joints and hand pose)."""
 
 TRANSPORT_STAGES = frozenset({"grasped", "transport", "done"})
 """Stages in which the method's estimator and allocator step (`GraspMethod.transport_step`)."""
@@ -63,6 +65,29 @@ def _constant(shape, value: float) -> np.ndarray:
 _NAN3, _NAN33, _NAN16 = _constant(3, np.nan), _constant((3, 3), np.nan), _constant(16, np.nan)
 _NO_JACOBIANS = [_constant((m, 3, 16), 0.0) for m in range(len(FINGERS) + 1)]
 """Read-only stand-ins for what the replayed blocks do not read (shared by every tick)."""
+
+_KINEMATICS = []
+"""The hand's kinematics, built on the first replayed tick that needs Jacobians."""
+
+
+def _jacobians(q, position, rotation, contacts) -> np.ndarray:
+    """(m, 3, 16) world Jacobians [m/rad] of the contact points at the recorded joints and
+    hand pose (as `tactile_contacts.contacts_from_frame` computes them); zeros where the
+    recording has no joints."""
+    if not contacts:
+        return _NO_JACOBIANS[0]
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(rotation))):
+        return _NO_JACOBIANS[len(contacts)]
+    if not _KINEMATICS:
+        from tacdexgrasp.kinematics import HandKinematics
+
+        _KINEMATICS.append(HandKinematics())
+    kin = _KINEMATICS[0]
+    kin.update(q)
+    return np.array([
+        rotation @ kin.point_jacobian(c.finger, rotation.T @ (c.position - position))
+        for c in contacts
+    ])
 
 
 class MissingObservations(RecordingError):
@@ -84,7 +109,9 @@ class ObservationStream:
     measured (n, 4, 3) [N] on the object; points (n, 4, 3) [m] (float32 precision);
     acceleration (n, 3) [m/s^2]; recorded targets (n, 4, 3) [N], has_target (n, 4);
     mu_est, mass_est [kg] (n,), gravity_est (n, 3) [N]; mu_true, mass_true (n,) (NaN on
-    the real rig); episode: the recording's episode property.
+    the real rig); q (n, 16) [rad] measured joints, wrist_position (n, 3) [m] and
+    wrist_rotation (n, 3, 3), for the contacts' Jacobians; episode: the recording's episode
+    property.
     """
 
     path: Path
@@ -106,6 +133,9 @@ class ObservationStream:
     gravity_est: np.ndarray
     mu_true: np.ndarray
     mass_true: np.ndarray
+    q: np.ndarray
+    wrist_position: np.ndarray
+    wrist_rotation: np.ndarray
     episode: dict
 
     def __len__(self) -> int:
@@ -140,11 +170,12 @@ class ObservationStream:
             d, c = tangent_basis(n)
             contacts.append(Contact(FINGERS[i], self.points[k, i], n, d, c, self.measured[k, i]))
         t = float(self.times[k])
+        J = _jacobians(self.q[k], self.wrist_position[k], self.wrist_rotation[k], contacts)
         return Observation(
             TactileFrame(t, int(self.ticks[k]), {}),
             JointState(t, _NAN16, _NAN16, _NAN16),
             WristState(t, _NAN3, _NAN33, _NAN3, self.acceleration[k], _NAN3),
-            ContactSet(tuple(contacts), _NO_JACOBIANS[len(contacts)], {}),
+            ContactSet(tuple(contacts), J, {}),
         )
 
 
@@ -210,5 +241,8 @@ def load_stream(path) -> ObservationStream:
         gravity_est=col["gravity_est"],
         mu_true=col["mu_true"],
         mass_true=col["mass_true"],
+        q=col["q"],
+        wrist_position=col["wrist_position"],
+        wrist_rotation=col["wrist_rotation"],
         episode=dict(rec.episode),
     )

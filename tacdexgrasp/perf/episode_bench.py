@@ -10,7 +10,7 @@ run it before and after a change and compare the fingerprint lines (`--fingerpri
 writes them; `--compare FILE` checks them against a file written before).
 
     python -m tacdexgrasp.perf.episode_bench [--rigs realistic ideal] [--seeds 0 1]
-        [--objects apple white_box soft_toy bottle] [--method robust] [--profile]
+        [--objects apple white_box soft_toy bottle] [--method robust] [--repeat N] [--profile]
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import json
 import pstats
 import sys
 import time
+from functools import partial
 
 import numpy as np
 
@@ -48,9 +49,17 @@ def _rounded(values) -> list[float]:
     return [round(float(v), 9) + 0.0 for v in np.ravel(values)]
 
 
-def run_episode(job) -> tuple[dict, float, float]:
+def _stamp(stamps: list, _record) -> None:
+    stamps.append(time.process_time())
+
+
+def run_episode(job, repeat: int = 1) -> tuple[dict, float, float]:
     """Run one bench job exactly as `bench.run_job` does (no recording); return its
-    fingerprint, its CPU seconds and its simulated seconds."""
+    fingerprint, its CPU seconds and its simulated seconds.
+
+    repeat > 1 runs it that many times (the same numbers each time) and takes, segment by
+    segment (up to each tick), the least CPU time of the runs: the cost without what other
+    processes on a loaded machine add (they only ever add)."""
     from tacdexgrasp.episode import Episode, EpisodeConfig
 
     options = {"params": job.params} if job.params is not None else {}
@@ -63,28 +72,38 @@ def run_episode(job) -> tuple[dict, float, float]:
         rig=job.rig,
         **options,
     )
-    c0 = time.process_time()
-    episode = Episode(config)
-    result = episode.run()
-    cpu = time.process_time() - c0
-    position, rotation = episode.truth.object_pose()
-    fingerprint = {
-        "job": f"{job.rig}/{job.method}/{job.object}/{job.seed}",
-        "success": bool(result.success),
-        "f_max_over_g": round(result.f_max_over_g, 9),
-        "max_slip": round(result.max_slip, 9),
-        "position": _rounded(position),
-        "rotation": _rounded(rotation),
-        "ticks": episode.tick_count,
-        "sim_time": round(episode.rig.time, 9),
-        "traces": _digest(result.traces),
-    }
-    return fingerprint, cpu, float(episode.rig.time)
+    best: list[float] | None = None
+    fingerprint = None
+    for _ in range(max(int(repeat), 1)):
+        stamps = [time.process_time()]
+        episode = Episode(config)
+        result = episode.run(on_tick=partial(_stamp, stamps))
+        stamps.append(time.process_time())
+        segments = np.diff(stamps)
+        same = best is not None and len(best) == len(segments)
+        best = np.minimum(best, segments) if same else segments
+        position, rotation = episode.truth.object_pose()
+        fp = {
+            "job": f"{job.rig}/{job.method}/{job.object}/{job.seed}",
+            "success": bool(result.success),
+            "f_max_over_g": round(result.f_max_over_g, 9),
+            "max_slip": round(result.max_slip, 9),
+            "position": _rounded(position),
+            "rotation": _rounded(rotation),
+            "ticks": episode.tick_count,
+            "sim_time": round(episode.rig.time, 9),
+            "traces": _digest(result.traces),
+        }
+        if fingerprint is not None and fp != fingerprint:
+            raise RuntimeError(f"{fp['job']}: a repeated run gave another result")
+        fingerprint = fp
+    return fingerprint, float(np.sum(best)), float(episode.rig.time)
 
 
 def run(objects=OBJECTS, seeds=SEEDS, rigs=RIGS, method: str = "robust",
-        scenario: str = "transport", stream=sys.stdout) -> dict:  # fmt: skip
-    """Run every (rig, object, seed) episode; print and return the costs and fingerprints."""
+        scenario: str = "transport", stream=sys.stdout, repeat: int = 1) -> dict:  # fmt: skip
+    """Run every (rig, object, seed) episode (`repeat` times each, see `run_episode`);
+    print and return the costs and fingerprints."""
     from tacdexgrasp.bench import Job
 
     out: dict = {"rigs": {}, "fingerprints": []}
@@ -92,7 +111,7 @@ def run(objects=OBJECTS, seeds=SEEDS, rigs=RIGS, method: str = "robust",
         cpu_total = sim_total = 0.0
         for obj in objects:
             for seed in seeds:
-                fp, cpu, sim = run_episode(Job(obj, method, seed, scenario, rig=rig))
+                fp, cpu, sim = run_episode(Job(obj, method, seed, scenario, rig=rig), repeat)
                 cpu_total += cpu
                 sim_total += sim
                 out["fingerprints"].append(fp)
@@ -142,6 +161,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rigs", nargs="+", default=list(RIGS))
     ap.add_argument("--method", default="robust")
     ap.add_argument("--scenario", default="transport")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="run each episode N times and count each segment's least CPU time "
+                         "(steadier on a loaded machine)")  # fmt: skip
     ap.add_argument("--profile", action="store_true", help="cProfile top 25 by tottime")
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--fingerprints", help="write the fingerprints (JSON) here")
@@ -151,7 +173,7 @@ def main(argv=None) -> int:
                          "then skipped)")  # fmt: skip
     args = ap.parse_args(argv)
     kwargs = dict(objects=args.objects, seeds=args.seeds, rigs=args.rigs, method=args.method,
-                  scenario=args.scenario)  # fmt: skip
+                  scenario=args.scenario, repeat=args.repeat)  # fmt: skip
     if args.profile:
         profiler = cProfile.Profile()
         profiler.enable()

@@ -21,6 +21,7 @@ DexGraspBench).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 
@@ -190,7 +191,7 @@ class MetricsTracker:
                 f"finger_forces lacks {missing}; it needs the keys {', '.join(HAND_PARTS)}"
             )
         forces = np.array([float(finger_forces[p]) for p in HAND_PARTS])
-        if not np.all(np.isfinite(forces) & (forces >= 0.0)):
+        if not (np.isfinite(forces) & (forces >= 0.0)).all():
             bad = {p: f for p, f in zip(HAND_PARTS, forces.tolist(), strict=True)
                    if not (np.isfinite(f) and f >= 0.0)}
             raise ValueError(f"finger_forces must be finite magnitudes >= 0 N, got {bad}")
@@ -209,9 +210,12 @@ class MetricsTracker:
             self.f_peak = max(self.f_peak, total / weight)
             self.f_peak_contact = max(self.f_peak_contact, float(forces[:-1].max()) / weight)
         if self.ref is not None and (self.in_transport or self.transport_done):
-            wrist = WristState(rec.time, rec.wrist_position, rec.wrist_rotation)
-            p, R = _relative(rec.object_position, rec.object_rotation, wrist)
-            slip = float(np.linalg.norm(p - self.ref[0]))
+            # _relative(object pose, the wrist's), without building a WristState
+            R_w = rec.wrist_rotation
+            p = R_w.T @ (rec.object_position - rec.wrist_position)
+            R = R_w.T @ rec.object_rotation
+            e = p - self.ref[0]
+            slip = math.sqrt(e.dot(e))  # np.linalg.norm, exactly
             rot = _angle_deg(self.ref[1], R)
             self.max_slip = max(self.max_slip, slip)
             self.max_rot = max(self.max_rot, rot)

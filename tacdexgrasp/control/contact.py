@@ -9,15 +9,20 @@ import numpy as np
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+    a0, a1, a2 = a.tolist() if isinstance(a, np.ndarray) else a
+    b0, b1, b2 = b.tolist() if isinstance(b, np.ndarray) else b
+    # the same products and differences in Python floats (IEEE doubles, as numpy's)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+_X = (1.0, 0.0, 0.0)
+_Y = (0.0, 1.0, 0.0)
 
 
 def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit tangents (d, c) with normal = d x c, for a unit `normal`."""
     n = np.asarray(normal, dtype=float)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    helper = _X if abs(float(n[0])) < 0.9 else _Y
     d = _cross(helper, n)
     d /= np.sqrt(d @ d)
     return d, _cross(n, d)

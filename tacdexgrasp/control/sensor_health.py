@@ -168,7 +168,7 @@ def _finite(value) -> bool:
     """Whether every value of an array (or array-like) is finite."""
     if type(value) is not np.ndarray or value.dtype != np.float64:
         value = np.asarray(value, float)
-    return bool(np.isfinite(value).all())
+    return np.count_nonzero(np.isfinite(value)) == value.size
 
 
 def pad_is_finite(reading: PadReading) -> bool:
@@ -217,8 +217,8 @@ def noise_sigma(taxels: np.ndarray, previous: np.ndarray) -> float:
 
 
 def _any(value) -> bool:
-    """np.any, for an array without the wrapper's cost."""
-    return bool(value.any()) if type(value) is np.ndarray else bool(np.any(value))
+    """np.any, for an array without the wrappers' cost (a NaN counts, as in np.any)."""
+    return np.count_nonzero(value) > 0 if type(value) is np.ndarray else bool(np.any(value))
 
 
 class SensorHealth:
@@ -380,10 +380,11 @@ class SensorHealth:
         idx = _FINGER_JOINTS[finger]
         if not (type(q) is type(command) is type(closing) is np.ndarray):
             q, command, closing = np.asarray(q), np.asarray(command), np.asarray(closing)
-        deflection = float(np.maximum(0.0, (command[idx] - q[idx]) * closing[idx]).sum())
+        # np.sum and np.max, as the ufuncs' reductions without the wrappers
+        deflection = float(np.add.reduce(np.maximum(0.0, (command[idx] - q[idx]) * closing[idx])))
         if dq is not None and type(dq) is not np.ndarray:
             dq = np.asarray(dq)
-        still = dq is None or float(np.abs(dq[idx]).max()) < p.dead_speed
+        still = dq is None or float(np.maximum.reduce(np.abs(dq[idx]))) < p.dead_speed
         fn = reading.normal_force
         pressing = fn < p.dead_force and deflection > p.dead_deflection and still
         state.pressing = state.pressing + 1 if pressing else 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,24 +51,37 @@ def contacts_from_frame(
         if reading is None:
             continue
         resultant = reading.resultant
-        if not np.all(np.isfinite(resultant)):
+        if not _finite(resultant):
             rejected[finger] = "non-finite taxel forces"
             continue
         if reading.normal_force < threshold:
             continue
         pad = kin.pad_pose(finger)
         cop = reading.center_of_pressure()
-        cop = np.zeros(2) if cop is None else cop
-        point_palm = pad.to_palm(np.array([cop[0], cop[1], 0.0]))
+        point = np.zeros(3)
+        if cop is not None:
+            point[:2] = cop
+        point_palm = pad.to_palm(point)
         normal_sensor = reading.normal
-        if normal_sensor is None or not np.all(np.isfinite(normal_sensor)):
-            normal_sensor = np.array([0.0, 0.0, 1.0])
+        if normal_sensor is None or not _finite(normal_sensor):
+            normal_sensor = _Z
         R_ws = R_wp @ pad.rotation
         normal = R_ws @ normal_sensor
-        normal /= np.linalg.norm(normal)
+        normal /= math.sqrt(normal.dot(normal))  # np.linalg.norm, exactly
         d, c = tangent_basis(normal)
         force = -(R_ws @ resultant)  # the finger's force on the object
         contacts.append(Contact(finger, R_wp @ point_palm + p_wp, normal, d, c, force))
         jacobians.append(R_wp @ kin.point_jacobian(finger, point_palm))
     J = np.array(jacobians) if jacobians else np.zeros((0, 3, 16))
     return ContactSet(tuple(contacts), J, rejected)
+
+
+_Z = np.array([0.0, 0.0, 1.0])
+_Z.flags.writeable = False
+
+
+def _finite(value) -> bool:
+    """Whether every value of an array (or array-like) is finite."""
+    if type(value) is not np.ndarray:
+        value = np.asarray(value, float)
+    return np.count_nonzero(np.isfinite(value)) == value.size

@@ -122,20 +122,23 @@ class DynamixelBus:
     def service(self, t: float) -> None:
         """Run the bus events due at time t [s]."""
         cfg = self.config
-        while self._cycle_time() <= t + _EPS:
-            start = self._cycle_time()
+        due = t + _EPS
+        start = self._cycle_time()
+        while start <= due:
             if self._host_goal is not None:
                 self._writes.append((start + cfg.write_latency, self._host_goal))
                 self._host_goal = None
             self._reads.append((start + cfg.read_latency, start, self._sample()))
             self._cycle += 1
-        while self._writes and self._writes[0][0] <= t + _EPS:
-            self._apply(self._writes.popleft()[1])
-        while self._reads and self._reads[0][0] <= t + _EPS:
-            self._latest = self._reads.popleft()[1:]
+            start = self._cycle_time()
+        writes, reads = self._writes, self._reads
+        while writes and writes[0][0] <= due:
+            self._apply(writes.popleft()[1])
+        while reads and reads[0][0] <= due:
+            self._latest = reads.popleft()[1:]
             self._decoded = None
         self.next_event = min(
-            self._cycle_time(),
-            self._writes[0][0] if self._writes else np.inf,
-            self._reads[0][0] if self._reads else np.inf,
+            start,
+            writes[0][0] if writes else np.inf,
+            reads[0][0] if reads else np.inf,
         )

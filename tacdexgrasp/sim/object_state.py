@@ -121,7 +121,21 @@ class ObjectHandle:
 
     def object_contacts(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[int]:
         """Indices into data.contact of the contacts involving the object."""
-        return [i for i in range(data.ncon) if self.is_object_contact(model, data.contact[i])]
+        if data.ncon == 0:
+            return []
+        return np.flatnonzero(self.object_contact_mask(model, data)).tolist()
+
+    def object_contact_mask(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """(ncon,) bool: which of data.contact involve the object (`is_object_contact` of
+        each, at once)."""
+        contacts = data.contact
+        if self.is_flex:
+            flex = contacts.flex
+            return (flex[:, 0] == self.flex_id) | (flex[:, 1] == self.flex_id)
+        geoms = contacts.geom
+        valid = geoms >= 0
+        bodies = model.geom_bodyid[np.where(valid, geoms, 0)]
+        return np.logical_or.reduce((bodies == self.body_id) & valid, axis=1)
 
     # --- disturbances ----------------------------------------------------------------------
 

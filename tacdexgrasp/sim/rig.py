@@ -29,6 +29,9 @@ log = logging.getLogger("tacdexgrasp.sim")
 DEFAULT_WRIST_POSE = Pose(np.array([-0.30, 0.0, 0.30]), np.eye(3))
 """Where the hand starts: above the table and out of the camera's view, palm down [m]."""
 
+_GRAVITY_VECTOR = np.array([0.0, 0.0, GRAVITY])
+_GRAVITY_VECTOR.flags.writeable = False
+
 PER_STEP = "per step"
 """`SimWrist.mount_plan` for a trajectory that must be asked at each step."""
 
@@ -181,15 +184,16 @@ class SimWrist:
 
     def state(self) -> WristState:
         d = self._rig.data
-        acc = d.sensordata[self._accel : self._accel + 3] - np.array([0.0, 0.0, GRAVITY])
+        acc = d.sensordata[self._accel : self._accel + 3] - _GRAVITY_VECTOR  # a new array
         R = d.xmat[self._palm].reshape(3, 3).copy()
+        v = self._free_v
         return WristState(
             float(d.time),
             d.xpos[self._palm].copy(),
             R,
-            d.qvel[self._free_v : self._free_v + 3].copy(),
-            acc.copy(),
-            R @ d.qvel[self._free_v + 3 : self._free_v + 6],
+            d.qvel[v : v + 3].copy(),
+            acc,
+            R @ d.qvel[v + 3 : v + 6],
         )
 
 

@@ -6,6 +6,8 @@ of the hand that applies them: each finger (all its links, pad included) and the
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -34,6 +36,10 @@ class SimGroundTruth:
             name = model.body(body).name
             prefixes = [k for k, f in enumerate(FINGERS) if name.startswith(_FINGER_BODY_PREFIX[f])]
             self._part_of_geom[g] = prefixes[0] if prefixes else len(FINGERS)
+        self._part_table = np.full(model.ngeom + 1, -1, dtype=np.intp)
+        """Per geom id (and -1, a flex side, last): its HAND_PARTS index, -1 if none."""
+        for g, part in self._part_of_geom.items():
+            self._part_table[g] = part
         self._table = model.geom("table_top").id
         self._f = np.zeros(6)
 
@@ -50,14 +56,19 @@ class SimGroundTruth:
         """(5,) [N] summed |contact force| on the object per hand part, in HAND_PARTS order."""
         model, data = self._rig.model, self._rig.data
         out = np.zeros(len(HAND_PARTS))
-        for i in self._obj.object_contacts(model, data):
-            con = data.contact[i]
-            g0, g1 = int(con.geom[0]), int(con.geom[1])
-            part = self._part_of_geom.get(g0, self._part_of_geom.get(g1))
-            if part is None:
-                continue
-            mujoco.mj_contactForce(model, data, i, self._f)
-            out[part] += float(np.linalg.norm(self._f[:3]))
+        if data.ncon == 0:
+            return out
+        geoms = data.contact.geom
+        # the part of each contact: its first geom's, else its second's (-1: none; geom -1, a
+        # flex side, indexes the table's last entry, none)
+        parts = self._part_table[geoms]
+        part = np.where(parts[:, 0] >= 0, parts[:, 0], parts[:, 1])
+        mine = np.flatnonzero(self._obj.object_contact_mask(model, data) & (part >= 0))
+        f, contact_force, sqrt = self._f, mujoco.mj_contactForce, math.sqrt
+        for i, k in zip(mine.tolist(), part[mine].tolist(), strict=True):
+            contact_force(model, data, i, f)
+            v = f[:3]
+            out[k] += sqrt(v.dot(v))  # np.linalg.norm, exactly
         return out
 
     def finger_forces(self) -> dict[str, float]:
@@ -65,11 +76,11 @@ class SimGroundTruth:
 
     def touches_table(self) -> bool:
         model, data = self._rig.model, self._rig.data
-        for i in self._obj.object_contacts(model, data):
-            con = data.contact[i]
-            if self._table in (int(con.geom[0]), int(con.geom[1])):
-                return True
-        return False
+        if data.ncon == 0:
+            return False
+        geoms = data.contact.geom
+        table = (geoms[:, 0] == self._table) | (geoms[:, 1] == self._table)
+        return bool((table & self._obj.object_contact_mask(model, data)).any())
 
     def add_mass(self, dm: float) -> None:
         self._rig.add_mass(dm)

@@ -151,6 +151,11 @@ def test_grids_ranges_and_random_search_expand_as_documented(tmp_path):
     # the same parameters written two ways are one parameter set (one key)
     flat = parse_sweep({"objects": ["tissue"], "seeds": [0], "params": {"beta1": 0.05}})
     assert flat.param_sets[0].params == ControllerParams()
+    # the examples the docs name are valid sweep files
+    examples = sorted((Path(__file__).resolve().parents[1] / "examples").glob("sweep_*.toml"))
+    assert examples
+    for example in examples:
+        assert load_sweep(example).n_episodes > 0
     # object files are found beside the sweep file
     path = _sweep_dir(tmp_path)
     spec = load_sweep(path)
@@ -275,11 +280,17 @@ def test_a_two_worker_sweep_resumes_reports_errors_and_writes_the_best_preset(tm
         capsys.readouterr()
         code = main(["sweep", str(path), "--out", str(out), "--json"])
         assert code == 0 and '"ran": 0' in capsys.readouterr().out  # nothing left to run
+        done, _ = read_rows(out / "results.parquet")
+        retried = run_sweep(spec, out, workers=2, retry_errors=True, stream=io.StringIO())
+        assert (retried["ran"], retried["errors"]) == (2, 2)  # only the two error rows ran
     finally:
         if started:
             ray.shutdown()
     rows, meta = read_rows(out / "results.parquet")
-    assert len(rows) == 6 and rows[:len(rows2)] == rows2  # no finished episode ran again
+    assert len(done) == 6 and done[:len(rows2)] == rows2  # no finished episode ran again
+    ok = [r for r in done if not r["error"]]
+    assert [r for r in rows if not r["error"]] == ok  # --retry-errors reran only the errors
+    assert len(rows) == 6
     keys = {(r["param_set"], r["object"], r["method"], r["scenario"], r["rig"], r["seed"])
             for r in rows}
     assert keys == {t.key for t in spec.tasks()}

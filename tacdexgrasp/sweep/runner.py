@@ -218,11 +218,11 @@ def run_sweep(spec: SweepSpec, out, workers: int | None = None, address: str | N
     store = ResultsFile(out, spec.meta())
     tasks = pending_tasks(spec, store, retry_errors)
     total = spec.n_episodes
-    if retry_errors:
-        store.drop({t.key for t in tasks})
     resumed = total - len(tasks)
     if max_episodes is not None:
         tasks = tasks[:max_episodes]
+    if retry_errors:  # the old rows of the errors about to run again
+        store.drop({t.key for t in tasks})
     summary = {"results": str(store.path), "episodes": total, "resumed": resumed,
                "ran": 0, "errors": 0, "left": total - resumed, "workers": workers,
                "elapsed_s": 0.0, "ray_init_s": 0.0, "episode_wall_s": 0.0,

@@ -256,6 +256,7 @@ def test_a_two_worker_sweep_resumes_reports_errors_and_writes_the_best_preset(tm
     out = tmp_path / "out"
     spec = load_sweep(path)
     assert spec.n_episodes == 6
+    env, excepthook = dict(os.environ), sys.excepthook  # Ray's driver changes both
     started = start_ray(workers=2)  # the runs below use this local two-CPU instance
     try:
         first = run_sweep(spec, out, workers=2, max_episodes=3, stream=io.StringIO())
@@ -286,6 +287,9 @@ def test_a_two_worker_sweep_resumes_reports_errors_and_writes_the_best_preset(tm
     finally:
         if started:
             ray.shutdown()
+        os.environ.clear()
+        os.environ.update(env)
+        sys.excepthook = excepthook
     rows, meta = read_rows(out / "results.parquet")
     assert len(done) == 6 and done[:len(rows2)] == rows2  # no finished episode ran again
     ok = [r for r in done if not r["error"]]

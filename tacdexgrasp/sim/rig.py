@@ -32,6 +32,8 @@ DEFAULT_WRIST_POSE = Pose(np.array([-0.30, 0.0, 0.30]), np.eye(3))
 _GRAVITY_VECTOR = np.array([0.0, 0.0, GRAVITY])
 _GRAVITY_VECTOR.flags.writeable = False
 
+_SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+
 PER_STEP = "per step"
 """`SimWrist.mount_plan` for a trajectory that must be asked at each step."""
 
@@ -309,11 +311,26 @@ class SimRig:
         return self.sensors.latest()
 
     def _run(self, n: int, sequence: int | None) -> None:
-        """Step n times, or until a frame other than `sequence` is delivered (not None)."""
+        """Step n times, or until a frame other than `sequence` is delivered (not None).
+
+        MuJoCo's sensors (the palm accelerometer; nothing in the loop reads them) are
+        evaluated only in the last step of each block: every other step's readings would be
+        overwritten unread, so `sensordata` after a block, when anything may read it, is
+        exactly what it would be with every step evaluating them. Sensors feed nothing back
+        into the dynamics."""
+        opt = self.model.opt
+        flags = opt.disableflags
+        try:
+            self._run_blocks(n, sequence, flags | _SENSORS_OFF, flags)
+        finally:
+            opt.disableflags = flags
+
+    def _run_blocks(self, n: int, sequence: int | None, quiet: int, flags: int) -> None:
         m, d = self.model, self.data
+        opt = m.opt
         sensors, wrist, actuate = self.sensors, self.wrist, self._actuate
         step = mujoco.mj_step
-        dt = m.opt.timestep
+        dt = opt.timestep
         mount_pos = d.mocap_pos[wrist._mocap]
         mount_quat = d.mocap_quat[wrist._mocap]
         left = n
@@ -333,12 +350,16 @@ class SimRig:
                     break
                 times.append(t)
                 k += 1
+            last = k - 1  # the step that evaluates the sensors
+            opt.disableflags = quiet if last else flags
             plan = wrist.mount_plan(times)
             if plan is PER_STEP:
                 for j in range(k):
                     wrist.update_mount()
                     if actuate is not None:
                         actuate(times[j])
+                    if j == last:
+                        opt.disableflags = flags
                     step(m, d)
             else:
                 moved = 0
@@ -352,13 +373,20 @@ class SimRig:
                             mount_quat[:] = quat
                         if actuate is not None:
                             actuate(times[j])  # d.time, bit for bit
+                        if j == last:
+                            opt.disableflags = flags
                         step(m, d)
                 if actuate is not None:
                     for j in range(moved, k):
                         actuate(times[j])
+                        if j == last:
+                            opt.disableflags = flags
                         step(m, d)
-                elif moved < k:  # nothing to do between these steps: one call
-                    step(m, d, nstep=k - moved)
+                elif moved < k:  # nothing to do between these steps: one call (and the last)
+                    if moved < last:
+                        step(m, d, nstep=last - moved)
+                    opt.disableflags = flags
+                    step(m, d)
             left -= k
             if sensors.due(d.time):
                 sensors.sample(m, d)

@@ -366,3 +366,16 @@ def test_squeeze_only_tracking_keeps_a_consistent_squeeze_error():
     )
     tau = pid.step(np.zeros(6), np.eye(6), n, 0.9 * n, n).tau.reshape(2, 3)
     np.testing.assert_allclose(tau, 0.1 * n, atol=1e-12)
+
+
+def test_squeeze_only_tracking_keeps_the_error_when_only_one_side_is_measured():
+    # three pads on one side (the opposing pad out of use): their push is against something
+    # unmeasured, so their whole error is kept
+    n = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.98, 0.2, 0.0]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    pid = ForcePID(
+        9, -np.ones(9), np.ones(9), kp=0.1, ki=0.0, kd=0.0, max_step=0.5, integral_limit=1.0,
+        normal_only=True, base="command", internal_only=True,
+    )
+    tau = pid.step(np.zeros(9), np.eye(9), n, 0.9 * n, n).tau.reshape(3, 3)
+    np.testing.assert_allclose(tau, 0.1 * n, atol=1e-12)

@@ -34,7 +34,7 @@ def test_no_finger_is_asked_beyond_what_its_servos_can_push():
 
 
 def test_moment_balance_follows_the_measured_lever():
-    p = ControllerParams()
+    p = ControllerParams().with_changes(moment_length=0.05)
     allocator = RobustAllocation(p.allocator, p.robust)
     obs = observe(frame(1))
     for _ in range(3):

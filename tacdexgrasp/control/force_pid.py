@@ -19,6 +19,10 @@ a held object is set by its weight and acceleration, not by the fingers: with pa
 a few percent high or low, targets that balance in the sensors' readings cannot all be met,
 and integrating that remainder moves every finger the same way while the squeeze stays put
 (the grasp creeps through the hand). What is left is the squeeze, which the fingers can set.
+This needs the measured contacts to close the squeeze among themselves: some pair's normals at
+more than 90 deg, and their measured normal forces' net at most SQUEEZE_CLOSED of their sum.
+When what they push against is not among them (the opposing pad out of use, its finger
+holding), their whole error is kept.
 
 Then: anti-windup (the integral is clamped to +-integral_limit [N*m*s] and frozen on joints
 whose command saturated in the error's direction), the per-tick step limit
@@ -80,6 +84,27 @@ def _vector(value, n: int, name: str) -> np.ndarray:
 NET_FORCE_RCOND = 0.1
 """Directions in which the contacts' projections sum to less than this fraction of the
 largest are left out of the net force (a pinch has no normal component along its faces)."""
+
+
+SQUEEZE_CLOSED = 0.5
+"""Largest |net| / sum of the active contacts' measured normal forces (full forces without
+normals) for which they count as squeezing each other (module doc)."""
+
+
+def _closed_squeeze(normals: np.ndarray | None, measured: np.ndarray, act: np.ndarray) -> bool:
+    """Whether the active contacts squeeze each other (module doc)."""
+    if act.sum() < 2:
+        return False
+    f = measured[act]
+    if normals is None:
+        parts = f
+    else:
+        n = normals[act] / np.linalg.norm(normals[act], axis=1, keepdims=True)
+        if not np.any(n @ n.T < 0.0):
+            return False
+        parts = np.sum(f * n, axis=1, keepdims=True) * n
+    total = float(np.linalg.norm(parts, axis=1).sum())
+    return total > 0.0 and float(np.linalg.norm(parts.sum(axis=0))) <= SQUEEZE_CLOSED * total
 
 
 def _internal_part(err: np.ndarray, unit: np.ndarray | None, act: np.ndarray) -> np.ndarray:
@@ -289,7 +314,7 @@ class ForcePID:
             unit = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
             err = np.sum(err * unit, axis=1, keepdims=True) * unit
             err[~act] = 0.0
-        if self.internal_only and act.sum() > 1:
+        if self.internal_only and _closed_squeeze(nrm, fr, act):
             err = _internal_part(err, unit, act)
         Jm = np.where(np.repeat(act, 3)[:, None], J, 0.0)
         tau = Jm.T @ err.reshape(-1)

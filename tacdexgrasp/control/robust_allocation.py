@@ -17,7 +17,8 @@ Per-finger force caps: each contact's normal force is bounded by what its finger
 along the normal at the servos' current limit, f_cap = cap_fraction * joint_torque_cap /
 max_j |(J^T n)_j| over the finger's joints (and by gamma_up). One thumb opposes three fingers
 and so carries their summed squeeze: asked beyond its cap, it gives way and the object is
-pushed out of the grasp (oreo box: 3/5 held, 0/5 when the squeeze was raised by any margin).
+pushed out of the grasp (oreo box, 5 seeds: 0/5 when the squeeze was raised by a larger
+friction margin, 4/5 with the caps).
 
 Moment balance (`robust.moment_length` > 0): the measured contact forces give the line the
 load acts along, relative to the contacts' centroid: with F = sum f_i and

@@ -49,9 +49,9 @@ def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"{name} must be numeric, got {value!r}") from exc
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite (no NaN/inf), got {arr.tolist()}")
-    arr.setflags(write=False)
+    arr.flags.writeable = False
     return arr
 
 
@@ -63,6 +63,30 @@ def _finite_scalar(value, name: str) -> float:
     if not math.isfinite(x):
         raise ValueError(f"{name} must be finite, got {x}")
     return x
+
+
+def _basis_errors(bases: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """((m,) max |B^T B - I|, (m,) det B) of (m, 3, 3) bases [n d c] (det as n . (d x c),
+    in Python floats: cheaper than np.linalg.det for a few 3 x 3 matrices)."""
+    gram_err = np.abs(bases.transpose(0, 2, 1) @ bases - _EYE3).max(axis=(1, 2))
+    dets = []
+    for (n0, d0, c0), (n1, d1, c1), (n2, d2, c2) in bases.tolist():
+        dets.append(
+            n0 * (d1 * c2 - d2 * c1) + n1 * (d2 * c0 - d0 * c2) + n2 * (d0 * c1 - d1 * c0)
+        )
+    return gram_err, np.array(dets)
+
+
+def _zeros(shape: tuple[int, ...]) -> np.ndarray:
+    """A shared read-only array of zeros (the default moment-balance data)."""
+    if shape not in _ZEROS:
+        _ZEROS[shape] = np.zeros(shape)
+        _ZEROS[shape].flags.writeable = False
+    return _ZEROS[shape]
+
+
+_EYE3 = np.eye(3)
+_ZEROS: dict[tuple[int, ...], np.ndarray] = {}
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,9 +131,10 @@ class AllocationProblem:
         m = bases.shape[0]
         if not 1 <= m <= MAX_CONTACTS:
             raise ValueError(f"number of contacts must be in 1..{MAX_CONTACTS}, got {m}")
-        bases = _frozen_array(bases, "bases", (m, 3, 3))
-        gram_err = np.abs(np.einsum("kji,kjl->kil", bases, bases) - np.eye(3)).max(axis=(1, 2))
-        dets = np.linalg.det(bases)
+        if not np.isfinite(bases).all():
+            raise ValueError(f"bases must be finite (no NaN/inf), got {bases.tolist()}")
+        bases.flags.writeable = False
+        gram_err, dets = _basis_errors(bases)
         bad = np.flatnonzero((gram_err > ORTHONORMAL_TOL) | (np.abs(dets - 1.0) > ORTHONORMAL_TOL))
         if bad.size:
             raise ValueError(
@@ -119,19 +144,21 @@ class AllocationProblem:
         mu = _finite_scalar(self.mu, "mu")
         if mu <= 0.0:
             raise ValueError(f"mu must be > 0, got {mu}")
-        if np.ndim(self.gamma_up) == 0:
+        if isinstance(self.gamma_up, (int, float)) or np.ndim(self.gamma_up) == 0:
             gamma_up = _finite_scalar(self.gamma_up, "gamma_up")
             if gamma_up <= 0.0:
                 raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up}")
         else:
             gamma_up = _frozen_array(self.gamma_up, "gamma_up", (m,))
-            if np.any(gamma_up <= 0.0):
+            if gamma_up.min() <= 0.0:
                 raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up.tolist()}")
-        gl = np.array(self.gamma_low, dtype=float)
-        if gl.ndim == 0:
-            gl = np.full(m, float(gl))
-        gamma_low = _frozen_array(gl, "gamma_low", (m,))
-        if np.any(gamma_low < 0.0):
+        if isinstance(self.gamma_low, (int, float)):
+            gamma_low = _frozen_array(np.full(m, float(self.gamma_low)), "gamma_low", (m,))
+        else:
+            gl = np.array(self.gamma_low, dtype=float)
+            gamma_low = _frozen_array(np.full(m, float(gl)) if gl.ndim == 0 else gl,
+                                      "gamma_low", (m,))
+        if gamma_low.min() < 0.0:
             raise ValueError(f"gamma_low must be >= 0 [N], got {gamma_low.tolist()}")
         beta1 = _finite_scalar(self.beta1, "beta1")
         beta2 = _finite_scalar(self.beta2, "beta2")
@@ -140,23 +167,27 @@ class AllocationProblem:
         torque_weight = _finite_scalar(self.torque_weight, "torque_weight")
         if torque_weight < 0.0:
             raise ValueError(f"torque_weight must be >= 0 [1/m^2], got {torque_weight}")
-        arms = np.zeros((m, 3)) if self.torque_arms is None else self.torque_arms
-        torque = np.zeros(3) if self.torque_support is None else self.torque_support
-        sets = {
-            "bases": bases,
-            "mu": mu,
-            "gravity_support": _frozen_array(self.gravity_support, "gravity_support", (3,)),
-            "f_prev": _frozen_array(self.f_prev, "f_prev", (m, 3)),
-            "gamma_low": gamma_low,
-            "gamma_up": gamma_up,
-            "beta1": beta1,
-            "beta2": beta2,
-            "torque_arms": _frozen_array(arms, "torque_arms", (m, 3)),
-            "torque_support": _frozen_array(torque, "torque_support", (3,)),
-            "torque_weight": torque_weight,
-        }
-        for key, value in sets.items():
-            object.__setattr__(self, key, value)
+        if self.torque_arms is None:
+            arms = _zeros((m, 3))
+        else:
+            arms = _frozen_array(self.torque_arms, "torque_arms", (m, 3))
+        if self.torque_support is None:
+            torque = _zeros((3,))
+        else:
+            torque = _frozen_array(self.torque_support, "torque_support", (3,))
+        setattr_ = object.__setattr__
+        setattr_(self, "bases", bases)
+        setattr_(self, "mu", mu)
+        setattr_(self, "gravity_support",
+                 _frozen_array(self.gravity_support, "gravity_support", (3,)))
+        setattr_(self, "f_prev", _frozen_array(self.f_prev, "f_prev", (m, 3)))
+        setattr_(self, "gamma_low", gamma_low)
+        setattr_(self, "gamma_up", gamma_up)
+        setattr_(self, "beta1", beta1)
+        setattr_(self, "beta2", beta2)
+        setattr_(self, "torque_arms", arms)
+        setattr_(self, "torque_support", torque)
+        setattr_(self, "torque_weight", torque_weight)
 
     # ---- construction helpers -------------------------------------------------------------
 
@@ -175,8 +206,12 @@ class AllocationProblem:
         torque_support=None,
         torque_weight: float = 0.0,
     ) -> AllocationProblem:
-        """Problem from a sequence of `contact.Contact` (their `basis`); f_prev None = zeros."""
-        bases = np.array([c.basis for c in contacts], dtype=float).reshape(-1, 3, 3)
+        """Problem from a sequence of `contact.Contact` (their `basis`) or a `ContactSet`;
+        f_prev None = zeros."""
+        if hasattr(contacts, "bases"):  # a ContactSet: its bases, computed once per tick
+            bases = contacts.bases
+        else:
+            bases = np.array([c.basis for c in contacts], dtype=float).reshape(-1, 3, 3)
         if f_prev is None:
             f_prev = np.zeros((bases.shape[0], 3))
         return cls(

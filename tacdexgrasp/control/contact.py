@@ -49,7 +49,9 @@ class Contact:
     @cached_property
     def basis(self) -> np.ndarray:
         """(3, 3) world-from-local matrix [n d c] (the paper's J_i^T)."""
-        return np.column_stack((self.normal, self.d, self.c))
+        basis = np.empty((3, 3))  # np.column_stack((n, d, c)), without its overhead
+        basis[:, 0], basis[:, 1], basis[:, 2] = self.normal, self.d, self.c
+        return basis
 
     @cached_property
     def force_local(self) -> np.ndarray:

@@ -30,6 +30,13 @@ UP = np.array([0.0, 0.0, 1.0])
 """World up (gravity is -GRAVITY * UP)."""
 
 
+def mean(values) -> float:
+    """np.mean of a 1-D array or sequence of floats, exactly (the same sum divided by the
+    count), without np.mean's overhead (it runs several times per controller tick)."""
+    a = values if isinstance(values, np.ndarray) else np.fromiter(values, float, len(values))
+    return float(a.sum()) / a.size
+
+
 def _check_window(window: int) -> int:
     if int(window) != window or window < 1:
         raise ValueError(f"window must be a positive integer (samples), got {window!r}")
@@ -37,21 +44,31 @@ def _check_window(window: int) -> int:
 
 
 def _screen(contacts: Sequence[Contact], force_threshold: float):
-    """(world forces (k, 3), local forces (k, 3), loaded mask (k,)) or a reason string."""
+    """(world forces (k, 3), local forces (k, 3), loaded mask (k,)) or a reason string.
+
+    `contacts`: a sequence of Contact, or a `ContactSet` (its arrays, computed once per tick,
+    are used)."""
     if contacts is None or len(contacts) == 0:
         return "empty"
     try:
-        bases = np.array([c.basis for c in contacts], dtype=float)
-        world = np.array([c.force_world for c in contacts], dtype=float).reshape(-1, 3)
+        if hasattr(contacts, "forces_local"):
+            bases, world = contacts.bases, contacts.forces_world
+        else:
+            bases = np.array([c.basis for c in contacts], dtype=float)
+            world = np.array([c.force_world for c in contacts], dtype=float).reshape(-1, 3)
     except (TypeError, ValueError, AttributeError):
         return "invalid"
-    if not (np.all(np.isfinite(bases)) and np.all(np.isfinite(world))):
+    if not (np.isfinite(bases).all() and np.isfinite(world).all()):
         return "invalid"
-    local = np.einsum("kji,kj->ki", bases, world)  # B^T f per contact
-    if np.any(local[:, 0] < -force_threshold):
+    if hasattr(contacts, "forces_local"):
+        local = contacts.forces_local
+    else:
+        local = np.einsum("kji,kj->ki", bases, world)  # B^T f per contact
+    fn = local[:, 0]
+    if fn.min() < -force_threshold:
         return "invalid"
-    loaded = local[:, 0] > force_threshold
-    if not np.any(loaded):
+    loaded = fn > force_threshold
+    if not loaded.any():
         return "unloaded"
     return world, local, loaded
 
@@ -150,9 +167,9 @@ class FrictionEstimator(_WindowEstimator):
         _, local, loaded = screened
         f = local[loaded]
         ratios = np.minimum(np.hypot(f[:, 1], f[:, 2]) / f[:, 0], self.mu_max)
-        obs = float(ratios.mean())
+        obs = mean(ratios)
         self._raw.append(obs)
-        self._obs.append(float(np.mean(self._raw)))
+        self._obs.append(mean(self._raw))
         self.last_observation = obs
         return True
 
@@ -202,7 +219,7 @@ class WeightEstimator(_WindowEstimator):
         """Current estimate m~ [kg] (>= mass_init)."""
         if not self._obs:
             return self.mass_init
-        return max(self.mass_init, float(np.mean(self._obs)))
+        return max(self.mass_init, mean(self._obs))
 
     @property
     def gravity_support(self) -> np.ndarray:
@@ -274,7 +291,7 @@ class GraspEstimator:
 
     def observe(self, obs: Observation) -> Estimate:
         """Update from one tick's contacts and the hand's acceleration; the estimates after."""
-        self.update(obs.contacts.contacts, obs.wrist.acceleration)
+        self.update(obs.contacts, obs.wrist.acceleration)
         return Estimate(self.mu, self.mass, self.gravity_support.copy())
 
     @property

@@ -31,6 +31,8 @@ normal forces whose cones hold that torque's tangential forces too.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from tacdexgrasp.control.allocation import AllocationProblem
@@ -50,6 +52,9 @@ from a net force too small to divide by)."""
 
 MIN_NET_FORCE = 0.05
 """[N] below this measured net force the lever is not updated (nothing is held yet)."""
+
+_COLUMNS = {finger: np.array(joints) for finger, joints in FINGER_JOINTS.items()}
+"""Each finger's joint columns of a (3, 16) hand Jacobian."""
 
 
 class RobustAllocation:
@@ -97,13 +102,13 @@ class RobustAllocation:
     def _caps(self, obs: Observation) -> np.ndarray:
         """(m,) [N] each contact's normal-force cap (module doc)."""
         r = self.robust
-        caps = np.full(len(obs.contacts.contacts), float(self.params.gamma_up))
-        for i, c in enumerate(obs.contacts.contacts):
-            J = obs.contacts.jacobians[i][:, list(FINGER_JOINTS[c.finger])]
-            lever = float(np.max(np.abs(J.T @ c.normal)))
-            if np.isfinite(lever) and lever > 0.0:
-                caps[i] = min(caps[i], r.cap_fraction * r.joint_torque_cap / lever)
-        return caps
+        top = float(self.params.gamma_up)
+        torque = r.cap_fraction * r.joint_torque_cap
+        caps = []
+        for c, J in zip(obs.contacts.contacts, obs.contacts.jacobians, strict=True):
+            lever = float(np.abs(J[:, _COLUMNS[c.finger]].T @ c.normal).max())
+            caps.append(min(top, torque / lever) if math.isfinite(lever) and lever > 0.0 else top)
+        return np.array(caps, dtype=float)
 
     def _update_floors(self, obs: Observation, mu_plan: float, caps) -> tuple[str, ...]:
         r = self.robust
@@ -143,7 +148,7 @@ class RobustAllocation:
                 "torque_weight": 1.0 / self.robust.moment_length**2,
             }
         problem = AllocationProblem.from_contacts(
-            contacts, mu, support, f_prev, gamma_low, caps, p.beta1, p.beta2, **moment
+            obs.contacts, mu, support, f_prev, gamma_low, caps, p.beta1, p.beta2, **moment
         )
         solution = self.solver.solve(problem)
         targets = {c.finger: solution.forces_world[i] for i, c in enumerate(contacts)}

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from tacdexgrasp.control.blocks import Estimate
-from tacdexgrasp.control.estimators import FrictionEstimator, WeightEstimator
+from tacdexgrasp.control.estimators import FrictionEstimator, WeightEstimator, mean
 from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import EstimatorParams, RobustParams
 from tacdexgrasp.types import GRAVITY
@@ -57,6 +57,8 @@ class RobustEstimator:
         samples = self.friction.samples
         if samples.size == 0:
             return self.params.mu_init
+        if self.robust.mu_quantile == 1.0:  # np.quantile's value at 1.0, without its cost
+            return max(self.robust.mu_floor, float(samples.max()))
         return max(self.robust.mu_floor, float(np.quantile(samples, self.robust.mu_quantile)))
 
     @property
@@ -65,8 +67,8 @@ class RobustEstimator:
         samples = self.weight.samples
         if samples.size == 0:
             return self.params.mass_init
-        long = float(samples[-self.params.weight_window :].mean())
-        rise = float(samples[-self.robust.weight_rise_window :].mean())
+        long = mean(samples[-self.params.weight_window :])
+        rise = mean(samples[-self.robust.weight_rise_window :])
         return max(self.params.mass_init, long, rise)
 
     @property
@@ -75,11 +77,12 @@ class RobustEstimator:
         samples = self.weight.samples[-self.robust.settle_window :]
         if samples.size < self.robust.settle_window:
             return False
-        mean = max(float(samples.mean()), self.params.mass_init)
-        return float(np.abs(samples - samples.mean()).max()) <= self.robust.settle_tolerance * mean
+        average = mean(samples)
+        level = max(average, self.params.mass_init)
+        return float(np.abs(samples - average).max()) <= self.robust.settle_tolerance * level
 
     def observe(self, obs: Observation) -> Estimate:
-        self.friction.update(obs.contacts.contacts)
-        self.weight.update(obs.contacts.contacts, obs.wrist.acceleration)
+        self.friction.update(obs.contacts)
+        self.weight.update(obs.contacts, obs.wrist.acceleration)
         mass = self.mass
         return Estimate(self.mu, mass, mass * GRAVITY * UP, self.settled)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -31,6 +32,23 @@ class ContactSet:
 
     def __len__(self) -> int:
         return len(self.contacts)
+
+    # The contacts as arrays, computed once per tick for every block that reads them.
+
+    @cached_property
+    def bases(self) -> np.ndarray:
+        """(m, 3, 3) world-from-local matrices [n d c] (each contact's `basis`)."""
+        return np.array([c.basis for c in self.contacts], dtype=float).reshape(-1, 3, 3)
+
+    @cached_property
+    def forces_world(self) -> np.ndarray:
+        """(m, 3) [N] measured world forces the fingers apply to the object."""
+        return np.array([c.force_world for c in self.contacts], dtype=float).reshape(-1, 3)
+
+    @cached_property
+    def forces_local(self) -> np.ndarray:
+        """(m, 3) [N] the measured forces in each contact's frame, (f_n, f_d, f_c) = B^T f."""
+        return np.einsum("kji,kj->ki", self.bases, self.forces_world)
 
 
 def contacts_from_frame(

@@ -17,12 +17,12 @@ them on the rig), joint states, the wrist's pose. World frame, SI units, fingers
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from tacdexgrasp.control.contact import Contact, tangent_basis
+from tacdexgrasp.control.contact import Contact
 from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.tactile_contacts import ContactSet
@@ -90,6 +90,22 @@ def _jacobians(q, position, rotation, contacts) -> np.ndarray:
     ])
 
 
+def _tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangents (d, c), each (..., 3), of unit normals (..., 3), as
+    `contact.tangent_basis` chooses them (one normal at a time), for all rows at once."""
+    n0, n1, n2 = normals[..., 0], normals[..., 1], normals[..., 2]
+    use_x = np.abs(n0) < 0.9  # helper X = (1, 0, 0): d = X x n; else Y = (0, 1, 0)
+    d = np.stack(
+        [np.where(use_x, 0.0, n2), np.where(use_x, -n2, 0.0), np.where(use_x, n1, -n0)], axis=-1
+    )
+    with np.errstate(invalid="ignore", divide="ignore"):  # rows without a contact are NaN
+        d /= np.sqrt((d * d).sum(axis=-1, keepdims=True))
+    c = np.cross(normals, d)
+    for a in (d, c):
+        a.flags.writeable = False
+    return d, c
+
+
 class MissingObservations(RecordingError):
     """A recording without the observation entities a what-if replay needs; `missing`
     lists the entities."""
@@ -137,6 +153,8 @@ class ObservationStream:
     wrist_position: np.ndarray
     wrist_rotation: np.ndarray
     episode: dict
+    _observations: dict = field(default_factory=dict, compare=False, repr=False)
+    """Observations built so far, by row (a second what-if on the stream reuses them)."""
 
     def __len__(self) -> int:
         return len(self.ticks)
@@ -164,19 +182,26 @@ class ObservationStream:
         allocator read it: contacts and the wrist's acceleration. What they do not read is
         NaN (joints, wrist pose) or empty (the tactile frame's pads; its stamp is the tick's
         time), so that a block that started reading it would fail loudly, not silently."""
-        contacts = []
-        for i in np.flatnonzero(self.in_contact[k]):
-            n = self.normals[k, i]
-            d, c = tangent_basis(n)
-            contacts.append(Contact(FINGERS[i], self.points[k, i], n, d, c, self.measured[k, i]))
+        if k in self._observations:
+            return self._observations[k]
+        if "tangents" not in self._observations:
+            self._observations["tangents"] = _tangent_bases(self.normals)
+        ds, cs = self._observations["tangents"]
+        contacts = [
+            Contact(FINGERS[i], self.points[k, i], self.normals[k, i], ds[k, i], cs[k, i],
+                    self.measured[k, i])
+            for i in np.flatnonzero(self.in_contact[k])
+        ]
         t = float(self.times[k])
         J = _jacobians(self.q[k], self.wrist_position[k], self.wrist_rotation[k], contacts)
-        return Observation(
+        obs = Observation(
             TactileFrame(t, int(self.ticks[k]), {}),
             JointState(t, _NAN16, _NAN16, _NAN16),
             WristState(t, _NAN3, _NAN33, _NAN3, self.acceleration[k], _NAN3),
             ContactSet(tuple(contacts), J, {}),
         )
+        self._observations[k] = obs
+        return obs
 
 
 def _missing(rec) -> list[tuple[str, str]]:

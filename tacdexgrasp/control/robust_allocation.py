@@ -31,17 +31,15 @@ normal forces whose cones hold that torque's tangential forces too.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from tacdexgrasp.control.allocation import AllocationProblem
 from tacdexgrasp.control.blocks import Allocation, Estimate
+from tacdexgrasp.control.force_caps import normal_force_cap
 from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import AllocatorParams, RobustParams
 from tacdexgrasp.control.pyramid import PyramidAllocator
 from tacdexgrasp.control.socp import SocpAllocator
-from tacdexgrasp.leap_hand import FINGER_JOINTS
 
 BOUND_GAP = 0.01
 """[N] the grip floors stay this far below gamma_up (the bounds must leave a feasible set)."""
@@ -53,8 +51,6 @@ from a net force too small to divide by)."""
 MIN_NET_FORCE = 0.05
 """[N] below this measured net force the lever is not updated (nothing is held yet)."""
 
-_COLUMNS = {finger: np.array(joints) for finger, joints in FINGER_JOINTS.items()}
-"""Each finger's joint columns of a (3, 16) hand Jacobian."""
 
 
 class RobustAllocation:
@@ -104,11 +100,11 @@ class RobustAllocation:
         r = self.robust
         top = float(self.params.gamma_up)
         torque = r.cap_fraction * r.joint_torque_cap
-        caps = []
-        for c, J in zip(obs.contacts.contacts, obs.contacts.jacobians, strict=True):
-            lever = float(np.abs(J[:, _COLUMNS[c.finger]].T @ c.normal).max())
-            caps.append(min(top, torque / lever) if math.isfinite(lever) and lever > 0.0 else top)
-        return np.array(caps, dtype=float)
+        cset = obs.contacts
+        return np.array([
+            normal_force_cap(J, c.normal, c.finger, torque, top)
+            for c, J in zip(cset.contacts, cset.jacobians, strict=True)
+        ], dtype=float)
 
     def _update_floors(self, obs: Observation, mu_plan: float, caps) -> tuple[str, ...]:
         r = self.robust

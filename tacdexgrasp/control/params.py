@@ -223,6 +223,9 @@ class RobustParams:
     moment_length [m]: > 0 adds the moment balance about the contacts' centroid to the
         allocation, torque residuals weighted as forces at this arm (`robust_allocation`);
         0 leaves it out. moment_window [ticks]: levers averaged for it.
+    side_load_window [ticks]: > 0 adds to G~ the horizontal part of the measured net contact
+        force, averaged over this many ticks: the grasp then also plans for a sideways load
+        (a push, the carry's acceleration) it already supplies; 0 leaves it out.
     track_squeeze_only: the force PID drives only the squeeze part of the force errors, not
         their net force on the object (`force_pid` module doc): with pads that read a few
         percent off, the net part cannot be met and integrating it moves the grasp through
@@ -244,11 +247,14 @@ class RobustParams:
     cap_fraction: float = bounded(0.8, 0.1, 1.0)
     moment_length: float = bounded(0.0, 0.0, 1.0)
     moment_window: int = bounded(10, 1, 300)
+    side_load_window: int = bounded(0, 0, 300)
     track_squeeze_only: bool = True
 
     def __post_init__(self) -> None:
         _check_numbers(
-            self, ("mu_average", "weight_rise_window", "settle_window", "moment_window")
+            self,
+            ("mu_average", "weight_rise_window", "settle_window", "moment_window",
+             "side_load_window"),
         )
         if not isinstance(self.track_squeeze_only, bool):
             raise ValueError(

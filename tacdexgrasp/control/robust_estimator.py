@@ -8,11 +8,15 @@
 - m~ is the larger of the long-window mean (the paper's) and the mean of the last
   `weight_rise_window` samples: it rises as fast as the load arrives and falls as slowly as
   the paper's, floored by mass_init.
+- with `side_load_window` > 0, G~ also holds the horizontal part of the measured net
+  contact force (averaged): the load a push or the carry puts on the grasp sideways.
 - G~ is settled when the last `settle_window` mass samples stay within +-settle_tolerance of
   their mean: the lift may then speed up.
 """
 
 from __future__ import annotations
+
+from collections import deque
 
 import numpy as np
 
@@ -23,6 +27,7 @@ from tacdexgrasp.control.params import EstimatorParams, RobustParams
 from tacdexgrasp.types import GRAVITY
 
 UP = np.array([0.0, 0.0, 1.0])
+_HORIZONTAL = np.array([1.0, 1.0, 0.0])
 
 
 class RobustEstimator:
@@ -38,10 +43,13 @@ class RobustEstimator:
         self.weight = WeightEstimator(
             window, mass_init=est.mass_init, force_threshold=est.weight_threshold
         )
+        self.side_loads: deque[np.ndarray] = deque(maxlen=max(robust.side_load_window, 1))
+        """The last side_load_window horizontal net contact forces (3,) [N] (z = 0)."""
 
     def reset(self) -> None:
         self.friction.reset()
         self.weight.reset()
+        self.side_loads.clear()
 
     def adopt_state(self, old: RobustEstimator) -> None:
         for new, prev in ((self.friction, old.friction), (self.weight, old.weight)):
@@ -49,6 +57,7 @@ class RobustEstimator:
                 new._obs.append(float(value))
             new.rejected, new.skipped = prev.rejected, prev.skipped
         self.friction._raw.extend(old.friction._raw)
+        self.side_loads.extend(old.side_loads)
 
     @property
     def mu(self) -> float:
@@ -83,6 +92,12 @@ class RobustEstimator:
 
     def observe(self, obs: Observation) -> Estimate:
         self.friction.update(obs.contacts)
-        self.weight.update(obs.contacts, obs.wrist.acceleration)
+        weighed = self.weight.update(obs.contacts, obs.wrist.acceleration)
         mass = self.mass
-        return Estimate(self.mu, mass, mass * GRAVITY * UP, self.settled)
+        support = mass * GRAVITY * UP
+        if self.robust.side_load_window > 0:
+            if weighed:
+                self.side_loads.append(obs.contacts.forces_world.sum(axis=0) * _HORIZONTAL)
+            if self.side_loads:
+                support = support + np.mean(self.side_loads, axis=0)
+        return Estimate(self.mu, mass, support, self.settled)

@@ -77,6 +77,20 @@ def remote(ray, fn):
     return _REMOTE[fn.__name__]
 
 
+LEAN_RAY_CONFIG = {
+    "RAY_enable_metrics_collection": "0",
+    "RAY_event_stats": "0",
+    "RAY_task_events_report_interval_ms": "0",
+    "RAY_enable_timeline": "0",
+}
+"""Ray system settings (environment variables, read when Ray starts) for a local instance:
+no metrics collection, event statistics, task-event reports or timeline, which nothing in a
+sweep reads (there is no dashboard). On this 2-core machine they cut the CPU time of Ray's
+own processes during a 2-worker run by about a third (2.7 -> 1.7 CPU-s per 20 worker-s,
+measured from the processes' CPU times; README "Parameter sweeps"). A value already in
+the environment wins."""
+
+
 def start_ray(workers: int | None = None, address: str | None = None) -> bool:
     """Start (or join) Ray unless it is initialised already; True when this call did.
 
@@ -94,6 +108,8 @@ def start_ray(workers: int | None = None, address: str | None = None) -> bool:
         if address:
             ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
         else:
+            for key, value in LEAN_RAY_CONFIG.items():
+                os.environ.setdefault(key, value)
             ray.init(num_cpus=int(workers or os.cpu_count() or 1), include_dashboard=False,
                      log_to_driver=False, logging_level=logging.WARNING)
     except Exception as exc:

@@ -1,0 +1,55 @@
+"""The improved method's estimator: mu~ as a window quantile, and the side load in G~."""
+
+import numpy as np
+from test_methods import frame, observe
+
+from tacdexgrasp.control.estimators import mean
+from tacdexgrasp.control.params import ControllerParams
+from tacdexgrasp.control.robust_estimator import RobustEstimator
+from tacdexgrasp.types import GRAVITY
+
+
+def _estimator(**changes):
+    p = ControllerParams().with_changes(**changes)
+    return RobustEstimator(p.estimator, p.robust)
+
+
+def test_side_load_adds_the_measured_horizontal_net_force_to_the_support():
+    obs = observe(frame(1, fn=0.8, ft=(0.3, 0.1)))
+    net = obs.contacts.forces_world.sum(axis=0)
+    assert np.hypot(net[0], net[1]) > 0.05  # the frame loads the grasp sideways
+    plain = _estimator().observe(obs)
+    assert plain.gravity_support[:2].tolist() == [0.0, 0.0]
+    sided = _estimator(side_load_window=3).observe(obs)
+    np.testing.assert_allclose(sided.gravity_support[:2], net[:2], atol=1e-12)
+    assert sided.gravity_support[2] == plain.gravity_support[2] == plain.mass * GRAVITY
+
+
+def test_side_load_is_averaged_over_its_window_and_forgotten_on_reset():
+    est = _estimator(side_load_window=2)
+    loads = []
+    for k, ft in enumerate([(0.3, 0.0), (0.0, 0.3), (-0.3, 0.0)]):
+        obs = observe(frame(k + 1, ft=ft))
+        loads.append(obs.contacts.forces_world.sum(axis=0)[:2])
+        out = est.observe(obs)
+    np.testing.assert_allclose(out.gravity_support[:2], np.mean(loads[-2:], axis=0), atol=1e-12)
+    est.reset()
+    assert len(est.side_loads) == 0
+
+
+def test_mu_at_the_top_quantile_is_numpys_quantile_exactly():
+    rng = np.random.default_rng(3)
+    for q in (1.0, 0.9, 0.5):
+        est = _estimator(mu_quantile=q, mu_floor=0.05)
+        for k in range(40):
+            est.observe(observe(frame(k + 1, fn=0.8, ft=tuple(rng.uniform(0.0, 0.4, 2)))))
+        samples = est.friction.samples
+        assert est.mu == max(0.05, float(np.quantile(samples, q)))
+
+
+def test_mean_is_numpys_mean_exactly():
+    rng = np.random.default_rng(4)
+    for n in (1, 3, 7, 8, 9, 30, 301):
+        values = rng.normal(size=n) * 10 ** rng.uniform(-3, 3)
+        assert mean(values) == float(np.mean(values))
+        assert mean(list(values)) == float(np.mean(values))

@@ -53,3 +53,20 @@ def test_mean_is_numpys_mean_exactly():
         values = rng.normal(size=n) * 10 ** rng.uniform(-3, 3)
         assert mean(values) == float(np.mean(values))
         assert mean(list(values)) == float(np.mean(values))
+
+
+def test_mass_memory_keeps_the_largest_mass_seen_when_the_load_lifts_off():
+    loaded = [observe(frame(k + 1, fn=0.8, ft=(0.4, 0.0))) for k in range(12)]  # 2.4 N up
+    unloaded = [observe(frame(k + 13, fn=0.8, ft=(-0.4, 0.0))) for k in range(12)]  # down
+    forgetful, keeping = _estimator(mass_memory=0.0), _estimator(mass_memory=0.9)
+    for obs in loaded:
+        heavy = forgetful.observe(obs).mass
+        assert keeping.observe(obs).mass == heavy
+    assert heavy > 2 * ControllerParams().estimator.mass_init  # the frames carry a load
+    for obs in unloaded:
+        light, kept = forgetful.observe(obs).mass, keeping.observe(obs).mass
+    assert light < 0.5 * heavy  # without memory m~ follows the load down
+    assert kept >= 0.9 * heavy - 1e-12
+    keeping.reset()
+    fresh = _estimator(mass_memory=0.0).observe(unloaded[0]).mass
+    assert keeping.observe(unloaded[0]).mass == fresh

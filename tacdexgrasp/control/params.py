@@ -223,6 +223,9 @@ class RobustParams:
     moment_length [m]: > 0 adds the moment balance about the contacts' centroid to the
         allocation, torque residuals weighted as forces at this arm (`robust_allocation`);
         0 leaves it out. moment_window [ticks]: levers averaged for it.
+    mass_memory: m~ stays at least mass_memory times the largest m~ since the grasp began
+        (0 = no memory): a load that lifts off for a while (a push from below) does not
+        leave the grip too weak for the weight's return.
     side_load_window [ticks]: > 0 adds to G~ the horizontal part of the measured net contact
         force, averaged over this many ticks: the grasp then also plans for a sideways load
         (a push, the carry's acceleration) it already supplies; 0 leaves it out.
@@ -247,6 +250,7 @@ class RobustParams:
     cap_fraction: float = bounded(0.8, 0.1, 1.0)
     moment_length: float = bounded(0.0, 0.0, 1.0)
     moment_window: int = bounded(10, 1, 300)
+    mass_memory: float = bounded(0.9, 0.0, 1.0)
     side_load_window: int = bounded(0, 0, 300)
     track_squeeze_only: bool = True
 

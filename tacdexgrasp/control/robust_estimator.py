@@ -8,6 +8,8 @@
 - m~ is the larger of the long-window mean (the paper's) and the mean of the last
   `weight_rise_window` samples: it rises as fast as the load arrives and falls as slowly as
   the paper's, floored by mass_init.
+- with `mass_memory` > 0, m~ stays at least that fraction of its largest value since the
+  grasp began.
 - with `side_load_window` > 0, G~ also holds the horizontal part of the measured net
   contact force (averaged): the load a push or the carry puts on the grasp sideways.
 - G~ is settled when the last `settle_window` mass samples stay within +-settle_tolerance of
@@ -43,6 +45,8 @@ class RobustEstimator:
         self.weight = WeightEstimator(
             window, mass_init=est.mass_init, force_threshold=est.weight_threshold
         )
+        self.largest_mass = 0.0
+        """[kg] the largest m~ since the grasp began (for mass_memory)."""
         self.side_loads: deque[np.ndarray] = deque(maxlen=max(robust.side_load_window, 1))
         """The last side_load_window horizontal net contact forces (3,) [N] (z = 0)."""
 
@@ -50,6 +54,7 @@ class RobustEstimator:
         self.friction.reset()
         self.weight.reset()
         self.side_loads.clear()
+        self.largest_mass = 0.0
 
     def adopt_state(self, old: RobustEstimator) -> None:
         for new, prev in ((self.friction, old.friction), (self.weight, old.weight)):
@@ -58,6 +63,7 @@ class RobustEstimator:
             new.rejected, new.skipped = prev.rejected, prev.skipped
         self.friction._raw.extend(old.friction._raw)
         self.side_loads.extend(old.side_loads)
+        self.largest_mass = old.largest_mass
 
     @property
     def mu(self) -> float:
@@ -94,6 +100,9 @@ class RobustEstimator:
         self.friction.update(obs.contacts)
         weighed = self.weight.update(obs.contacts, obs.wrist.acceleration)
         mass = self.mass
+        if self.robust.mass_memory > 0.0:
+            self.largest_mass = max(self.largest_mass, mass)
+            mass = max(mass, self.robust.mass_memory * self.largest_mass)
         support = mass * GRAVITY * UP
         if self.robust.side_load_window > 0:
             if weighed:

@@ -8,8 +8,11 @@ two of wall time) into a temporary folder, or into --keep DIR to reuse it. It th
 best of --repeat runs: the time to read the observations [s]; to replay the recorded
 method's estimator and allocator with the recorded parameters (both blocks stepped), with
 beta2 raised (an allocator change: the recorded estimates stand in for the estimator) and
-with the weight window lengthened (an estimator change: both blocks stepped) [s], wall and
-CPU (process) time; microseconds per tick; and the faithfulness of the recorded replay [N].
+with the weight window lengthened (an estimator change: both blocks stepped) [s], each on a
+freshly read stream (so each builds the replayed observations, as a first what-if does), and
+that estimator change once more on the same stream (replay_again: a second what-if reuses
+the observations), wall and CPU (process) time; microseconds per tick; and the faithfulness
+of the recorded replay [N].
 The target: read plus replay under 2 s. Wall times include whatever else the machine runs;
 the CPU times show the replay's own cost.
 """
@@ -80,14 +83,20 @@ def run_whatif_bench(recording=None, keep=None, repeat: int = 3) -> dict:
         params = stream.params[int(stream.stepped.argmax())]
         allocator = params.with_changes(beta2=min(params.get("beta2") * 10 + 0.1, 10.0))
         estimator = params.with_changes(weight_window=params.get("weight_window") + 5)
+        # each replay on a freshly read stream: it builds the observations, as the first
+        # what-if on a recording does; the last one is a second what-if on the same stream
         trace, rec_wall, rec_cpu = _timed(lambda s=stream: replay(s, reuse_estimates=False))
-        _, wi_wall, wi_cpu = _timed(lambda s=stream, p=allocator: replay(s, p))
-        _, we_wall, we_cpu = _timed(lambda s=stream, p=estimator: replay(s, p))
+        fresh = load_stream(recording)
+        _, wi_wall, wi_cpu = _timed(lambda s=fresh, p=allocator: replay(s, p))
+        fresh = load_stream(recording)
+        _, we_wall, we_cpu = _timed(lambda s=fresh, p=estimator: replay(s, p))
+        _, again_wall, again_cpu = _timed(lambda s=fresh, p=estimator: replay(s, p))
         run = {
             "read_wall_s": read_wall, "read_cpu_s": read_cpu,
             "replay_recorded_wall_s": rec_wall, "replay_recorded_cpu_s": rec_cpu,
             "replay_whatif_wall_s": wi_wall, "replay_whatif_cpu_s": wi_cpu,
             "replay_estimator_change_wall_s": we_wall, "replay_estimator_change_cpu_s": we_cpu,
+            "replay_again_wall_s": again_wall, "replay_again_cpu_s": again_cpu,
         }
         for key, value in run.items():
             best[key] = min(best.get(key, value), value)

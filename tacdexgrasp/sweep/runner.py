@@ -87,8 +87,7 @@ LEAN_RAY_CONFIG = {
 no metrics collection, event statistics, task-event reports or timeline, which nothing in a
 sweep reads (there is no dashboard). On this 2-core machine they cut the CPU time of Ray's
 own processes during a 2-worker run by about a third (2.7 -> 1.7 CPU-s per 20 worker-s,
-measured from the processes' CPU times; README "Parameter sweeps"). A value already in
-the environment wins."""
+from the processes' CPU times; docs/sweep.md). A value already in the environment wins."""
 
 
 def start_ray(workers: int | None = None, address: str | None = None) -> bool:

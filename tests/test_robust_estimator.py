@@ -70,3 +70,13 @@ def test_mass_memory_keeps_the_largest_mass_seen_when_the_load_lifts_off():
     keeping.reset()
     fresh = _estimator(mass_memory=0.0).observe(unloaded[0]).mass
     assert keeping.observe(unloaded[0]).mass == fresh
+
+
+def test_a_recording_without_the_mass_memory_replays_without_it():
+    from tacdexgrasp.control.params import recorded_params
+
+    old = ControllerParams().to_dict()
+    del old["robust"]["mass_memory"]  # written before the field existed
+    assert recorded_params(old).robust.mass_memory == 0.0
+    assert recorded_params(ControllerParams().to_dict()).robust.mass_memory == 0.9
+    assert ControllerParams.from_dict(old).robust.mass_memory == 0.9  # a preset: the default

@@ -27,7 +27,7 @@ from app.console.panels import MonitorPanel
 from app.console.scene import SceneView
 from app.console.server import CAMERA_LOOK_AT, CAMERA_POSITION
 from app.console.whatif_panel import WhatIfPanel
-from tacdexgrasp.control.params import ControllerParams
+from tacdexgrasp.control.params import ControllerParams, recorded_params
 from tacdexgrasp.tick_record import TickRecord
 
 REPLAY_SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4")
@@ -51,7 +51,7 @@ def replay_geometry(object_name: str) -> ObjectGeometry | None:
 
 def _params(values: dict) -> ControllerParams:
     try:
-        return ControllerParams.from_dict(dict(values))
+        return recorded_params(dict(values))
     except (ValueError, TypeError):
         return ControllerParams()
 

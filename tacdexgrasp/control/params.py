@@ -280,6 +280,24 @@ OWNER: dict[str, str] = {f.name: block for block, cls in BLOCKS.items() for f in
 """Field name -> the block that owns it (names are unique across blocks)."""
 assert len(OWNER) == sum(len(fields(cls)) for cls in BLOCKS.values()), "field names must be unique"
 
+BEFORE_THEY_EXISTED: dict[str, object] = {"mass_memory": 0.0}
+"""Fields whose default changed the controller's behaviour when they were added, with the
+value that gives the code before them: a recording's parameters that lack such a field were
+in effect with this value (`recorded_params`)."""
+
+
+def recorded_params(data: dict) -> ControllerParams:
+    """The parameters a recording holds (nested, as `to_dict` writes them), with the fields
+    it lacks at their defaults, except BEFORE_THEY_EXISTED's, which take the value that the
+    code which wrote the recording ran with."""
+    data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for name, value in BEFORE_THEY_EXISTED.items():
+        block = OWNER[name]
+        if isinstance(data.get(block), dict) and name not in data[block]:
+            data[block][name] = value
+    return ControllerParams.from_dict(data)
+
+
 RENAMED: dict[str, str] = {"allocator": "solver"}
 """Flat preset names of the first release -> today's field names."""
 

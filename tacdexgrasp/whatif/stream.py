@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from tacdexgrasp.control.contact import Contact
 from tacdexgrasp.control.method import Observation
-from tacdexgrasp.control.params import ControllerParams
+from tacdexgrasp.control.params import ControllerParams, recorded_params
 from tacdexgrasp.control.tactile_contacts import ContactSet
 from tacdexgrasp.recording import layout as L
 from tacdexgrasp.recording.reader import RecordingError, read_recording
@@ -156,6 +157,12 @@ class ObservationStream:
     _observations: dict = field(default_factory=dict, compare=False, repr=False)
     """Observations built so far, by row (a second what-if on the stream reuses them)."""
 
+    @cached_property
+    def tangents(self) -> tuple[np.ndarray, np.ndarray]:
+        """(d, c), each (n, 4, 3): the unit tangents of every row's normals, as
+        `contact.tangent_basis` chooses them (NaN where a finger has no contact)."""
+        return _tangent_bases(self.normals)
+
     def __len__(self) -> int:
         return len(self.ticks)
 
@@ -184,9 +191,7 @@ class ObservationStream:
         time), so that a block that started reading it would fail loudly, not silently."""
         if k in self._observations:
             return self._observations[k]
-        if "tangents" not in self._observations:
-            self._observations["tangents"] = _tangent_bases(self.normals)
-        ds, cs = self._observations["tangents"]
+        ds, cs = self.tangents
         contacts = [
             Contact(FINGERS[i], self.points[k, i], self.normals[k, i], ds[k, i], cs[k, i],
                     self.measured[k, i])
@@ -214,11 +219,11 @@ def _parse_params(texts: list[str], fallback: dict) -> tuple[ControllerParams, .
     """The ControllerParams of every tick from the recorded JSON texts (parsed once per
     change); ticks before the first text take `fallback` (the params property)."""
     cache: dict[str, ControllerParams] = {}
-    start = ControllerParams.from_dict(fallback) if fallback else ControllerParams()
+    start = recorded_params(fallback) if fallback else ControllerParams()
     out = []
     for text in texts:
         if text not in cache:
-            cache[text] = ControllerParams.from_dict(json.loads(text)) if text else start
+            cache[text] = recorded_params(json.loads(text)) if text else start
         out.append(cache[text])
     return tuple(out)
 

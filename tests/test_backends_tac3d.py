@@ -189,7 +189,11 @@ def test_late_repeated_initialising_and_foreign_frames_are_dropped(link):
 def test_a_sensor_that_stops_sending_is_left_out_then_a_fault(link):
     sensors, emitter = link
     pads = {f: pressed(f) for f in FINGERS}
-    assert set(send(emitter, sensors, pads, n=3).pads) == set(FINGERS)
+    end = time.monotonic() + 2.0  # every pad heard first (a loaded machine delays the reader)
+    frame = send(emitter, sensors, pads, n=3)
+    while time.monotonic() < end and (frame is None or set(frame.pads) != set(FINGERS)):
+        frame = send(emitter, sensors, pads)
+    assert frame is not None and set(frame.pads) == set(FINGERS)
     emitter.mute("ring")
     end = time.monotonic() + 2.0
     frame = None

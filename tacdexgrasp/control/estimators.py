@@ -51,19 +51,16 @@ def _screen(contacts: Sequence[Contact], force_threshold: float):
     if contacts is None or len(contacts) == 0:
         return "empty"
     try:
-        if hasattr(contacts, "forces_local"):
-            bases, world = contacts.bases, contacts.forces_world
+        if hasattr(contacts, "forces_local"):  # a ContactSet
+            bases, world, local = contacts.bases, contacts.forces_world, contacts.forces_local
         else:
             bases = np.array([c.basis for c in contacts], dtype=float)
             world = np.array([c.force_world for c in contacts], dtype=float).reshape(-1, 3)
+            local = np.einsum("kji,kj->ki", bases, world)  # B^T f per contact
     except (TypeError, ValueError, AttributeError):
         return "invalid"
     if not (np.isfinite(bases).all() and np.isfinite(world).all()):
         return "invalid"
-    if hasattr(contacts, "forces_local"):
-        local = contacts.forces_local
-    else:
-        local = np.einsum("kji,kj->ki", bases, world)  # B^T f per contact
     fn = local[:, 0]
     if fn.min() < -force_threshold:
         return "invalid"

@@ -83,6 +83,22 @@ def test_replay_with_the_recorded_parameters_reproduces_the_targets(recordings, 
     assert result.comparison.max_target_change_n <= tolerance
 
 
+def test_the_forked_estimator_pass_gives_the_same_numbers(recordings):
+    """An estimator change replayed with the estimator pass in a forked process equals the
+    replay in one process, bit for bit."""
+    stream = load_stream(recordings["robust"][0])
+    params = stream.params[int(stream.stepped.argmax())]
+    changed = params.with_changes(weight_window=params.get("weight_window") + 5)
+    forked = replay(stream, changed, parallel=True)
+    inline = replay(stream, changed, parallel=False)
+    assert not forked.reused_estimates and not inline.reused_estimates
+    for field in ("targets", "has_target", "mu", "mass", "gravity", "held", "stepped"):
+        assert np.array_equal(getattr(forked, field), getattr(inline, field), equal_nan=True)
+    assert forked.status == inline.status
+    recorded = replay(stream)
+    assert not np.array_equal(forked.mass, recorded.mass, equal_nan=True)  # a real change
+
+
 @pytest.mark.parametrize("method", ["tacdexgrasp", "robust"])
 def test_a_larger_beta2_lowers_the_peak_force(recordings, method):
     path, _ = recordings[method]

@@ -43,16 +43,25 @@ DEFAULT_BETA2 = 0.01
 
 def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
     """Float copy of `value` with `shape`, read-only; ValueError naming `name` otherwise."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be numeric, got {value!r}") from exc
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        arr = value.copy()  # the common case, without np.array's conversion
+    else:
+        try:
+            arr = np.array(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name} must be numeric, got {value!r}") from exc
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if not _all_finite(arr):
         raise ValueError(f"{name} must be finite (no NaN/inf), got {arr.tolist()}")
     arr.flags.writeable = False
     return arr
+
+
+def _all_finite(arr: np.ndarray) -> bool:
+    """Whether every value of a float array is finite (cheaper than np.isfinite().all() for
+    the few values of a problem)."""
+    return np.count_nonzero(np.isfinite(arr)) == arr.size
 
 
 def _finite_scalar(value, name: str) -> float:
@@ -131,7 +140,7 @@ class AllocationProblem:
         m = bases.shape[0]
         if not 1 <= m <= MAX_CONTACTS:
             raise ValueError(f"number of contacts must be in 1..{MAX_CONTACTS}, got {m}")
-        if not np.isfinite(bases).all():
+        if not _all_finite(bases):
             raise ValueError(f"bases must be finite (no NaN/inf), got {bases.tolist()}")
         bases.flags.writeable = False
         gram_err, dets = _basis_errors(bases)
@@ -150,7 +159,7 @@ class AllocationProblem:
                 raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up}")
         else:
             gamma_up = _frozen_array(self.gamma_up, "gamma_up", (m,))
-            if gamma_up.min() <= 0.0:
+            if min(gamma_up.tolist()) <= 0.0:
                 raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up.tolist()}")
         if isinstance(self.gamma_low, (int, float)):
             gamma_low = _frozen_array(np.full(m, float(self.gamma_low)), "gamma_low", (m,))
@@ -158,7 +167,7 @@ class AllocationProblem:
             gl = np.array(self.gamma_low, dtype=float)
             gamma_low = _frozen_array(np.full(m, float(gl)) if gl.ndim == 0 else gl,
                                       "gamma_low", (m,))
-        if gamma_low.min() < 0.0:
+        if min(gamma_low.tolist()) < 0.0:
             raise ValueError(f"gamma_low must be >= 0 [N], got {gamma_low.tolist()}")
         beta1 = _finite_scalar(self.beta1, "beta1")
         beta2 = _finite_scalar(self.beta2, "beta2")

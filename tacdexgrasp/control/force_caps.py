@@ -27,3 +27,23 @@ def normal_force_cap(jacobian, normal, finger: str, torque: float, ceiling: floa
     if math.isfinite(lever) and lever > 0.0:
         return min(ceiling, torque / lever)
     return ceiling
+
+
+def normal_force_caps(jacobians, normals, fingers, torque: float, ceiling: float) -> np.ndarray:
+    """(m,) [N] `normal_force_cap` of m contacts at once, from (m, 3, 16) Jacobians, (m, 3)
+    normals and their fingers (the same numbers: each J^T n row is the same sum of products)."""
+    m = len(fingers)
+    jt = np.ascontiguousarray(np.asarray(jacobians, float).transpose(0, 2, 1))  # (m, 16, 3)
+    loads = (jt @ np.asarray(normals, float)[:, :, None]).reshape(m, 4, 4)
+    rows = loads[np.arange(m), [_FINGER_ROW[f] for f in fingers]]
+    caps = [
+        min(ceiling, torque / lever) if math.isfinite(lever) and lever > 0.0 else ceiling
+        for lever in np.abs(rows).max(axis=1, initial=0.0).tolist()
+    ]
+    return np.array(caps, dtype=float)
+
+
+_FINGER_ROW = {finger: i for i, finger in enumerate(FINGER_JOINTS)}
+"""Each finger's row of J^T n grouped (m, 4, 4) by finger: finger i has joints 4i..4i+3."""
+if any(tuple(j) != tuple(range(4 * i, 4 * i + 4)) for i, j in enumerate(FINGER_JOINTS.values())):
+    raise ImportError("normal_force_caps needs each finger's four joints in a contiguous block")

@@ -35,7 +35,7 @@ import numpy as np
 
 from tacdexgrasp.control.allocation import AllocationProblem
 from tacdexgrasp.control.blocks import Allocation, Estimate
-from tacdexgrasp.control.force_caps import normal_force_cap
+from tacdexgrasp.control.force_caps import normal_force_caps
 from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import AllocatorParams, RobustParams
 from tacdexgrasp.control.pyramid import PyramidAllocator
@@ -47,6 +47,8 @@ BOUND_GAP = 0.01
 MAX_LEVER = 0.15
 """[m] longest lever the moment balance believes (about the hand's span: a longer one comes
 from a net force too small to divide by)."""
+
+_NO_FORCE = np.zeros(3)
 
 MIN_NET_FORCE = 0.05
 """[N] below this measured net force the lever is not updated (nothing is held yet)."""
@@ -98,31 +100,31 @@ class RobustAllocation:
     def _caps(self, obs: Observation) -> np.ndarray:
         """(m,) [N] each contact's normal-force cap (module doc)."""
         r = self.robust
-        top = float(self.params.gamma_up)
-        torque = r.cap_fraction * r.joint_torque_cap
         cset = obs.contacts
-        return np.array([
-            normal_force_cap(J, c.normal, c.finger, torque, top)
-            for c, J in zip(cset.contacts, cset.jacobians, strict=True)
-        ], dtype=float)
+        return normal_force_caps(
+            cset.jacobians, cset.normals, cset.fingers, r.cap_fraction * r.joint_torque_cap,
+            float(self.params.gamma_up),
+        )
 
     def _update_floors(self, obs: Observation, mu_plan: float, caps) -> tuple[str, ...]:
         r = self.robust
+        cset = obs.contacts
+        # B^T f per contact, as each Contact.force_local computes it (a stacked matmul)
+        local = (cset.bases.transpose(0, 2, 1) @ cset.forces_world[:, :, None])[:, :, 0]
+        normal = local[:, 0].tolist()
+        tangential = np.hypot(local[:, 1], local[:, 2]).tolist()
         slipping = []
-        seen = set()
-        for c, cap in zip(obs.contacts.contacts, caps, strict=True):
-            seen.add(c.finger)
-            fn = float(c.force_local[0])
-            floor = self.floor.get(c.finger, 0.0)
-            if fn > 0 and c.tangential_magnitude >= r.slip_ratio * mu_plan * fn:
-                slipping.append(c.finger)
+        fingers = cset.fingers
+        for finger, fn, ft, cap in zip(fingers, normal, tangential, caps.tolist(), strict=True):
+            floor = self.floor.get(finger, 0.0)
+            if fn > 0 and ft >= r.slip_ratio * mu_plan * fn:
+                slipping.append(finger)
                 floor = max(floor, (1.0 + r.slip_gain) * fn)
             else:
                 floor = max(floor - r.grip_relax, 0.0)
-            self.floor[c.finger] = max(min(floor, cap - BOUND_GAP), 0.0)
-        for finger in list(self.floor):
-            if finger not in seen:
-                del self.floor[finger]
+            self.floor[finger] = max(min(floor, cap - BOUND_GAP), 0.0)
+        for finger in [f for f in self.floor if f not in fingers]:
+            del self.floor[finger]
         return tuple(slipping)
 
     def allocate(self, obs: Observation, estimate: Estimate, dt: float) -> Allocation:
@@ -134,7 +136,8 @@ class RobustAllocation:
         gamma_low = np.array([max(self.floor[c.finger], p.gamma_low) for c in contacts])
         gamma_low = np.minimum(gamma_low, np.maximum(caps - BOUND_GAP, 0.0))
         support = (1.0 + self.robust.load_margin) * np.asarray(estimate.gravity_support, float)
-        f_prev = np.array([c.basis.T @ self.f_prev.get(c.finger, np.zeros(3)) for c in contacts])
+        held = np.array([self.f_prev.get(c.finger, _NO_FORCE) for c in contacts])
+        f_prev = (obs.contacts.bases.transpose(0, 2, 1) @ held[:, :, None])[:, :, 0]  # B^T f
         moment = {}
         if self.robust.moment_length > 0.0:
             arms, lever = self._lever(contacts)

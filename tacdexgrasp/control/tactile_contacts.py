@@ -41,6 +41,11 @@ class ContactSet:
         return np.array([c.basis for c in self.contacts], dtype=float).reshape(-1, 3, 3)
 
     @cached_property
+    def normals(self) -> np.ndarray:
+        """(m, 3) unit inward normals, world."""
+        return np.array([c.normal for c in self.contacts], dtype=float).reshape(-1, 3)
+
+    @cached_property
     def forces_world(self) -> np.ndarray:
         """(m, 3) [N] measured world forces the fingers apply to the object."""
         return np.array([c.force_world for c in self.contacts], dtype=float).reshape(-1, 3)

@@ -11,9 +11,14 @@ observations (`stream.ObservationStream`):
     parameters changed              -> the blocks that read a changed block are rebuilt and
                                        take over their predecessor's state (`update_params`)
 
-When the what-if changes no parameter the estimator reads (and keeps the method), the
-estimator would see what it saw and answer what it answered: the recorded estimates (exact,
-float64) then stand in for it, which halves the replay's time (`reuse_estimates`).
+The estimator never reads the allocator's answers, so the replay runs in two passes with
+the same numbers as the loop's interleaving: the estimator blocks over every transport tick
+(`estimate_pass`), then the allocator blocks on those estimates. On two cores the estimator
+pass runs in a forked process while this one steps the allocator (`replay(parallel=)`), so a
+what-if of an estimator parameter costs about what one of an allocator parameter does. When
+the what-if changes no parameter the estimator reads (and keeps the method), the estimator
+would see what it saw and answer what it answered: the recorded estimates (exact, float64)
+then stand in for it (`reuse_estimates`).
 
 Open loop: the recorded contacts do not respond to the replayed targets. The tracker (force
 PID) is left out: what it would command depends on forces that would then have been
@@ -22,6 +27,8 @@ different. `dt` is taken from the recorded rig times (the blocks replayed do not
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import time
 from dataclasses import dataclass
 
@@ -152,28 +159,12 @@ def estimates_unchanged(
     return True
 
 
-def replay(
-    stream: ObservationStream,
-    params: ControllerParams | None = None,
-    method: str | None = None,
-    reuse_estimates: bool | None = None,
-) -> ReplayTrace:
-    """Rerun the blocks on `stream`: with `params` throughout (None: the recorded ones,
-    changes included) and `method`'s blocks (None: the recorded method).
-
-    reuse_estimates: use the recorded estimates instead of stepping the estimator (exact
-    when `estimates_unchanged`, and about twice as fast); None: whenever that holds."""
-    t0 = time.perf_counter()
-    if reuse_estimates is None:
-        reuse_estimates = estimates_unchanged(stream, params, method)
-    n = len(stream)
-    targets, has_target = np.zeros((n, len(FINGERS), 3)), np.zeros((n, len(FINGERS)), bool)
-    mu, mass, gravity = np.full(n, np.nan), np.full(n, np.nan), np.full((n, 3), np.nan)
-    status, held, stepped = [""] * n, np.zeros(n, bool), np.zeros(n, bool)
-    methods = tuple(method or m for m in stream.method)
+def _transport_ticks(stream: ObservationStream, params, methods):
+    """Yield (k, blocks, dt) for every transport tick, the blocks kept as the loop keeps
+    them: built per method, rebuilt where the parameters change, reset at each new grasp."""
     blocks: BlockReplay | None = None
     last_time: float | None = None
-    for k in range(n):
+    for k in range(len(stream)):
         stage = stream.control_stage[k]
         tick_params = params if params is not None else stream.params[k]
         if blocks is None or blocks.composition.name != methods[k]:
@@ -189,15 +180,138 @@ def replay(
         t = float(stream.times[k])
         dt = DEFAULT_DT if last_time is None else max(t - last_time, 1e-3)
         last_time = t
-        recorded = None
-        if reuse_estimates:
-            recorded = Estimate(stream.mu_est[k], stream.mass_est[k], stream.gravity_est[k])
-        estimate, answer, status[k], held[k] = blocks.step(stream.observation(k), dt, recorded)
-        stepped[k] = True
-        mu[k], mass[k], gravity[k] = estimate.mu, estimate.mass, estimate.gravity_support
-        for finger, force in answer.items():
-            i = FINGERS.index(finger)
-            targets[k, i], has_target[k, i] = force, True
+        yield k, blocks, dt
+
+
+def estimate_pass(stream: ObservationStream, params=None, methods=None, send=None):
+    """The estimator blocks alone over `stream` (they never read the allocator's answers):
+    {k: Estimate} for every transport tick. send: a callable given each chunk of
+    CHUNK_TICKS (k, Estimate) pairs as they are computed (then {} is returned)."""
+    methods = tuple(stream.method) if methods is None else methods
+    estimates: dict[int, Estimate] = {}
+    chunk: list[tuple[int, Estimate]] = []
+    for k, blocks, _ in _transport_ticks(stream, params, methods):
+        estimate = blocks.estimator.observe(stream.observation(k))
+        if send is None:
+            estimates[k] = estimate
+            continue
+        chunk.append((k, estimate))
+        if len(chunk) >= CHUNK_TICKS:
+            send(chunk)
+            chunk = []
+    if send is not None:
+        send(chunk)
+        send(None)
+    return estimates
+
+
+CHUNK_TICKS = 100
+"""Ticks of estimates a forked estimator pass sends at once."""
+
+PARALLEL_MIN_TICKS = 300
+"""Fewer transport ticks than this replay in one process (a fork would cost more)."""
+
+
+class _ForkedEstimates:
+    """The estimator pass run in a forked process while this one replays the allocator:
+    estimates[k] waits for the chunk that holds tick k (module doc of `replay`)."""
+
+    def __init__(self, stream, params, methods) -> None:
+        context = multiprocessing.get_context("fork")
+        self._conn, child = context.Pipe(duplex=False)
+        self._process = context.Process(
+            target=_estimate_child, args=(child, stream, params, methods), daemon=True
+        )
+        self._process.start()
+        child.close()
+        self._have: dict[int, Estimate] = {}
+        self._done = False
+
+    def __getitem__(self, k: int) -> Estimate:
+        while k not in self._have:
+            if self._done:
+                raise KeyError(k)
+            chunk = self._conn.recv()
+            if chunk is None:
+                self._done = True
+            elif isinstance(chunk, str):
+                raise RuntimeError(f"the forked estimator pass failed: {chunk}")
+            else:
+                self._have.update(chunk)
+        return self._have.pop(k)
+
+    def close(self) -> None:
+        self._conn.close()
+        self._process.join(timeout=1.0)
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join()
+
+
+def _estimate_child(conn, stream, params, methods) -> None:
+    try:
+        estimate_pass(stream, params, methods, send=conn.send)
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which raises it
+        conn.send(f"{type(exc).__name__}: {exc}")
+    finally:
+        conn.close()
+
+
+def _can_fork(n_ticks: int) -> bool:
+    return (
+        n_ticks >= PARALLEL_MIN_TICKS
+        and (os.cpu_count() or 1) >= 2
+        and "fork" in multiprocessing.get_all_start_methods()
+    )
+
+
+def replay(
+    stream: ObservationStream,
+    params: ControllerParams | None = None,
+    method: str | None = None,
+    reuse_estimates: bool | None = None,
+    parallel: bool | None = None,
+) -> ReplayTrace:
+    """Rerun the blocks on `stream`: with `params` throughout (None: the recorded ones,
+    changes included) and `method`'s blocks (None: the recorded method).
+
+    reuse_estimates: use the recorded estimates instead of stepping the estimator (exact
+    when `estimates_unchanged`, and about twice as fast); None: whenever that holds.
+    parallel: step the estimator in a forked process while this one steps the allocator
+    (the estimator never reads the allocator's answers, so the numbers are the same; two
+    cores then take the estimator's time off the replay); None: where a fork is available,
+    there are two cores and the recording is long enough to pay for it."""
+    t0 = time.perf_counter()
+    if reuse_estimates is None:
+        reuse_estimates = estimates_unchanged(stream, params, method)
+    n = len(stream)
+    targets, has_target = np.zeros((n, len(FINGERS), 3)), np.zeros((n, len(FINGERS)), bool)
+    mu, mass, gravity = np.full(n, np.nan), np.full(n, np.nan), np.full((n, 3), np.nan)
+    status, held, stepped = [""] * n, np.zeros(n, bool), np.zeros(n, bool)
+    methods = tuple(method or m for m in stream.method)
+    for name in set(methods):
+        check_method(name)
+    given = None
+    if not reuse_estimates:
+        if parallel if parallel is not None else _can_fork(int(stream.stepped.sum())):
+            given = _ForkedEstimates(stream, params, methods)
+        else:
+            given = estimate_pass(stream, params, methods)
+    try:
+        for k, blocks, dt in _transport_ticks(stream, params, methods):
+            if given is None:
+                estimate = Estimate(stream.mu_est[k], stream.mass_est[k], stream.gravity_est[k])
+            else:
+                estimate = given[k]
+            estimate, answer, status[k], held[k] = blocks.step(stream.observation(k), dt, estimate)
+            stepped[k] = True
+            mu[k], mass[k], gravity[k] = estimate.mu, estimate.mass, estimate.gravity_support
+            for finger, force in answer.items():
+                i = FINGERS.index(finger)
+                targets[k, i], has_target[k, i] = force, True
+    finally:
+        if isinstance(given, _ForkedEstimates):
+            given.close()
     return ReplayTrace(
         methods, stepped, targets, has_target, mu, mass, gravity, tuple(status), held,
         bool(reuse_estimates), time.perf_counter() - t0,

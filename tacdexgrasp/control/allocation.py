@@ -59,9 +59,12 @@ def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def _all_finite(arr: np.ndarray) -> bool:
-    """Whether every value of a float array is finite (cheaper than np.isfinite().all() for
-    the few values of a problem)."""
-    return np.count_nonzero(np.isfinite(arr)) == arr.size
+    """Whether every value of a float array is finite (the ufuncs called directly: cheaper
+    than np.isfinite(arr).all() for the few values of a problem)."""
+    return bool(_AND(_ISFINITE(arr), axis=None))
+
+
+_ISFINITE, _AND = np.isfinite, np.logical_and.reduce
 
 
 def _finite_scalar(value, name: str) -> float:
@@ -74,16 +77,23 @@ def _finite_scalar(value, name: str) -> float:
     return x
 
 
-def _basis_errors(bases: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """((m,) max |B^T B - I|, (m,) det B) of (m, 3, 3) bases [n d c] (det as n . (d x c),
-    in Python floats: cheaper than np.linalg.det for a few 3 x 3 matrices)."""
-    gram_err = np.abs(bases.transpose(0, 2, 1) @ bases - _EYE3).max(axis=(1, 2))
-    dets = []
+def _basis_errors(bases: np.ndarray) -> tuple[list[float], list[float]]:
+    """([m] max |B^T B - I|, [m] det B) of (m, 3, 3) bases [n d c], in Python floats
+    (cheaper than numpy for a few 3 x 3 matrices; det as n . (d x c))."""
+    errors, dets = [], []
     for (n0, d0, c0), (n1, d1, c1), (n2, d2, c2) in bases.tolist():
+        errors.append(max(
+            abs(n0 * n0 + n1 * n1 + n2 * n2 - 1.0),
+            abs(d0 * d0 + d1 * d1 + d2 * d2 - 1.0),
+            abs(c0 * c0 + c1 * c1 + c2 * c2 - 1.0),
+            abs(n0 * d0 + n1 * d1 + n2 * d2),
+            abs(n0 * c0 + n1 * c1 + n2 * c2),
+            abs(d0 * c0 + d1 * c1 + d2 * c2),
+        ))
         dets.append(
             n0 * (d1 * c2 - d2 * c1) + n1 * (d2 * c0 - d0 * c2) + n2 * (d0 * c1 - d1 * c0)
         )
-    return gram_err, np.array(dets)
+    return errors, dets
 
 
 def _zeros(shape: tuple[int, ...]) -> np.ndarray:
@@ -94,7 +104,6 @@ def _zeros(shape: tuple[int, ...]) -> np.ndarray:
     return _ZEROS[shape]
 
 
-_EYE3 = np.eye(3)
 _ZEROS: dict[tuple[int, ...], np.ndarray] = {}
 
 
@@ -144,11 +153,14 @@ class AllocationProblem:
             raise ValueError(f"bases must be finite (no NaN/inf), got {bases.tolist()}")
         bases.flags.writeable = False
         gram_err, dets = _basis_errors(bases)
-        bad = np.flatnonzero((gram_err > ORTHONORMAL_TOL) | (np.abs(dets - 1.0) > ORTHONORMAL_TOL))
-        if bad.size:
+        bad = [
+            i for i, (e, d) in enumerate(zip(gram_err, dets, strict=True))
+            if not (e <= ORTHONORMAL_TOL and abs(d - 1.0) <= ORTHONORMAL_TOL)
+        ]
+        if bad:
             raise ValueError(
-                f"bases of contacts {bad.tolist()} are not right-handed orthonormal [n d c] "
-                f"(|B^T B - I| = {gram_err[bad].tolist()}, det = {dets[bad].tolist()})"
+                f"bases of contacts {bad} are not right-handed orthonormal [n d c] "
+                f"(|B^T B - I| = {[gram_err[i] for i in bad]}, det = {[dets[i] for i in bad]})"
             )
         mu = _finite_scalar(self.mu, "mu")
         if mu <= 0.0:

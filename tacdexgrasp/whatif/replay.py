@@ -27,6 +27,7 @@ different. `dt` is taken from the recorded rig times (the blocks replayed do not
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 import time
@@ -218,6 +219,10 @@ class _ForkedEstimates:
 
     def __init__(self, stream, params, methods) -> None:
         context = multiprocessing.get_context("fork")
+        # objects that exist now are left out of this process's garbage collections while the
+        # child runs: a collection writes to every object it visits, and each page written
+        # after the fork is copied (copy on write), at this process's cost
+        gc.freeze()
         self._conn, child = context.Pipe(duplex=False)
         self._process = context.Process(
             target=_estimate_child, args=(child, stream, params, methods), daemon=True
@@ -241,6 +246,7 @@ class _ForkedEstimates:
         return self._have.pop(k)
 
     def close(self) -> None:
+        gc.unfreeze()
         self._conn.close()
         self._process.join(timeout=1.0)
         if self._process.is_alive():

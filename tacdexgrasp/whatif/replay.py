@@ -223,11 +223,15 @@ class _ForkedEstimates:
         # child runs: a collection writes to every object it visits, and each page written
         # after the fork is copied (copy on write), at this process's cost
         gc.freeze()
-        self._conn, child = context.Pipe(duplex=False)
-        self._process = context.Process(
-            target=_estimate_child, args=(child, stream, params, methods), daemon=True
-        )
-        self._process.start()
+        try:
+            self._conn, child = context.Pipe(duplex=False)
+            self._process = context.Process(
+                target=_estimate_child, args=(child, stream, params, methods), daemon=True
+            )
+            self._process.start()
+        except BaseException:
+            gc.unfreeze()
+            raise
         child.close()
         self._have: dict[int, Estimate] = {}
         self._done = False

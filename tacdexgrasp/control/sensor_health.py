@@ -9,7 +9,8 @@ The Episode runs `SensorHealth.check` on each frame. It finds
 - **dead pads**: a pad that has shown noise and then reads exactly zero on every taxel for
   `flatline_frames` frames (a live sensor always shows its noise), or that reads less than
   `dead_force` while its finger's joints press: the joint targets beyond the measured angles
-  in the closing direction by more than `dead_deflection` in total, the finger still
+  in the closing direction, each less the lag a free joint may show
+  (`dead_tracking_error`), by more than `dead_deflection` in total, the finger still
   (`dead_pad`); until it is found, exact zeros from a pad that has shown noise are
   bridged by its last reading;
 - **dropouts**: a pad missing from `max_consecutive_missing` frames in a row, or from
@@ -61,6 +62,13 @@ class SensorHealthParams:
     flatline_frames: int = 5
     dead_force: float = 0.05
     dead_deflection: float = 0.06
+    dead_tracking_error: float = 0.025
+    """[rad] how far a free joint may rest short of its target, left out of each joint's
+    press: the gear's static friction over the servo's P gain (0.023 N*m / 2.12 N*m/rad =
+    0.011 rad for a flexion joint, 0.015 for a side joint at 0.75x gain), about doubled for
+    the spread between servos and the links' own weight. Without it, a finger that closes
+    through free space in a bent posture sums four such lags past `dead_deflection` and its
+    live pad is taken out of use before it ever touches the object."""
     dead_speed: float = 0.1
     dead_frames: int = 5
     noise_baseline_frames: int = 20
@@ -381,7 +389,8 @@ class SensorHealth:
         if not (type(q) is type(command) is type(closing) is np.ndarray):
             q, command, closing = np.asarray(q), np.asarray(command), np.asarray(closing)
         # np.sum and np.max, as the ufuncs' reductions without the wrappers
-        deflection = float(np.add.reduce(np.maximum(0.0, (command[idx] - q[idx]) * closing[idx])))
+        lag = (command[idx] - q[idx]) * closing[idx] - p.dead_tracking_error
+        deflection = float(np.add.reduce(np.maximum(0.0, lag)))
         if dq is not None and type(dq) is not np.ndarray:
             dq = np.asarray(dq)
         still = dq is None or float(np.maximum.reduce(np.abs(dq[idx]))) < p.dead_speed

@@ -103,6 +103,24 @@ def test_a_pad_that_reads_nothing_while_its_finger_presses_is_dead():
     assert "while its joints press" in health.faulty["middle"].detail
 
 
+def test_a_finger_resting_short_of_its_targets_in_free_space_is_not_a_dead_pad():
+    """Gear friction stops a free joint a little short of its target (friction over the P
+    gain, about 0.011-0.015 rad on the real servos): three joints 0.024 rad short sum past
+    dead_deflection (0.072 > 0.06 rad), but that is the servos' lag, not a press."""
+    health, pads = SensorHealth(), Pads()
+    feed(health, pads, 25)
+    q = np.full(16, 0.5)
+    pads.press["middle"] = 0.0
+    for lag, dead in ((0.024, False), (0.06, True)):
+        health = SensorHealth()
+        feed(health, Pads(), 25)
+        for _ in range(8):
+            frame = pads.frame(middle=pads.reading("middle"))
+            health.check(frame, frame.stamp, q, np.zeros(16), q + lag * CLOSING, CLOSING,
+                         FINGERS, True)
+        assert (("dead_pad", "middle") in kinds(health)) is dead, lag
+
+
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
 def test_a_non_finite_pad_is_taken_out_at_once(bad):
     health, pads = SensorHealth(), Pads()

@@ -99,6 +99,31 @@ def test_the_forked_estimator_pass_gives_the_same_numbers(recordings):
     assert not np.array_equal(forked.mass, recorded.mass, equal_nan=True)  # a real change
 
 
+@pytest.mark.parametrize("child", ["fails", "dies"])
+def test_a_forked_estimator_pass_that_fails_is_run_here(recordings, monkeypatch, child):
+    """The child failing (or dying without a word) costs time, never numbers: the parent
+    runs the estimator pass itself."""
+    import importlib
+    import os
+
+    replay_module = importlib.import_module("tacdexgrasp.whatif.replay")
+
+    def broken(conn, *_):
+        if child == "dies":
+            os._exit(3)
+        conn.send("RuntimeError: broken on purpose")
+        conn.close()
+
+    stream = load_stream(recordings["robust"][0])
+    params = stream.params[int(stream.stepped.argmax())]
+    changed = params.with_changes(weight_window=params.get("weight_window") + 5)
+    inline = replay(stream, changed, parallel=False)
+    monkeypatch.setattr(replay_module, "_estimate_child", broken)
+    rescued = replay(stream, changed, parallel=True)
+    assert np.array_equal(rescued.targets, inline.targets)
+    assert np.array_equal(rescued.mass, inline.mass, equal_nan=True)
+
+
 @pytest.mark.parametrize("method", ["tacdexgrasp", "robust"])
 def test_a_larger_beta2_lowers_the_peak_force(recordings, method):
     path, _ = recordings[method]

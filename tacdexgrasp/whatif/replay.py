@@ -209,15 +209,21 @@ def estimate_pass(stream: ObservationStream, params=None, methods=None, send=Non
 CHUNK_TICKS = 100
 """Ticks of estimates a forked estimator pass sends at once."""
 
+CHUNK_TIMEOUT = 10.0
+"""[s] longest wait for the next chunk of a forked estimator pass before it is run here."""
+
 PARALLEL_MIN_TICKS = 300
 """Fewer transport ticks than this replay in one process (a fork would cost more)."""
 
 
 class _ForkedEstimates:
     """The estimator pass run in a forked process while this one replays the allocator:
-    estimates[k] waits for the chunk that holds tick k (module doc of `replay`)."""
+    estimates[k] waits for the chunk that holds tick k (module doc of `replay`). If the child
+    fails, ends early or sends nothing for CHUNK_TIMEOUT, the pass is run here instead (the
+    same numbers; an error of the estimator itself is then raised here)."""
 
     def __init__(self, stream, params, methods) -> None:
+        self._args = (stream, params, methods)
         context = multiprocessing.get_context("fork")
         # objects that exist now are left out of this process's garbage collections while the
         # child runs: a collection writes to every object it visits, and each page written
@@ -226,7 +232,7 @@ class _ForkedEstimates:
         try:
             self._conn, child = context.Pipe(duplex=False)
             self._process = context.Process(
-                target=_estimate_child, args=(child, stream, params, methods), daemon=True
+                target=_estimate_child, args=(child, *self._args), daemon=True
             )
             self._process.start()
         except BaseException:
@@ -235,21 +241,29 @@ class _ForkedEstimates:
         child.close()
         self._have: dict[int, Estimate] = {}
         self._done = False
+        self._inline: dict[int, Estimate] | None = None
 
     def __getitem__(self, k: int) -> Estimate:
-        while k not in self._have:
-            if self._done:
-                raise KeyError(k)
-            chunk = self._conn.recv()
+        if self._inline is not None:
+            return self._inline[k]
+        while k not in self._have and not self._done:
+            try:
+                chunk = self._conn.recv() if self._conn.poll(CHUNK_TIMEOUT) else "no estimates"
+            except (EOFError, OSError):  # the child ended without its estimates
+                chunk = "ended"
             if chunk is None:
                 self._done = True
-            elif isinstance(chunk, str):
-                raise RuntimeError(f"the forked estimator pass failed: {chunk}")
+            elif isinstance(chunk, str):  # the child failed or hangs: the pass runs here
+                self.close()
+                self._inline = estimate_pass(*self._args)
+                return self._inline[k]
             else:
                 self._have.update(chunk)
         return self._have.pop(k)
 
     def close(self) -> None:
+        if self._conn.closed:
+            return
         gc.unfreeze()
         self._conn.close()
         self._process.join(timeout=1.0)
@@ -261,7 +275,7 @@ class _ForkedEstimates:
 def _estimate_child(conn, stream, params, methods) -> None:
     try:
         estimate_pass(stream, params, methods, send=conn.send)
-    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which raises it
+    except BaseException as exc:  # noqa: BLE001 - the parent then runs the pass itself
         conn.send(f"{type(exc).__name__}: {exc}")
     finally:
         conn.close()

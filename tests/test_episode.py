@@ -61,7 +61,8 @@ def test_every_method_runs_an_episode(method):
 @pytest.mark.parametrize("method", ["tacdexgrasp", "robust"])
 def test_mass_steps_raise_the_weight_estimate_and_the_targets(method):
     ep = Episode(EpisodeConfig(object="cup", scenario="mass_steps", method=method))
-    result = ep.run()
+    records = []
+    result = ep.run(on_tick=records.append)
     tr = result.traces
     # 60 g of rice on the cup's true mass (which the realistic rig varies per episode)
     assert tr["mass_true"][-1] == pytest.approx(tr["mass_true"][0] + 0.06, abs=1e-6)
@@ -74,9 +75,17 @@ def test_mass_steps_raise_the_weight_estimate_and_the_targets(method):
     floor = ep.config.params.estimator.mass_init
     assert mass[before_rice].mean() == pytest.approx(floor, abs=0.004)
     assert mass[-10:].mean() == pytest.approx(0.070, abs=0.01)  # both steps were detected
+    # the targets' net upward force carries the added weight (the SOCP balances G~), and the
+    # summed normal targets rise with it (against the grip just before the rice: the improved
+    # method relaxes its initial grip); the squeeze of four fingers on a 10 g cup is most of
+    # the normal force, so the normal targets rise by less than the weight does
+    stages = [r.stage for r in records]
+    lift = np.array([r.target_forces[:, 2].sum() for r in records])[np.array(stages) == "transport"]
+    assert len(lift) == len(t)
+    added = 0.06 * 9.81  # [N]
+    assert lift[-10:].mean() - lift[before_rice][-3:].mean() > 0.6 * added
     target = tr["target_normal"][held].sum(axis=1)
-    # against the grip just before the rice (the improved method relaxes its initial grip)
-    assert target[-10:].mean() > 2.0 * target[before_rice][-3:].mean()
+    assert target[-10:].mean() > target[before_rice][-3:].mean() + 0.1
 
 
 def test_stage_actions_are_checked():

@@ -37,9 +37,12 @@ FLEX_RADIUS = 0.001
 """Collision radius of the flex vertices and elements [m]; the outer surface is the spec's
 size (the nodes sit this far inside it)."""
 
-FLEX_COUNT = {"box": (3, 3, 3), "sphere": (5, 5, 5)}
+FLEX_COUNT = {"box": (3, 3, 3), "sphere": (6, 6, 6)}
 """Flex vertex grid per shape. Contacts scale with the vertices on a face: 3x3x3 keeps a
-table-resting box at about 25 contacts."""
+table-resting box at about 25 contacts. A sphere's count is even: with an odd one a single
+vertex sits at its bottom pole and the ball balances on it, then tips onto a face by itself
+(5x5x5: it rolled 7 mm about 1.5 s after the scene started, with nothing touching it); an even
+one puts four vertices of a face at the bottom, and it rests."""
 
 FLEX_POISSON = 0.3
 """Poisson ratio of the deformables."""

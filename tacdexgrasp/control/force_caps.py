@@ -15,23 +15,12 @@ import numpy as np
 
 from tacdexgrasp.leap_hand import FINGER_JOINTS
 
-_COLUMNS = {finger: np.array(joints) for finger, joints in FINGER_JOINTS.items()}
-"""Each finger's joint columns of a (3, 16) hand Jacobian."""
-
-
-def normal_force_cap(jacobian, normal, finger: str, torque: float, ceiling: float) -> float:
-    """[N] the cap on the normal force of `finger`'s contact with the (3, 16) point Jacobian
-    `jacobian` [m/rad] and unit inward `normal` (same frame), for a joint torque limit
-    `torque` [N*m]; at most `ceiling` [N] (also where the normal loads no joint)."""
-    lever = float(np.abs(jacobian[:, _COLUMNS[finger]].T @ normal).max())
-    if math.isfinite(lever) and lever > 0.0:
-        return min(ceiling, torque / lever)
-    return ceiling
-
 
 def normal_force_caps(jacobians, normals, fingers, torque: float, ceiling: float) -> np.ndarray:
-    """(m,) [N] `normal_force_cap` of m contacts at once, from (m, 3, 16) Jacobians, (m, 3)
-    normals and their fingers (the same numbers: each J^T n row is the same sum of products)."""
+    """(m,) [N] the normal-force cap of each of m contacts, from (m, 3, 16) point Jacobians
+    [m/rad], (m, 3) unit inward normals (same frame) and their fingers, for a joint torque
+    limit `torque` [N*m]: torque / max_j |(J^T n)_j| over the finger's joints, at most
+    `ceiling` [N] (also where the normal loads no joint)."""
     m = len(fingers)
     jt = np.ascontiguousarray(np.asarray(jacobians, float).transpose(0, 2, 1))  # (m, 16, 3)
     loads = (jt @ np.asarray(normals, float)[:, :, None]).reshape(m, 4, 4)

@@ -48,10 +48,11 @@ MAX_LEVER = 0.15
 """[m] longest lever the moment balance believes (about the hand's span: a longer one comes
 from a net force too small to divide by)."""
 
-_NO_FORCE = np.zeros(3)
-
 MIN_NET_FORCE = 0.05
 """[N] below this measured net force the lever is not updated (nothing is held yet)."""
+
+_NO_FORCE = np.zeros(3)
+"""(3,) [N] the previous target of a finger that had none."""
 
 
 

@@ -225,23 +225,40 @@ def test_the_report_picks_by_objective(tmp_path):
     assert ControllerParams.load(summary["best"]["preset"]).get("beta1") == 0.1
 
 
-def _sigterm_at(rows: int, path: Path, stop: threading.Event) -> threading.Thread:
-    """A thread that sends this process SIGTERM once `path` holds `rows` rows."""
-    import pyarrow.parquet as pq
+class _SigtermAt:
+    """A thread that sends this process SIGTERM once `path` holds `rows` rows.
 
-    def watch():
-        while not stop.is_set():
+    `stop()` returns only when no signal can come any more: the check and the kill happen
+    under one lock, and the thread is joined, so the caller may then put back a handler that
+    would end the process (pytest's default)."""
+
+    def __init__(self, rows: int, path: Path):
+        self.rows, self.path = rows, path
+        self.lock, self.done = threading.Lock(), False
+        self.thread = threading.Thread(target=self._watch, daemon=True)
+        self.thread.start()
+
+    def _watch(self):
+        import pyarrow.parquet as pq
+
+        while True:
             try:
-                if pq.read_metadata(path).num_rows >= rows:
+                full = pq.read_metadata(self.path).num_rows >= self.rows
+            except OSError:
+                full = False
+            with self.lock:
+                if self.done:
+                    return
+                if full:
+                    self.done = True
                     os.kill(os.getpid(), signal.SIGTERM)
                     return
-            except OSError:
-                pass
             time.sleep(0.2)
 
-    thread = threading.Thread(target=watch, daemon=True)
-    thread.start()
-    return thread
+    def stop(self):
+        with self.lock:
+            self.done = True
+        self.thread.join()
 
 
 def test_a_two_worker_sweep_resumes_reports_errors_and_writes_the_best_preset(tmp_path,
@@ -265,13 +282,12 @@ def test_a_two_worker_sweep_resumes_reports_errors_and_writes_the_best_preset(tm
         assert len(rows1) == 3
         # SIGTERM once a fourth row is written: the CLI stops cleanly (exit status 143)
         previous = signal.signal(signal.SIGTERM, lambda *a: None)  # a late signal: harmless
-        stop = threading.Event()
+        watcher = _SigtermAt(4, out / "results.parquet")
         try:
-            _sigterm_at(4, out / "results.parquet", stop)
             code = main(["sweep", str(path), "--workers", "2", "--out", str(out),
                          "--no-progress"])
         finally:
-            stop.set()
+            watcher.stop()  # no SIGTERM can come after this: pytest's handler would exit
             signal.signal(signal.SIGTERM, previous)
         assert code == 143 and "interrupted (SIGTERM)" in capsys.readouterr().err
         rows2, _ = read_rows(out / "results.parquet")

@@ -115,6 +115,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         scenario = disturb_scenario(args.force_direction)
     if not 0 < args.force_scale <= 5:
         raise ValueError(f"--force-scale must be in (0, 5] object weights, got {args.force_scale}")
+    servo, params = _goal_current(args.rig_config or args.rig, args.goal_current, params)
     config = EpisodeConfig(
         object=args.object,
         method=args.method,
@@ -125,6 +126,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         params=params,
         external_grasp=grasp,
         rig=args.rig,
+        servo=servo,
     )
     hardware = contextlib.nullcontext()
     if args.rig_config:
@@ -165,6 +167,17 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0 if result.success or not args.strict else 1
 
 
+def _goal_current(rig: str, milliamps, params):
+    """(servo, params) for --goal-current (`rigs.with_goal_current`); its errors name the
+    option."""
+    from tacdexgrasp.rigs import with_goal_current
+
+    try:
+        return with_goal_current(rig, milliamps, params)
+    except ValueError as exc:
+        raise ValueError(f"--{exc}") from None
+
+
 def _check_grasp_workspace(grasp, path) -> None:
     """The wrist poses of a grasp file lie in the simulated wrist's workspace box."""
     from tacdexgrasp.workspace import check_wrist_position
@@ -179,6 +192,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from tacdexgrasp.bench import run_bench, select
 
     if args.faults is not None:
+        if args.goal_current is not None:
+            raise ValueError("--goal-current: not used by the fault bench (--faults)")
         return cmd_fault_bench(args)
     args.seeds = 5 if args.seeds is None else args.seeds
     if args.objects is None:
@@ -187,7 +202,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         args.objects = list(paper_object_names())
     # check every choice before any episode starts (errors: one line, exit code 2)
     try:
-        select(args.objects, args.methods, args.scenarios, args.seeds, args.rig, args.params)
+        select(args.objects, args.methods, args.scenarios, args.seeds, args.rig, args.params,
+               args.goal_current)
     except (ValueError, FileNotFoundError) as exc:
         raise type(exc)(f"--{exc}") from None  # the messages start with the field's name
     record_dir = args.recordings if args.record else None
@@ -208,6 +224,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             scenarios=args.scenarios,
             rig=args.rig,
             params=args.params,
+            goal_current_ma=args.goal_current,
         )
     _print(summary, args.json)
     return 0
@@ -263,6 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     rig_help = "rig kind: realistic (the real hand's and sensors' imperfections, varied per "
     rig_help += "seed) or ideal (the nominal models, for debugging)"
 
+    current_help = "the servos' goal current [mA] for every method, up to 550 (default: the rig's "
+    current_help += "own, 350 on the realistic rig); the improved method's force caps follow it"
     console = sub.add_parser("console", help="serve the operator console on the simulated hand")
     add_arguments(console)
     if not any("--rig" in a.option_strings for a in console._actions):
@@ -293,6 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--params", help="controller preset file (.json or .toml)")
     run.add_argument("--rig", default=DEFAULT_RIG, help=rig_help)
+    run.add_argument("--goal-current", type=float, metavar="MA", help=current_help)
     run.add_argument("--grasp", help="grasp from an external planner (JSON, see README)")
     run.add_argument(
         "--rig-config", metavar="TOML",
@@ -333,6 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--params", metavar="PRESET", help="controller preset (.json or .toml)")
     bench.add_argument("--rig", default=DEFAULT_RIG, help=rig_help)
+    bench.add_argument("--goal-current", type=float, metavar="MA", help=current_help)
     bench.add_argument(
         "--seeds", type=int, default=None,
         help="seeds per method and object (default 5; with --faults 1)",

@@ -109,7 +109,9 @@ def resolve_objects(objects: Iterable[str] | str) -> dict[str, str]:
 @dataclass(frozen=True)
 class Selection:
     """What a bench runs: objects {name: built-in key or file}, methods, scenarios, seeds (K),
-    rig kind, controller parameters (None = defaults) and the preset's label."""
+    rig kind, controller parameters (None = defaults) and the preset's label; servo: the rig's
+    servo configuration when a goal current was given (None: the rig kind's own), with
+    goal_current_ma [mA]."""
 
     objects: dict[str, str]
     methods: tuple[str, ...]
@@ -118,6 +120,8 @@ class Selection:
     rig: str
     params: ControllerParams | None
     params_label: str
+    servo: object = None
+    goal_current_ma: float | None = None
 
     @property
     def is_paper(self) -> bool:
@@ -137,10 +141,12 @@ def select(
     seeds: int = 5,
     rig: str = DEFAULT_RIG,
     params: ControllerParams | str | Path | None = None,
+    goal_current_ma: float | None = None,
 ) -> Selection:
     """Check a bench's choices; bad ones raise ValueError (FileNotFoundError for a missing
     preset) naming the field and the valid values. params: a ControllerParams, a preset file
-    (.json or .toml, see ControllerParams.load) or None for the defaults."""
+    (.json or .toml, see ControllerParams.load) or None for the defaults. goal_current_ma: the
+    servos' goal current [mA] for every method (`rigs.with_goal_current`; None: the rig's own)."""
     objs = resolve_objects(objects)
     meths = tuple(check_choice("methods", m, METHODS) for m in _names("methods", methods))
     names = []
@@ -162,13 +168,17 @@ def select(
             raise FileNotFoundError(f"params: {_one_line(exc)}") from None
         except ValueError as exc:
             raise ValueError(f"params: {_one_line(exc)}") from None
-    return Selection(objs, meths, scens, int(seeds), rig, params, label)
+    from tacdexgrasp.rigs import with_goal_current
+
+    servo, params = with_goal_current(rig, goal_current_ma, params)
+    return Selection(objs, meths, scens, int(seeds), rig, params, label, servo, goal_current_ma)
 
 
 @dataclass(frozen=True)
 class Job:
     """One episode of the bench: object (built-in key or file), method, seed, scenario; it
-    records to Rerun in `record_dir` when given; rig kind; params None = the defaults."""
+    records to Rerun in `record_dir` when given; rig kind; params None = the defaults; servo:
+    the rig's servo configuration (None: the rig kind's own)."""
 
     object: str
     method: str
@@ -177,6 +187,7 @@ class Job:
     record_dir: str | None = None
     rig: str = DEFAULT_RIG
     params: ControllerParams | None = None
+    servo: object = None
 
 
 def run_job(job: Job) -> EpisodeResult:
@@ -191,6 +202,7 @@ def run_job(job: Job) -> EpisodeResult:
         seed=job.seed,
         vary_object=job.seed > 0,
         rig=job.rig,
+        servo=job.servo,
         **options,
     )
     if job.record_dir is None:
@@ -444,24 +456,26 @@ def run_bench(
     rig: str = DEFAULT_RIG,
     params: ControllerParams | str | Path | None = None,
     extras: bool | None = None,
+    goal_current_ma: float | None = None,
 ) -> dict:
     """Run the evaluation, print and write the tables, save the plots; return a summary.
 
     objects: names or object files; methods, scenarios: names (lists or comma-separated);
     seeds: K per cell; rig: a rig kind; params: a preset file or ControllerParams (None =
-    defaults). extras: also run the mass-step (cup) and shaking (bottle) episodes for the
+    defaults); goal_current_ma: the servos' goal current [mA] (None: the rig's own). extras:
+    also run the mass-step (cup) and shaking (bottle) episodes for the
     robustness plots; None runs them only for the paper's full table. Bad choices raise
     ValueError before any episode runs. Writes tables.md, table1.csv, table2.csv,
     episodes.csv, episodes.jsonl and the plots to `out`.
     """
-    sel = select(objects, methods, scenarios, seeds, rig, params)
+    sel = select(objects, methods, scenarios, seeds, rig, params, goal_current_ma)
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rec = str(record_dir) if record_dir is not None else None
     jobs = [
-        Job(src, m, s, sc, rec, sel.rig, sel.params)
+        Job(src, m, s, sc, rec, sel.rig, sel.params, sel.servo)
         for sc in sel.scenarios
         for m in sel.methods
         for src in sel.objects.values()
@@ -474,8 +488,8 @@ def run_bench(
     extra = []
     if extras:
         extra = [
-            Job("cup", sel.methods[0], 0, "mass_steps", rec, sel.rig, sel.params),
-            Job("bottle", sel.methods[0], 0, "shake", rec, sel.rig, sel.params),
+            Job("cup", sel.methods[0], 0, "mass_steps", rec, sel.rig, sel.params, sel.servo),
+            Job("bottle", sel.methods[0], 0, "shake", rec, sel.rig, sel.params, sel.servo),
         ]
     t0 = time.perf_counter()
     results = run_jobs(jobs + extra, workers, progress, cost + [_COST["deformable"]] * len(extra))
@@ -536,6 +550,7 @@ def run_bench(
         "workers": max(1, min(workers, len(results))),
         "rig": sel.rig,
         "params": sel.params_label,
+        "goal_current_ma": sel.goal_current_ma,
         "objects": names,
         "methods": list(sel.methods),
         "scenarios": list(sel.scenarios),
@@ -552,9 +567,10 @@ def _header(sel: Selection, results: list[EpisodeResult], wall: float) -> str:
     mismatch = ""
     if reported and reported != [sel.rig]:
         mismatch = f" (but the episodes report rig {', '.join(reported)})"
+    current = "" if sel.goal_current_ma is None else f", goal current {sel.goal_current_ma:g} mA"
     return (
         f"# Bench on the {sel.rig} rig{mismatch}\n\n"
-        f"Rig: {sel.rig}; controller params: {sel.params_label}; "
+        f"Rig: {sel.rig}{current}; controller params: {sel.params_label}; "
         f"scenarios: {', '.join(sel.scenarios)}; seeds: {sel.seeds}; objects: {objects}; "
         f"methods: {', '.join(METHOD_TITLES.get(m, m) for m in sel.methods)}; "
         f"{len(results)} episodes in {wall:.0f} s."

@@ -16,7 +16,7 @@ from tacdexgrasp.sim.servo import ServoConfig
 from tacdexgrasp.sim.tac3d import Tac3DConfig
 from tacdexgrasp.sim.tactile import TactileConfig
 from tacdexgrasp.sim.variation import VariationRanges
-from tacdexgrasp.sim.xc330 import XC330Config
+from tacdexgrasp.sim.xc330 import MAX_GOAL_CURRENT, XC330Config
 from tacdexgrasp.trajectories import Pose
 
 RIG_KINDS = ("realistic", "ideal")
@@ -34,6 +34,27 @@ def default_tactile(kind: str = "realistic", rows: int = 10, cols: int = 10) -> 
     _check_kind(kind)
     cls = Tac3DConfig if kind == "realistic" else TactileConfig
     return cls(rows=rows, cols=cols)
+
+
+def servo_with_goal_current(kind: str, milliamps: float | None):
+    """The servo configuration of rig `kind` with the servos' goal current at `milliamps` [mA]
+    (the LEAP hand's current limit, written at start-up; the realistic rig's own is the LEAP
+    API's 350 mA, the ideal rig's 550 mA); None: the kind's own configuration (returned as
+    None). ValueError outside (0, 550] mA, the limit the LEAP hand's README allows."""
+    _check_kind(kind)
+    if milliamps is None:
+        return None
+    limit = MAX_GOAL_CURRENT * 1000.0
+    if isinstance(milliamps, bool) or not isinstance(milliamps, (int, float)) or not (
+        0.0 < milliamps <= limit
+    ):
+        raise ValueError(
+            f"goal current must be in (0, {limit:g}] mA (the LEAP hand's limit), got {milliamps!r}"
+        )
+    amps = float(milliamps) / 1000.0
+    if kind == "ideal":
+        return ServoConfig(current_limit=amps)
+    return XC330Config(goal_current=amps)
 
 
 def make_sim_rig(

@@ -192,19 +192,10 @@ class Job:
 
 def run_job(job: Job) -> EpisodeResult:
     """Run one episode (in a worker process)."""
-    from tacdexgrasp.episode import Episode, EpisodeConfig
+    from tacdexgrasp.episode import Episode
+    from tacdexgrasp.shared_approach import episode_config
 
-    options = {"params": job.params} if job.params is not None else {}
-    config = EpisodeConfig(
-        object=job.object,
-        method=job.method,
-        scenario=job.scenario,
-        seed=job.seed,
-        vary_object=job.seed > 0,
-        rig=job.rig,
-        servo=job.servo,
-        **options,
-    )
+    config = episode_config(job)
     if job.record_dir is None:
         return Episode(config).run()
     from tacdexgrasp.recording.recorder import Recorder
@@ -213,6 +204,14 @@ def run_job(job: Job) -> EpisodeResult:
     result = Episode(config).run(on_tick=recorder)
     recorder.finish(result)
     return result
+
+
+def run_group(jobs: list[Job]) -> list[EpisodeResult]:
+    """Run jobs that share their start (`shared_approach.group_jobs`) in one worker: the
+    approach once, then each method and scenario from it (`shared_approach`)."""
+    from tacdexgrasp.shared_approach import run_group as run_shared
+
+    return run_shared(jobs, run_job)
 
 
 def _progress(done: int, total: int, t0: float, stream=sys.stderr) -> None:
@@ -229,33 +228,41 @@ def _progress(done: int, total: int, t0: float, stream=sys.stderr) -> None:
 
 def run_jobs(jobs: list[Job], workers: int, progress: bool = True,
              cost: Sequence[float] | None = None) -> list[EpisodeResult]:
-    """Run jobs in up to `workers` processes (1, or a single job: in this process), keeping
-    the job order in the results. cost: relative run times; costly jobs start first so that
-    the last worker does not finish long after the others."""
+    """Run jobs in up to `workers` processes (1: in this process), keeping the job order in
+    the results. Jobs that differ only in method and scenario run as one group in one worker
+    (`run_group`: their approach once). cost: relative run times; costly groups start first
+    so that the last worker does not finish long after the others."""
+    from tacdexgrasp.shared_approach import group_jobs
+
     t0 = time.perf_counter()
     results: list[EpisodeResult | None] = [None] * len(jobs)
-    workers = max(1, min(int(workers), len(jobs)))
+    groups = group_jobs(jobs)
+    workers = max(1, min(int(workers), len(groups)))
+    done = 0
     if workers == 1:
-        for i, job in enumerate(jobs):
-            results[i] = run_job(job)
+        for group in groups:
+            for i, res in zip(group, run_group([jobs[i] for i in group]), strict=True):
+                results[i] = res
+            done += len(group)
             if progress:
-                _progress(i + 1, len(jobs), t0)
+                _progress(done, len(jobs), t0)
         return results  # type: ignore[return-value]
-    order = list(range(len(jobs)))
     if cost is not None:
-        order.sort(key=lambda i: -cost[i])
+        groups.sort(key=lambda g: -sum(cost[i] for i in g))
     with mp.get_context("spawn").Pool(workers) as pool:
-        items = [(i, jobs[i]) for i in order]
-        for done, (i, res) in enumerate(pool.imap_unordered(_indexed, items), 1):
-            results[i] = res
+        items = [(group, [jobs[i] for i in group]) for group in groups]
+        for group, res in pool.imap_unordered(_indexed, items):
+            for i, r in zip(group, res, strict=True):
+                results[i] = r
+            done += len(group)
             if progress:
                 _progress(done, len(jobs), t0)
     return results  # type: ignore[return-value]
 
 
 def _indexed(item):
-    i, job = item
-    return i, run_job(job)
+    group, jobs = item
+    return group, run_group(jobs)
 
 
 def _display_name(name: str) -> str:

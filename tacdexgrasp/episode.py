@@ -202,6 +202,10 @@ class Episode:
             self.stage = Stage.PREDICTED
         self.failure: str = ""
         self.tick_count = 0
+        self._grasp_limit: float | None = None
+        """[s] rig time by which the grasping stage must have finished (set by the approach)."""
+        self._approach_end = -1
+        """tick_count when `run_approach` returned (where `switch_method` may act)."""
         self.last_report = TickReport(self.rig.hand.target)
         self.last_record: TickRecord | None = None
         self._events: list[str] = []
@@ -814,18 +818,37 @@ class Episode:
         """Run predict, grasp and transport to the end; return the metrics.
 
         on_tick: optional callback receiving each TickRecord (recorders, progress). A rig
-        fault ends it early (`rig_fault`, the result's failure says why).
+        fault ends it early (`rig_fault`, the result's failure says why). The same as
+        `run_approach` then `finish`.
         """
+        self.run_approach(on_tick, settle_time)
+        return self.finish(on_tick)
+
+    def run_approach(self, on_tick=None, settle_time: float = 0.3) -> bool:
+        """Settle, predict, and follow the approach up to the tick at which the closing
+        begins (the method's `begin` has run; nothing else of the method has): the part of
+        an episode that no method or scenario changes. True when the closing has begun."""
         try:
             self.rig.wait(settle_time)
         except RigFault as exc:
             self._emit(self._on_rig_fault(exc), on_tick)
-            return self.metrics.result()
+            return False
         if self.plan is None:
             self.predict()
         if self.stage == Stage.PREDICTED:
             self.grasp()
-        limit = self.rig.time + GRASP_STAGE_TIMEOUT
+        self._grasp_limit = self.rig.time + GRASP_STAGE_TIMEOUT
+        while self.stage == Stage.APPROACH and self.rig.time < self._grasp_limit:
+            self._emit(self.tick(), on_tick)
+        self._approach_end = self.tick_count
+        return self.stage == Stage.CLOSING
+
+    def finish(self, on_tick=None) -> EpisodeResult:
+        """Close, transport and end the episode from where `run_approach` left it; return the
+        metrics."""
+        limit = self._grasp_limit
+        if limit is None:  # run_approach was not called
+            limit = self.rig.time + GRASP_STAGE_TIMEOUT
         while self.stage in (Stage.APPROACH, Stage.CLOSING) and self.rig.time < limit:
             self._emit(self.tick(), on_tick)
         if self.stage in (Stage.APPROACH, Stage.CLOSING):
@@ -837,6 +860,20 @@ class Episode:
                 if self.metrics.dropped:
                     break
         return self.metrics.result()
+
+    def switch_method(self, method: str, scenario: str) -> None:
+        """Go on with another method and scenario from the tick at which the closing began
+        (`run_approach`): the method built and begun as the Episode would have (its `begin`
+        with the plan), the scenario used from the transport on. Only then: before it the
+        method has done nothing, after it it holds state of its own."""
+        if self.stage != Stage.CLOSING or self.tick_count != self._approach_end:
+            raise StageError("switch_method: only right after run_approach has begun the closing")
+        self.config = replace(self.config, method=method, scenario=scenario)
+        hand = self.rig.hand
+        self.method = make_method(method, self.config.params, hand.lower, hand.upper)
+        plan = self.plan
+        self.method.begin(plan.q_pregrasp, plan.dq_grasp, plan.fingers)
+        self.scenario = get_scenario(scenario)
 
     @staticmethod
     def _emit(record: TickRecord, on_tick) -> None:

@@ -1,0 +1,107 @@
+"""Bench episodes that share their start: one approach, forked for each method and scenario.
+
+Episodes of one object, seed, rig, servo configuration and parameter set differ only from the
+closing on: the settle, the grasp prediction and the approach run before any method acts (an
+Episode builds its method but first calls it when the closing begins) and before any scenario
+applies. `run_group` runs that part once (`Episode.run_approach`), then forks the process for
+each further job: the child goes on with that job's method and scenario
+(`Episode.switch_method`, `Episode.finish`) and sends its result back through a pipe, and the
+parent finishes the first job itself. A forked child starts from exactly the state the
+approach left, so each result is bit for bit the one `bench.run_job` gives on its own
+(tests/test_shared_approach.py); the approach's physics and the planning are paid once per
+group instead of once per method.
+
+Jobs run one by one instead where there is no fork (other systems), where they record (a
+recording starts with the episode), and for a job whose child fails (it is then run again in
+this process, costing time, never numbers).
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import pickle
+
+from tacdexgrasp.episode import Episode, EpisodeConfig
+from tacdexgrasp.metrics import EpisodeResult
+
+
+def episode_config(job) -> EpisodeConfig:
+    """The EpisodeConfig of a bench job (`bench.Job`), as `bench.run_job` builds it."""
+    options = {"params": job.params} if job.params is not None else {}
+    return EpisodeConfig(
+        object=job.object,
+        method=job.method,
+        scenario=job.scenario,
+        seed=job.seed,
+        vary_object=job.seed > 0,
+        rig=job.rig,
+        servo=job.servo,
+        **options,
+    )
+
+
+def start_key(job) -> tuple:
+    """What an episode's start depends on: jobs with equal keys share their approach."""
+    return (job.object, job.seed, job.rig, job.params, job.servo, job.record_dir)
+
+
+def group_jobs(jobs) -> list[list[int]]:
+    """Indices of `jobs` in groups of equal `start_key`, in first-seen order; a job that
+    records is a group of its own."""
+    groups: list[list[int]] = []
+    keys: list[tuple] = []
+    for i, job in enumerate(jobs):
+        key = start_key(job)
+        if job.record_dir is None and key in keys:
+            groups[keys.index(key)].append(i)
+        else:
+            keys.append(key)
+            groups.append([i])
+    return groups
+
+
+def run_group(jobs, run_one) -> list[EpisodeResult]:
+    """Results of jobs that share one start (`group_jobs`), in order; run_one(job) runs a job
+    on its own (`bench.run_job`), where a group cannot share."""
+    jobs = list(jobs)
+    if len(jobs) == 1 or not hasattr(os, "fork") or jobs[0].record_dir is not None:
+        return [run_one(job) for job in jobs]
+    episode = Episode(episode_config(jobs[0]))
+    if not episode.run_approach():  # ended before the closing (no plan, a rig fault): rare
+        return [episode.finish(), *(run_one(job) for job in jobs[1:])]
+    results: list[EpisodeResult | None] = [None]
+    gc.freeze()  # the objects at the forks: no collection writes to them, no page copied
+    try:
+        results += [_forked(episode, job) for job in jobs[1:]]
+    finally:
+        gc.unfreeze()
+    results[0] = episode.finish()
+    return [r if r is not None else run_one(job) for r, job in zip(results, jobs, strict=True)]
+
+
+def _forked(episode: Episode, job) -> EpisodeResult | None:
+    """`job`'s result, finished from `episode` in a forked child; None if the child failed."""
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: finish the job, send the result, leave without cleanup
+        status = 1
+        try:
+            os.close(read)
+            episode.switch_method(job.method, job.scenario)
+            data = pickle.dumps(episode.finish(), protocol=pickle.HIGHEST_PROTOCOL)
+            with os.fdopen(write, "wb") as pipe:
+                pipe.write(data)
+            status = 0
+        finally:
+            os._exit(status)
+    os.close(write)
+    with os.fdopen(read, "rb") as pipe:
+        data = pipe.read()
+    _, status = os.waitpid(pid, 0)
+    if status != 0 or not data:
+        return None
+    try:
+        return pickle.loads(data)
+    except Exception:  # a truncated or foreign message: run the job again
+        return None

@@ -210,6 +210,7 @@ def no_episodes(monkeypatch):
         raise AssertionError(f"an episode ran: {job}")
 
     monkeypatch.setattr(bench, "run_job", refuse)
+    monkeypatch.setattr(bench, "run_group", lambda jobs: [refuse(j) for j in jobs])
 
 
 @pytest.mark.parametrize("argv, field, valid", [
@@ -248,6 +249,13 @@ def test_run_and_console_check_the_rig(command, capsys):
     assert err.count("\n") == 1 and "--rig" in err and "realistic, ideal" in err
 
 
+def _fake_episodes(monkeypatch, calls) -> None:
+    """Bench episodes replaced by synthetic ones (run alone or in a shared-approach group)."""
+    run = _fake_run_job(calls)
+    monkeypatch.setattr(bench, "run_job", run)
+    monkeypatch.setattr(bench, "run_group", lambda jobs: [run(j) for j in jobs])
+
+
 def _fake_run_job(calls):
     def run(job):
         calls.append(job)
@@ -260,7 +268,7 @@ def _fake_run_job(calls):
 
 def test_one_cell_runs_exactly_one_episode(monkeypatch, tmp_path, capsys):
     calls = []
-    monkeypatch.setattr(bench, "run_job", _fake_run_job(calls))
+    _fake_episodes(monkeypatch, calls)
     preset = ControllerParams().save(tmp_path / "preset.json")
     out = tmp_path / "out"
     code = main(["bench", "--objects", "bottle", "--methods", "tacdexgrasp", "--seeds", "1",
@@ -292,14 +300,15 @@ def test_one_cell_runs_exactly_one_episode(monkeypatch, tmp_path, capsys):
 
 def test_the_full_table_runs_every_cell_and_the_robustness_extras(monkeypatch, tmp_path, capsys):
     calls = []
-    monkeypatch.setattr(bench, "run_job", _fake_run_job(calls))
+    _fake_episodes(monkeypatch, calls)
     summary = bench.run_bench(tmp_path, seeds=1, workers=1, progress=False)
     assert summary["episodes"] == len(calls) == 6 * 12 + 2  # six methods, plus cup and shake
-    assert {(j.object, j.method) for j in calls[:72]} == {
+    transport = [(j.object, j.method) for j in calls if j.scenario == "transport"]
+    assert sorted(transport) == sorted(
         (o, m) for o in PAPER_OBJECTS for m in ("robust", *PAPER_ORDER)
-    }
-    assert [(j.object, j.scenario) for j in calls[72:]] == [("cup", "mass_steps"),
-                                                              ("bottle", "shake")]
+    )
+    extras = [(j.object, j.method, j.scenario) for j in calls if j.scenario != "transport"]
+    assert sorted(extras) == [("bottle", "robust", "shake"), ("cup", "robust", "mass_steps")]
     assert all(j.rig == "realistic" and j.params is None for j in calls)
     tables = (tmp_path / "tables.md").read_text()
     for title in ("| COP |", "| BODex |", "| w/o PID |", "| w/o SOCP |", "| TacDexGrasp |"):

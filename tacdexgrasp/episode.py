@@ -204,8 +204,9 @@ class Episode:
         self.tick_count = 0
         self._grasp_limit: float | None = None
         """[s] rig time by which the grasping stage must have finished (set by the approach)."""
-        self._approach_end = -1
-        """tick_count when `run_approach` returned (where `switch_method` may act)."""
+        self._approach_end = self._grasp_end = -1
+        """tick_count when `run_approach` / `run_grasp` returned (where `switch_method` may
+        act)."""
         self.last_report = TickReport(self.rig.hand.target)
         self.last_record: TickRecord | None = None
         self._events: list[str] = []
@@ -843,16 +844,23 @@ class Episode:
         self._approach_end = self.tick_count
         return self.stage == Stage.CLOSING
 
-    def finish(self, on_tick=None) -> EpisodeResult:
-        """Close, transport and end the episode from where `run_approach` left it; return the
-        metrics."""
+    def run_grasp(self, on_tick=None) -> bool:
+        """Close the fingers from where `run_approach` left the episode, up to the tick at
+        which the grasp is made (the transport not yet begun). True when it was made."""
         limit = self._grasp_limit
         if limit is None:  # run_approach was not called
-            limit = self.rig.time + GRASP_STAGE_TIMEOUT
+            limit = self._grasp_limit = self.rig.time + GRASP_STAGE_TIMEOUT
         while self.stage in (Stage.APPROACH, Stage.CLOSING) and self.rig.time < limit:
             self._emit(self.tick(), on_tick)
         if self.stage in (Stage.APPROACH, Stage.CLOSING):
             self._fail(f"grasping stage did not finish (stage {self.stage.value})")
+        self._grasp_end = self.tick_count
+        return self.stage == Stage.GRASPED
+
+    def finish(self, on_tick=None) -> EpisodeResult:
+        """Close (`run_grasp`), transport and end the episode from where `run_approach` or
+        `run_grasp` left it; return the metrics."""
+        self.run_grasp(on_tick)
         if self.stage == Stage.GRASPED:
             self.transport()
             while self.stage in (Stage.TRANSPORT, Stage.SETDOWN):
@@ -862,17 +870,31 @@ class Episode:
         return self.metrics.result()
 
     def switch_method(self, method: str, scenario: str) -> None:
-        """Go on with another method and scenario from the tick at which the closing began
-        (`run_approach`): the method built and begun as the Episode would have (its `begin`
-        with the plan), the scenario used from the transport on. Only then: before it the
-        method has done nothing, after it it holds state of its own."""
-        if self.stage != Stage.CLOSING or self.tick_count != self._approach_end:
-            raise StageError("switch_method: only right after run_approach has begun the closing")
-        self.config = replace(self.config, method=method, scenario=scenario)
+        """Go on with another method and scenario, from one of the two ticks where what ran
+        so far does not depend on them: where `run_approach` returned (the closing just
+        begun: the new method begins with the plan, as the Episode would have begun it) or
+        where `run_grasp` returned, for a method that closes the hand as this one does
+        (`GraspMethod.shares_closing`: it takes over the finished closing). The scenario is
+        used from the transport on."""
+        at_closing = self.stage == Stage.CLOSING and self.tick_count == self._approach_end
+        at_grasp = self.stage == Stage.GRASPED and self.tick_count == self._grasp_end
+        if not (at_closing or at_grasp):
+            raise StageError(
+                "switch_method: only right after run_approach has begun the closing or "
+                "run_grasp has made the grasp"
+            )
         hand = self.rig.hand
-        self.method = make_method(method, self.config.params, hand.lower, hand.upper)
-        plan = self.plan
-        self.method.begin(plan.q_pregrasp, plan.dq_grasp, plan.fingers)
+        new = make_method(method, self.config.params, hand.lower, hand.upper)
+        if at_grasp:
+            if not new.shares_closing(self.method):
+                raise StageError(f"switch_method: {method} closes the hand otherwise than "
+                                 f"{self.method.name}; switch right after run_approach")
+            new.take_closing(self.method)
+        else:
+            plan = self.plan
+            new.begin(plan.q_pregrasp, plan.dq_grasp, plan.fingers)
+        self.method = new
+        self.config = replace(self.config, method=method, scenario=scenario)
         self.scenario = get_scenario(scenario)
 
     @staticmethod

@@ -3,13 +3,15 @@
 Episodes of one object, seed, rig, servo configuration and parameter set differ only from the
 closing on: the settle, the grasp prediction and the approach run before any method acts (an
 Episode builds its method but first calls it when the closing begins) and before any scenario
-applies. `run_group` runs that part once (`Episode.run_approach`), then forks the process for
-each further job: the child goes on with that job's method and scenario
-(`Episode.switch_method`, `Episode.finish`) and sends its result back through a pipe, and the
-parent finishes the first job itself. A forked child starts from exactly the state the
-approach left, so each result is bit for bit the one `bench.run_job` gives on its own
-(tests/test_shared_approach.py); the approach's physics and the planning are paid once per
-group instead of once per method.
+applies; and methods with the same closing block (all but BODex) also close the hand alike.
+`run_group` runs one job's episode and forks the process where each other job's own part
+begins: after the approach (`Episode.run_approach`) for a job that closes otherwise, after
+the closing (`Episode.run_grasp`) for one that closes alike. The child goes on with the job's
+method and scenario (`Episode.switch_method`, `Episode.finish`) and sends its result back
+through a pipe; the parent finishes its own job. A forked child starts from exactly the state
+that part left, so each result is bit for bit the one `bench.run_job` gives on its own
+(tests/test_shared_approach.py); the approach, the planning and most closings are paid once
+per group instead of once per method.
 
 Jobs run one by one instead where there is no fork (other systems), where they record (a
 recording starts with the episode), and for a job whose child fails (it is then run again in
@@ -22,6 +24,7 @@ import gc
 import os
 import pickle
 
+from tacdexgrasp.control.registry import COMPOSITIONS
 from tacdexgrasp.episode import Episode, EpisodeConfig
 from tacdexgrasp.metrics import EpisodeResult
 
@@ -63,21 +66,36 @@ def group_jobs(jobs) -> list[list[int]]:
 
 def run_group(jobs, run_one) -> list[EpisodeResult]:
     """Results of jobs that share one start (`group_jobs`), in order; run_one(job) runs a job
-    on its own (`bench.run_job`), where a group cannot share."""
+    on its own (`bench.run_job`), where a group cannot share.
+
+    The job to lead is one whose closing most of the others share; the others fork where
+    their own part begins: after the closing if they close the hand as the lead does, else
+    after the approach."""
     jobs = list(jobs)
     if len(jobs) == 1 or not hasattr(os, "fork") or jobs[0].record_dir is not None:
         return [run_one(job) for job in jobs]
-    episode = Episode(episode_config(jobs[0]))
-    if not episode.run_approach():  # ended before the closing (no plan, a rig fault): rare
-        return [episode.finish(), *(run_one(job) for job in jobs[1:])]
-    results: list[EpisodeResult | None] = [None]
+    closings = [COMPOSITIONS[job.method].closing for job in jobs]
+    lead = max(range(len(jobs)), key=lambda i: sum(c is closings[i] for c in closings))
+    after_grasp = [i != lead and closings[i] is closings[lead] for i in range(len(jobs))]
+    episode = Episode(episode_config(jobs[lead]))
+    results: list[EpisodeResult | None] = [None] * len(jobs)
+    if episode.run_approach():
+        _fork_each(episode, jobs, results, [i != lead and not a for i, a in enumerate(after_grasp)])
+        if episode.run_grasp():
+            _fork_each(episode, jobs, results, after_grasp)
+    results[lead] = episode.finish()
+    return [r if r is not None else run_one(job) for r, job in zip(results, jobs, strict=True)]
+
+
+def _fork_each(episode: Episode, jobs, results: list, which: list[bool]) -> None:
+    """results[i] = jobs[i] finished from `episode` in a forked child, where which[i]."""
     gc.freeze()  # the objects at the forks: no collection writes to them, no page copied
     try:
-        results += [_forked(episode, job) for job in jobs[1:]]
+        for i, job in enumerate(jobs):
+            if which[i]:
+                results[i] = _forked(episode, job)
     finally:
         gc.unfreeze()
-    results[0] = episode.finish()
-    return [r if r is not None else run_one(job) for r, job in zip(results, jobs, strict=True)]
 
 
 def _forked(episode: Episode, job) -> EpisodeResult | None:

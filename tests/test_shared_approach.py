@@ -1,9 +1,10 @@
 """Bench episodes that share their approach (tacdexgrasp.shared_approach).
 
 A group of jobs that differ in method and scenario gives, bit for bit, the results each job
-gives on its own (short episodes on the realistic rig, two methods x two scenarios, one with
-a disturbance); jobs are grouped only by what their start depends on; a child that fails
-costs a rerun, never numbers; and the method can only be switched where nothing of it ran.
+gives on its own (short disturbance episodes on the realistic rig: one job forked after the
+approach, one after the closing); jobs are grouped only by what their start depends on; a
+child that fails costs a rerun, never numbers; and the method can only be switched where
+nothing of it ran.
 """
 
 from __future__ import annotations
@@ -26,12 +27,19 @@ def _same(a, b) -> bool:
             and _digest(a.traces) == _digest(b.traces) and len(a.traces["time"]) > 0)
 
 
-def test_a_shared_approach_gives_each_jobs_own_result_bit_for_bit():
-    jobs = [Job("white_box", m, 1, sc) for sc in ("disturb-y", "lift_hold")
-            for m in ("robust", "bodex")]
-    alone = [run_job(job) for job in jobs]
-    shared = run_group(jobs, run_job)
-    assert [r.method for r in shared] == ["robust", "bodex", "robust", "bodex"]
+JOBS = [Job("white_box", "robust", 1, "disturb-y"), Job("white_box", "bodex", 1, "disturb-y"),
+        Job("white_box", "robust", 1, "disturb+z")]
+
+
+@pytest.fixture(scope="module")
+def alone():
+    """Each of JOBS run on its own."""
+    return [run_job(job) for job in JOBS]
+
+
+def test_a_shared_approach_gives_each_jobs_own_result_bit_for_bit(alone):
+    shared = run_group(JOBS, run_job)
+    assert [r.method for r in shared] == ["robust", "bodex", "robust"]
     for a, b in zip(alone, shared, strict=True):
         assert _same(a, b)
     assert alone[0].summary() != alone[2].summary()  # the scenarios really differ
@@ -46,10 +54,7 @@ def test_jobs_group_only_by_what_their_start_depends_on():
     assert group_jobs(jobs) == [[0, 1, 5], [2], [3], [4], [6], [7]]
 
 
-def test_a_failing_child_costs_a_rerun_not_numbers(monkeypatch):
-    jobs = [Job("white_box", m, 0, "disturb+z") for m in ("robust", "cop")]
-    expected = [run_job(job) for job in jobs]
-
+def test_a_failing_child_costs_a_rerun_not_numbers(alone, monkeypatch):
     def broken(self, method, scenario):
         raise RuntimeError("the child fails")
 
@@ -60,18 +65,23 @@ def test_a_failing_child_costs_a_rerun_not_numbers(monkeypatch):
         reruns.append(job.method)
         return run_job(job)
 
-    shared = run_group(jobs, run_one)
-    assert reruns == ["cop"]  # the first job finished in this process, the other rerun
-    assert all(_same(a, b) for a, b in zip(expected, shared, strict=True))
+    shared = run_group(JOBS[:2], run_one)
+    assert reruns == ["bodex"]  # the first job finished in this process, the other rerun
+    assert all(_same(a, b) for a, b in zip(alone, shared, strict=False))
 
 
 def test_the_method_switches_only_where_none_of_it_has_run():
     episode = Episode(episode_config(Job("white_box", "robust", 0, "lift_hold")))
-    with pytest.raises(StageError, match="only right after run_approach"):
+    with pytest.raises(StageError, match="only right after"):
         episode.switch_method("bodex", "lift_hold")
     assert episode.run_approach()
-    episode.switch_method("bodex", "push")
-    assert episode.method.name == "bodex" and episode.scenario.name == "push"
+    episode.switch_method("cop", "push")
+    assert episode.method.name == "cop" and episode.scenario.name == "push"
+    assert episode.run_grasp()
+    with pytest.raises(StageError, match="closes the hand otherwise"):
+        episode.switch_method("bodex", "push")  # its squeeze closing did not run
+    episode.switch_method("tacdexgrasp", "lift_hold")
+    assert episode.method.closing_done  # it took over the finished closing
     episode.tick()
     with pytest.raises(StageError):
-        episode.switch_method("cop", "push")
+        episode.switch_method("robust", "push")

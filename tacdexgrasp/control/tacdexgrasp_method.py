@@ -76,6 +76,21 @@ class GraspMethod:
                 block.reset()
         self._reset_transport()
 
+    def shares_closing(self, other: GraspMethod) -> bool:
+        """Whether `other` closes the hand exactly as this method does (the same closing block
+        with the same parameters)."""
+        return (self.composition.closing is other.composition.closing
+                and self.params.closing == other.params.closing)
+
+    def take_closing(self, other: GraspMethod) -> None:
+        """Go on from `other`'s grasping stage (`shares_closing`) as if this method had run
+        it: every block reset as `begin` resets them, other's closing kept with its state."""
+        self.closing = other.closing
+        for block in (self.estimator, self.allocator, self.tracker):
+            if block is not None:
+                block.reset()
+        self._reset_transport()
+
     def _reset_transport(self) -> None:
         self.q_last: np.ndarray | None = None
         self.last_targets: dict[str, np.ndarray] = {}

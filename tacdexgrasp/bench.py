@@ -228,16 +228,17 @@ def _progress(done: int, total: int, t0: float, stream=sys.stderr) -> None:
 
 def run_jobs(jobs: list[Job], workers: int, progress: bool = True,
              cost: Sequence[float] | None = None) -> list[EpisodeResult]:
-    """Run jobs in up to `workers` processes (1: in this process), keeping the job order in
-    the results. Jobs that differ only in method and scenario run as one group in one worker
-    (`run_group`: their approach once). cost: relative run times; costly groups start first
-    so that the last worker does not finish long after the others."""
-    from tacdexgrasp.shared_approach import group_jobs
+    """Run jobs in up to `workers` processes (1, or a single job: in this process), keeping
+    the job order in the results. Jobs that differ only in method and scenario run as one
+    group in one worker (`run_group`: their approach once), a group split in two where there
+    are fewer groups than workers. cost: relative run times; costly groups start first so
+    that the last worker does not finish long after the others."""
+    from tacdexgrasp.shared_approach import group_jobs, split_groups
 
     t0 = time.perf_counter()
     results: list[EpisodeResult | None] = [None] * len(jobs)
-    groups = group_jobs(jobs)
-    workers = max(1, min(int(workers), len(groups)))
+    workers = max(1, min(int(workers), len(jobs)))
+    groups = split_groups(group_jobs(jobs), workers)
     done = 0
     if workers == 1:
         for group in groups:

@@ -64,6 +64,17 @@ def group_jobs(jobs) -> list[list[int]]:
     return groups
 
 
+def split_groups(groups: list[list[int]], workers: int) -> list[list[int]]:
+    """`groups` with the largest split in halves until there are at least `workers` of them
+    (or each holds one job): with fewer groups than workers, sharing would leave one idle."""
+    groups = [list(g) for g in groups]
+    while len(groups) < workers and any(len(g) > 1 for g in groups):
+        big = max(groups, key=len)
+        groups.remove(big)
+        groups += [big[: len(big) // 2], big[len(big) // 2 :]]
+    return groups
+
+
 def run_group(jobs, run_one) -> list[EpisodeResult]:
     """Results of jobs that share one start (`group_jobs`), in order; run_one(job) runs a job
     on its own (`bench.run_job`), where a group cannot share.

@@ -17,7 +17,7 @@ import pytest
 from tacdexgrasp.bench import Job, run_job
 from tacdexgrasp.episode import Episode, StageError
 from tacdexgrasp.perf.episode_bench import _digest
-from tacdexgrasp.shared_approach import episode_config, group_jobs, run_group
+from tacdexgrasp.shared_approach import episode_config, group_jobs, run_group, split_groups
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
 
@@ -52,6 +52,14 @@ def test_jobs_group_only_by_what_their_start_depends_on():
             Job("apple", "cop", 0, record_dir="rec"), Job("apple", "tacdexgrasp", 0,
                                                           record_dir="rec")]
     assert group_jobs(jobs) == [[0, 1, 5], [2], [3], [4], [6], [7]]
+
+
+def test_fewer_groups_than_workers_are_split_so_that_none_idles():
+    assert split_groups([[0, 1, 2, 3, 4, 5]], 2) == [[0, 1, 2], [3, 4, 5]]
+    assert split_groups([[0, 1, 2], [3]], 3) == [[3], [0], [1, 2]]
+    assert split_groups([[0], [1]], 4) == [[0], [1]]  # nothing left to split
+    assert split_groups([[0, 1], [2, 3]], 2) == [[0, 1], [2, 3]]
+    assert split_groups([], 2) == []
 
 
 def test_a_failing_child_costs_a_rerun_not_numbers(alone, monkeypatch):

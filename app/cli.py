@@ -7,7 +7,8 @@ tacdexgrasp run --object apple --fault dead_pad:index --json  # with a sensor fa
 tacdexgrasp bench --seeds 5 --workers 2        # the paper's Tables I and II
 tacdexgrasp bench --objects bottle --methods bodex --seeds 1 --params preset.json   # one cell
 tacdexgrasp bench --faults [NAME[:finger] ...]   # the fault bench (rigid objects, 1 seed)
-tacdexgrasp perf sim|socp|console|record [--json]
+tacdexgrasp perf sim|socp|console|record|plan [--json]
+tacdexgrasp perf capacity [--objects O ...] [--goal-current MA] [--pushes]   # can the hand hold it?
 tacdexgrasp replay recordings/FILE.rrd
 """
 
@@ -66,6 +67,17 @@ def cmd_perf(args: argparse.Namespace) -> int:
         from tacdexgrasp.perf.sim_bench import run_sim_bench
 
         result = run_sim_bench(seconds=args.seconds)
+    elif args.what == "capacity":
+        from tacdexgrasp.perf.capacity_report import run_capacity_report
+        from tacdexgrasp.perf.plan_bench import bench_objects
+
+        result = run_capacity_report(
+            args.objects or bench_objects(), args.seeds, args.rig, args.goal_current,
+            args.pushes, verbose=not args.json,
+        )
+        if args.json:
+            print(json.dumps(result))
+        return 0
     _print(result, args.json)
     return 0
 
@@ -375,10 +387,18 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=cmd_bench)
 
     perf = sub.add_parser("perf", help="benchmarks that print their figures")
-    perf.add_argument("what", choices=["sim", "socp", "console", "record", "plan"])
+    perf.add_argument("what", choices=["sim", "socp", "console", "record", "plan", "capacity"])
     perf.add_argument("--json", action="store_true", help="print one JSON object")
     perf.add_argument("--n", type=int, default=10_000, help="solves for `perf socp`")
     perf.add_argument("--seconds", type=float, default=5.0, help="time for `perf sim|console`")
+    perf.add_argument("--objects", nargs="+", help="`perf capacity`: objects (default: all, "
+                      "built-in and tests/unseen_objects)")
+    perf.add_argument("--seeds", type=int, default=1, help="`perf capacity`: seeds per object")
+    perf.add_argument("--rig", default="realistic", help="`perf capacity`: simulated rig")
+    perf.add_argument("--goal-current", type=float, metavar="MA",
+                      help="`perf capacity`: the servos' goal current [mA] (default the rig's)")
+    perf.add_argument("--pushes", action="store_true",
+                      help="`perf capacity`: also the six-direction test's loads")
     perf.set_defaults(func=cmd_perf)
     from app.hardware_cli import add_parsers as add_hardware_parsers
 

@@ -1,0 +1,175 @@
+"""Grip capacity of each object's planned grasp: could any controller hold it with this hand?
+
+For each object and seed the episode's rig is built as the bench builds it (the seed's
+drawn mass, friction and pose; realistic rig by default), the grasp is planned from the
+camera as in an episode, and `planning.grip_capacity` gives the heaviest weight the planned
+contacts hold with each finger's normal-force cap at the servos' torque limit (the configured
+goal current) and the object's true friction:
+
+- `force`: the weight alone (what the controllers' allocation balances);
+- `moment`: also the moment about the true centre of mass (rigid objects; an object held
+  off its centre of mass turns in a grasp that cannot supply it);
+- `plan`: what the improved method plans with: its caps (cap_fraction of the torque) and
+  0.9 of the true mu, force only; it asks for (1 + load_margin) = 1.2 times the weight.
+
+Each as capacity / weight: below 1 no controller lifts the object with that grasp. With
+`--pushes`, also the six-direction test's load (the weight and a push of the weight along
+each direction, `scenarios.DISTURB_DIRECTIONS`): the capacity along it over its size, moment
+included where known (+z leaves no load). Uses the simulation's truth (mass, friction, centre
+of mass): an analysis, not a controller input.
+
+    tacdexgrasp perf capacity [--objects O ...] [--seeds 1] [--rig realistic]
+        [--goal-current MA] [--pushes] [--json]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tacdexgrasp.control.force_caps import normal_force_caps
+from tacdexgrasp.control.params import ControllerParams
+from tacdexgrasp.kinematics import HandKinematics
+from tacdexgrasp.planning.grip_capacity import grip_capacity
+
+GRAVITY = 9.81
+"""[m/s^2]"""
+
+
+def _object_com(episode) -> np.ndarray | None:
+    """True centre of mass (3,) [m] of a rigid object; None for a deformable one."""
+    rig = episode.rig
+    if getattr(rig.object, "deformable", False):
+        return None
+    try:
+        body = rig.model.body("object")
+    except KeyError:
+        return None
+    return np.array(rig.data.xipos[body.id], float)
+
+
+def capacity_row(
+    obj: str, seed: int, rig: str = "realistic", goal_current_ma=None, pushes: bool = False
+) -> dict:
+    """One object and seed (module doc): its plan, caps [N], the three capacity ratios and,
+    with `pushes`, one ratio per push direction."""
+    from tacdexgrasp.episode import Episode, EpisodeConfig
+    from tacdexgrasp.planning.grasp_planner import GraspPlanningError
+    from tacdexgrasp.rigs import with_goal_current
+
+    servo, params = with_goal_current(rig, goal_current_ma, None)
+    params = params or ControllerParams()
+    episode = Episode(
+        EpisodeConfig(
+            object=obj,
+            method="robust",
+            seed=seed,
+            vary_object=seed > 0,
+            rig=rig,
+            servo=servo,
+            params=params,
+        )
+    )
+    episode.rig.wait(0.3)
+    truth = episode.truth
+    mass, mu = truth.object_mass(), truth.object_friction()
+    row = {"object": obj, "seed": seed, "mass": mass, "mu": mu}
+    try:
+        plan = episode.predict()
+    except GraspPlanningError as exc:
+        return {**row, "plan": f"no plan ({exc.reason})"}
+    kin = HandKinematics()
+    kin.update(plan.q_grasp)
+    R, t = plan.wrist.rotation, plan.wrist.position
+    points = np.array([c.point for c in plan.contacts])
+    normals = np.array([c.normal for c in plan.contacts])
+    fingers = [c.finger for c in plan.contacts]
+    jac = np.array(
+        [R @ kin.point_jacobian(f, R.T @ (p - t)) for f, p in zip(fingers, points, strict=True)]
+    )
+    torque = params.robust.joint_torque_cap
+    caps = normal_force_caps(jac, normals, fingers, torque, np.inf)
+    weight = mass * GRAVITY
+    com = _object_com(episode)
+    moment = grip_capacity(points, normals, caps, mu, com) / weight if com is not None else None
+    margin = params.allocator.friction_margin
+    planned = grip_capacity(points, normals, params.robust.cap_fraction * caps, margin * mu)
+    out = {}
+    if pushes:
+        from tacdexgrasp.scenarios import DISTURB_DIRECTIONS
+
+        for name, d in DISTURB_DIRECTIONS.items():
+            load = np.array([0.0, 0.0, 1.0]) - np.asarray(d, float)
+            size = float(np.linalg.norm(load))
+            if size < 1e-9:
+                out[name] = None
+                continue
+            held = grip_capacity(points, normals, caps, mu, com, direction=load)
+            out[name] = held / (weight * size)
+    return {
+        **row,
+        **({"pushes": out} if pushes else {}),
+        "plan": plan.summary(),
+        "caps": dict(zip(fingers, caps.round(3).tolist(), strict=True)),
+        "force": grip_capacity(points, normals, caps, mu) / weight,
+        "moment": moment,
+        "plan_view": planned / weight,
+        "needed": 1.0 + params.robust.load_margin,
+    }
+
+
+def run_capacity_report(objects, seeds: int = 1, rig: str = "realistic", goal_current_ma=None,
+                        pushes: bool = False, verbose: bool = True) -> dict:  # fmt: skip
+    """Rows for every object and seed; prints one line each when `verbose`."""
+    rows = []
+    for obj in objects:
+        for seed in range(seeds):
+            row = capacity_row(obj, seed, rig, goal_current_ma, pushes)
+            rows.append(row)
+            if verbose:
+                print(format_row(row), flush=True)
+    return {"rows": rows}
+
+
+def format_row(row: dict) -> str:
+    """One line: object, mass [g], mu, the ratios (x weight), the caps [N] and the plan."""
+    name, mass = row["object"][-20:], row["mass"] * 1000
+    head = f"{name:>20s} s{row['seed']} {mass:4.0f} g mu {row['mu']:.2f}"
+    if "force" not in row:
+        return f"{head}  {row['plan']}"
+    moment = "   -" if row["moment"] is None else f"{row['moment']:4.2f}"
+    caps = " ".join(f"{f[:2]} {c:.2f}" for f, c in row["caps"].items())
+    pushes = ""
+    if "pushes" in row:
+        cells = [f"{d} {'-' if r is None else f'{r:.2f}'}" for d, r in row["pushes"].items()]
+        pushes = "  pushes " + " ".join(cells)
+    return (
+        f"{head}  force {row['force']:4.2f} moment {moment} plan {row['plan_view']:4.2f}"
+        f" (needs {row['needed']:.1f}){pushes}  caps [N] {caps}  {row['plan']}"
+    )
+
+
+def main(argv=None) -> int:
+    import argparse
+    import json
+
+    from tacdexgrasp.perf.plan_bench import bench_objects
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", nargs="+", default=None)
+    parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--rig", default="realistic")
+    parser.add_argument("--goal-current", type=float, default=None)
+    parser.add_argument("--pushes", action="store_true")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    objects = args.objects or bench_objects()
+    result = run_capacity_report(
+        objects, args.seeds, args.rig, args.goal_current, args.pushes, not args.json
+    )
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -331,10 +331,12 @@ def _objects_in(results: list[EpisodeResult], objects: Sequence[str] | None) -> 
 
 def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
               objects: Sequence[str] | None = None) -> list[list[str]]:
-    """Per object for one method: G~/G, mu~/mu, F_max/G, F_peak/G (means) and successes
-    under ours and the public thresholds. objects: the row order (default the paper's)."""
+    """Per object for one method: G~/G, mu~/mu, F_max/G, F_peak/G (means), successes under
+    ours and the public thresholds, and the smallest grip capacity of the object's planned
+    grasps over its weight (`EpisodeResult.grip_capacity_over_g`: below 1 no controller holds
+    it with that grasp). objects: the row order (default the paper's)."""
     rows = [["Category", "Object", "G~/G", "mu~/mu", "F_max/G", "F_peak/G", "Success (#/K)",
-             "Public (#/K)"]]
+             "Public (#/K)", "Capacity/G (min)"]]
     for name in _objects_in([r for r in results if r.method == method], objects):
         sel = [r for r in results if r.method == method and r.object == name]
         rows.append([
@@ -346,13 +348,20 @@ def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
             f"{np.mean([r.f_peak_contact_over_g for r in sel]):.2f}",
             f"{sum(r.success for r in sel)}/{len(sel)}",
             f"{sum(r.success_public for r in sel)}/{len(sel)}",
+            _least([r.grip_capacity_over_g for r in sel], "{:.2f}"),
         ])
     return rows
 
 
+def _least(values, fmt: str, none: str = "-") -> str:
+    """The smallest finite value, formatted; `none` when there is none."""
+    finite = [v for v in values if np.isfinite(v)]
+    return fmt.format(min(finite)) if finite else none
+
+
 TABLE_TWO_CSV_HEAD = ["scenario", "method", "category", "object", "g_est_over_g",
                       "mu_est_over_mu", "f_max_over_g", "f_peak_contact_over_g", "successes",
-                      "successes_public", "episodes"]
+                      "successes_public", "episodes", "grip_capacity_over_g_min"]
 
 
 def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
@@ -368,6 +377,7 @@ def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
             f"{np.mean([r.f_max_over_g for r in sel]):.4f}",
             f"{np.mean([r.f_peak_contact_over_g for r in sel]):.4f}",
             sum(r.success for r in sel), sum(r.success_public for r in sel), len(sel),
+            _least([r.grip_capacity_over_g for r in sel], "{:.4f}", none=""),
         ])
     return rows
 
@@ -375,7 +385,8 @@ def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
 EPISODE_CSV_FIELDS = ("scenario", "seed", "object", "category", "method", "rig", "success",
                       "success_public", "f_max_over_g", "f_peak_contact_over_g", "g_est_over_g",
                       "mu_est_over_mu", "max_slip", "max_rotation_deg", "lifted", "mass",
-                      "friction", "failure_reason", "failure_reason_public")
+                      "friction", "failure_reason", "failure_reason_public",
+                      "grip_capacity_over_g")
 """Columns of episodes.csv: one row per episode (max_slip [m], max_rotation_deg [deg],
 mass [kg])."""
 

@@ -52,6 +52,7 @@ from tacdexgrasp.leap_hand import FINGER_JOINTS
 from tacdexgrasp.metrics import EpisodeResult, MetricsTracker, SuccessCriteria
 from tacdexgrasp.planning.grasp_file import GraspTarget
 from tacdexgrasp.planning.grasp_planner import GraspPlan, GraspPlanningError, PlannerOptions
+from tacdexgrasp.planning.grip_capacity import plan_capacity
 from tacdexgrasp.prediction import predict_grasp
 from tacdexgrasp.rigs import build_rig
 from tacdexgrasp.scenarios import Scenario, get_scenario
@@ -269,11 +270,24 @@ class Episode:
         plan = self.plan
         assert plan is not None
         self._frozen.clear()
+        self._measure_capacity(plan)
         self.rig.hand.command(plan.q_pregrasp)
         start = self.rig.wrist.commanded_pose()
         target = plan.wrist if plan.wrist is not None else start  # joints-only grasp files
         self.rig.wrist.follow(approach(start, target, clearance=0.10, duration=2.0))
         self._set_stage(Stage.APPROACH)
+
+    def _measure_capacity(self, plan: GraspPlan) -> None:
+        """The plan's grip capacity from the simulation's truth, for the metrics (an analysis
+        figure: no controller sees it). Only with a simulated rig and a planned wrist pose."""
+        servo = getattr(self.rig, "servo", None)
+        if self.truth is None or plan.wrist is None or servo is None or not plan.contacts:
+            return
+        truth = self.truth
+        weight = truth.object_mass() * GRAVITY
+        self.metrics.grip_capacity = plan_capacity(
+            plan, self.kin, servo.torque_cap, truth.object_friction(), weight, truth.object_com()
+        )
 
     def transport(self) -> None:
         """Transport stage: the wrist follows the scenario while the method holds the object."""

@@ -64,6 +64,10 @@ class EpisodeResult:
     faults: every fault the episode found, in order (dicts: kind, finger, time [s], detail,
     ticks; `control.sensor_health.Fault`). set_down: the episode lost its sensing and set the
     object down: the hand opened with the object on the table, never dropped.
+    grip_capacity_over_g: the heaviest load the planned contacts could carry within the
+    fingers' force caps at the true friction, with the moment about the true centre of mass
+    (rigid objects), over the true weight (`planning.grip_capacity`; below 1 no controller
+    holds the object with this grasp); NaN without the simulation's truth or a plan.
     """
 
     object: str
@@ -89,6 +93,7 @@ class EpisodeResult:
     rig_variation: dict = field(default_factory=dict)
     faults: list = field(default_factory=list)
     set_down: bool = False
+    grip_capacity_over_g: float = float("nan")
 
     def summary(self) -> dict:
         """The metrics without traces, JSON-ready (numpy values as Python numbers and lists)."""
@@ -150,6 +155,8 @@ class MetricsTracker:
         self.grasp_started = False
         self.faults: list = []  # the Episode's fault log (objects with as_dict(), or dicts)
         self.set_down_ok = False
+        self.grip_capacity = float("nan")
+        """The plan's grip capacity over the true weight (EpisodeResult.grip_capacity_over_g)."""
         keys = ("time", "stage", "target_normal", "measured_normal", "mu_est", "mass_est",
                 "mass_true", "total_force", "part_forces", "wrist_z")
         self.traces: dict[str, list] = {k: [] for k in keys}
@@ -293,4 +300,5 @@ class MetricsTracker:
             rig_variation=dict(self.rig_variation),
             faults=[f.as_dict() if hasattr(f, "as_dict") else dict(f) for f in self.faults],
             set_down=self.set_down_ok,
+            grip_capacity_over_g=float(self.grip_capacity),
         )

@@ -107,3 +107,17 @@ def test_the_report_on_the_realistic_rig():
     # the bottle is well within the hand; the shampoo, 180 g at mu 0.35-0.4, is not
     assert rows["bottle"]["moment"] > 2.0
     assert rows["shampoo"]["force"] < 1.0
+
+
+def test_an_episode_reports_its_plans_capacity():
+    """The episode measures the capacity of the grasp it plans, as the report does (same rig,
+    seed, plan); a grasp that no controller can hold reads below 1 before any tick of it."""
+    from tacdexgrasp.episode import Episode, EpisodeConfig
+    from tacdexgrasp.perf.capacity_report import capacity_row
+
+    episode = Episode(EpisodeConfig(object="bottle", seed=0, rig="realistic"))
+    assert np.isnan(episode.metrics.result().grip_capacity_over_g)  # no plan yet
+    episode.run_approach()
+    measured = episode.metrics.result().grip_capacity_over_g
+    assert measured == pytest.approx(capacity_row("bottle", 0)["moment"], rel=1e-6)
+    assert "grip_capacity_over_g" in episode.metrics.result().summary()

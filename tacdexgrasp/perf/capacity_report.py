@@ -3,14 +3,16 @@
 For each object and seed the episode's rig is built as the bench builds it (the seed's
 drawn mass, friction and pose; realistic rig by default), the grasp is planned from the
 camera as in an episode, and `planning.grip_capacity` gives the heaviest weight the planned
-contacts hold with each finger's normal-force cap at the servos' torque limit (the configured
-goal current) and the object's true friction:
+contacts hold with each finger's normal-force cap at the servos' nominal torque limit (the
+configured goal current; the seed's +-10% per servo not included) and the object's true
+friction:
 
 - `force`: the weight alone (what the controllers' allocation balances);
 - `moment`: also the moment about the true centre of mass (rigid objects; an object held
   off its centre of mass turns in a grasp that cannot supply it);
-- `plan`: what the improved method plans with: its caps (cap_fraction of the torque) and
-  0.9 of the true mu, force only; it asks for (1 + load_margin) = 1.2 times the weight.
+- `plan`: what the improved method plans with: its caps (cap_fraction of its own
+  `joint_torque_cap`) and 0.9 of the true mu, force only; it asks for (1 + load_margin) =
+  1.2 times the weight.
 
 Each as capacity / weight: below 1 no controller lifts the object with that grasp. With
 `--pushes`, also the six-direction test's load (the weight and a push of the weight along
@@ -26,25 +28,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from tacdexgrasp.control.force_caps import normal_force_caps
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.planning.grip_capacity import grip_capacity
+from tacdexgrasp.planning.grip_capacity import grip_capacity, planned_caps
 
 GRAVITY = 9.81
 """[m/s^2]"""
-
-
-def _object_com(episode) -> np.ndarray | None:
-    """True centre of mass (3,) [m] of a rigid object; None for a deformable one."""
-    rig = episode.rig
-    if getattr(rig.object, "deformable", False):
-        return None
-    try:
-        body = rig.model.body("object")
-    except KeyError:
-        return None
-    return np.array(rig.data.xipos[body.id], float)
 
 
 def capacity_row(
@@ -53,7 +42,6 @@ def capacity_row(
     """One object and seed (module doc): its plan, caps [N], the three capacity ratios and,
     with `pushes`, one ratio per push direction."""
     from tacdexgrasp.episode import Episode, EpisodeConfig
-    from tacdexgrasp.planning.grasp_planner import GraspPlanningError
     from tacdexgrasp.rigs import with_goal_current
 
     servo, params = with_goal_current(rig, goal_current_ma, None)
@@ -73,26 +61,18 @@ def capacity_row(
     truth = episode.truth
     mass, mu = truth.object_mass(), truth.object_friction()
     row = {"object": obj, "seed": seed, "mass": mass, "mu": mu}
-    try:
-        plan = episode.predict()
-    except GraspPlanningError as exc:
-        return {**row, "plan": f"no plan ({exc.reason})"}
-    kin = HandKinematics()
-    kin.update(plan.q_grasp)
-    R, t = plan.wrist.rotation, plan.wrist.position
-    points = np.array([c.point for c in plan.contacts])
-    normals = np.array([c.normal for c in plan.contacts])
+    plan = episode.predict()
+    if plan is None:
+        return {**row, "plan": episode.failure}
+    torque = episode.rig.servo.torque_cap
+    points, normals, caps = planned_caps(plan, HandKinematics(), torque)
     fingers = [c.finger for c in plan.contacts]
-    jac = np.array(
-        [R @ kin.point_jacobian(f, R.T @ (p - t)) for f, p in zip(fingers, points, strict=True)]
-    )
-    torque = params.robust.joint_torque_cap
-    caps = normal_force_caps(jac, normals, fingers, torque, np.inf)
     weight = mass * GRAVITY
-    com = _object_com(episode)
+    com = truth.object_com()
     moment = grip_capacity(points, normals, caps, mu, com) / weight if com is not None else None
     margin = params.allocator.friction_margin
-    planned = grip_capacity(points, normals, params.robust.cap_fraction * caps, margin * mu)
+    own = params.robust.cap_fraction * params.robust.joint_torque_cap / torque  # caps ~ torque
+    planned = grip_capacity(points, normals, own * caps, margin * mu)
     out = {}
     if pushes:
         from tacdexgrasp.scenarios import DISTURB_DIRECTIONS

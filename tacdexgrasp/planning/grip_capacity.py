@@ -95,6 +95,30 @@ def grip_capacity(
     return max(float(solution.x[-1]), 0.0)
 
 
+def planned_caps(plan, kin, torque: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points (m, 3) [m], inward normals (m, 3), normal-force caps (m,) [N]) of a GraspPlan's
+    planned contacts, each cap what its finger pushes along the normal at the grasp posture
+    with `torque` [N*m] at its joints (`control.force_caps`); `kin` is updated in place."""
+    from tacdexgrasp.control.force_caps import normal_force_caps
+
+    kin.update(plan.q_grasp)
+    R, t = plan.wrist.rotation, plan.wrist.position
+    points = np.array([c.point for c in plan.contacts], float)
+    normals = np.array([c.normal for c in plan.contacts], float)
+    fingers = [c.finger for c in plan.contacts]
+    jac = np.array(
+        [R @ kin.point_jacobian(f, R.T @ (p - t)) for f, p in zip(fingers, points, strict=True)]
+    )
+    return points, normals, normal_force_caps(jac, normals, fingers, torque, np.inf)
+
+
+def plan_capacity(plan, kin, torque: float, mu: float, weight: float, com=None) -> float:
+    """A plan's grip capacity over `weight` [N] (the contacts' `grip_capacity` with their
+    caps at `torque` [N*m] and friction mu; the moment about `com` (3,) [m] too if given)."""
+    points, normals, caps = planned_caps(plan, kin, torque)
+    return grip_capacity(points, normals, caps, mu, com) / weight
+
+
 def _skew(v: np.ndarray) -> np.ndarray:
     """(3, 3) cross-product matrix: _skew(v) @ w = v x w."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])

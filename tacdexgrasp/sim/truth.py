@@ -52,6 +52,12 @@ class SimGroundTruth:
     def object_friction(self) -> float:
         return float(self._obj.friction(self._rig.model))
 
+    def object_com(self) -> np.ndarray | None:
+        """(3,) [m] the rigid object's centre of mass in the world; None for a flex."""
+        if self._obj.is_flex:
+            return None
+        return np.array(self._rig.data.xipos[self._obj.body_id], float)
+
     def part_forces(self) -> np.ndarray:
         """(5,) [N] summed |contact force| on the object per hand part, in HAND_PARTS order."""
         model, data = self._rig.model, self._rig.data

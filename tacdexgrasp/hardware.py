@@ -101,6 +101,10 @@ class GroundTruth(Protocol):
         """True sliding friction coefficient of the object."""
         ...
 
+    def object_com(self) -> np.ndarray | None:
+        """True centre of mass (3,) [m] in the world; None where it has none (a flex)."""
+        ...
+
     def finger_forces(self) -> dict[str, float]:
         """Summed |contact force| [N] between the object and each part of the hand:
         "thumb", "index", "middle", "ring" (all links of that finger) and "palm"."""

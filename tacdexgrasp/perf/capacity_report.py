@@ -31,9 +31,7 @@ import numpy as np
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.kinematics import HandKinematics
 from tacdexgrasp.planning.grip_capacity import grip_capacity, planned_caps
-
-GRAVITY = 9.81
-"""[m/s^2]"""
+from tacdexgrasp.types import GRAVITY
 
 
 def capacity_row(

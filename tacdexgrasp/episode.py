@@ -277,11 +277,14 @@ class Episode:
         self.rig.wrist.follow(approach(start, target, clearance=0.10, duration=2.0))
         self._set_stage(Stage.APPROACH)
 
-    def _measure_capacity(self, plan: GraspPlan) -> None:
+    def _measure_capacity(self, plan) -> None:
         """The plan's grip capacity from the simulation's truth, for the metrics (an analysis
-        figure: no controller sees it). Only with a simulated rig and a planned wrist pose."""
+        figure: no controller sees it). Only for a planned grasp (a grasp file names no
+        contacts) on a simulated rig."""
         servo = getattr(self.rig, "servo", None)
-        if self.truth is None or plan.wrist is None or servo is None or not plan.contacts:
+        if not isinstance(plan, GraspPlan) or self.truth is None or servo is None:
+            return
+        if plan.wrist is None or not plan.contacts:
             return
         truth = self.truth
         weight = truth.object_mass() * GRAVITY

@@ -18,7 +18,7 @@ def test_side_load_adds_the_measured_horizontal_net_force_to_the_support():
     obs = observe(frame(1, fn=0.8, ft=(0.3, 0.1)))
     net = obs.contacts.forces_world.sum(axis=0)
     assert np.hypot(net[0], net[1]) > 0.05  # the frame loads the grasp sideways
-    plain = _estimator().observe(obs)
+    plain = _estimator(side_load_window=0).observe(obs)
     assert plain.gravity_support[:2].tolist() == [0.0, 0.0]
     sided = _estimator(side_load_window=3).observe(obs)
     np.testing.assert_allclose(sided.gravity_support[:2], net[:2], atol=1e-12)
@@ -80,3 +80,34 @@ def test_a_recording_without_the_mass_memory_replays_without_it():
     assert recorded_params(old).robust.mass_memory == 0.0
     assert recorded_params(ControllerParams().to_dict()).robust.mass_memory == 0.9
     assert ControllerParams.from_dict(old).robust.mass_memory == 0.9  # a preset: the default
+    del old["robust"]["mu_hold_settled"]
+    assert recorded_params(old).robust.mu_hold_settled is False
+
+
+def test_mu_is_held_once_the_weight_has_settled_on_the_fingers():
+    """With mu_hold_settled, friction seen after G~ settled under a load (a push driving the
+    contacts past the estimate) no longer raises mu~; before it, mu~ learns as without."""
+    settle = [observe(frame(k + 1, fn=0.8, ft=(0.4, 0.0))) for k in range(15)]  # ratio 0.5
+    pushed = [observe(frame(k + 16, fn=0.8, ft=(0.4, 0.3))) for k in range(15)]  # 0.625
+    learning, holding = _estimator(mu_hold_settled=False), _estimator(mu_hold_settled=True)
+    for obs in settle:
+        before = learning.observe(obs).mu
+        assert holding.observe(obs).mu == before
+    assert holding.mu_held and holding.mass > ControllerParams().estimator.mass_init
+    for obs in pushed:
+        rising, held = learning.observe(obs).mu, holding.observe(obs).mu
+    assert held == before
+    assert rising > before + 0.05
+    holding.reset()
+    assert not holding.mu_held
+
+
+def test_mu_is_not_held_at_the_empty_floor():
+    """G~ settled at mass_init (nothing lifted yet) does not hold mu~."""
+    # the tangential part cancels the normals' upward part: no net vertical load
+    empty = [observe(frame(k + 1, fn=0.8, ft=(-0.24, 0.0))) for k in range(15)]
+    holding = _estimator(mu_hold_settled=True)
+    for obs in empty:
+        holding.observe(obs)
+    assert holding.settled and holding.mass == ControllerParams().estimator.mass_init
+    assert not holding.mu_held

@@ -14,6 +14,8 @@
   contact force (averaged): the load a push or the carry puts on the grasp sideways.
 - G~ is settled when the last `settle_window` mass samples stay within +-settle_tolerance of
   their mean: the lift may then speed up.
+- with `mu_hold_settled`, mu~ stops taking observations the first time G~ is settled above
+  mass_init (the weight is on the fingers).
 """
 
 from __future__ import annotations
@@ -49,12 +51,15 @@ class RobustEstimator:
         """[kg] the largest m~ since the grasp began (for mass_memory)."""
         self.side_loads: deque[np.ndarray] = deque(maxlen=max(robust.side_load_window, 1))
         """The last side_load_window horizontal net contact forces (3,) [N] (z = 0)."""
+        self.mu_held = False
+        """mu~ no longer takes observations (mu_hold_settled, once G~ settled)."""
 
     def reset(self) -> None:
         self.friction.reset()
         self.weight.reset()
         self.side_loads.clear()
         self.largest_mass = 0.0
+        self.mu_held = False
 
     def adopt_state(self, old: RobustEstimator) -> None:
         for new, prev in ((self.friction, old.friction), (self.weight, old.weight)):
@@ -64,6 +69,7 @@ class RobustEstimator:
         self.friction._raw.extend(old.friction._raw)
         self.side_loads.extend(old.side_loads)
         self.largest_mass = old.largest_mass
+        self.mu_held = old.mu_held
 
     @property
     def mu(self) -> float:
@@ -97,8 +103,11 @@ class RobustEstimator:
         return float(np.abs(samples - average).max()) <= self.robust.settle_tolerance * level
 
     def observe(self, obs: Observation) -> Estimate:
-        self.friction.update(obs.contacts)
+        if not self.mu_held:
+            self.friction.update(obs.contacts)
         weighed = self.weight.update(obs.contacts, obs.wrist.acceleration)
+        if self.robust.mu_hold_settled and self.settled and self.mass > self.params.mass_init:
+            self.mu_held = True  # settled with a load on the fingers, not at the empty floor
         mass = self.mass
         if self.robust.mass_memory > 0.0:
             self.largest_mass = max(self.largest_mass, mass)

@@ -255,9 +255,9 @@ class RobustParams:
     moment_length: float = bounded(0.0, 0.0, 1.0)
     moment_window: int = bounded(10, 1, 300)
     mass_memory: float = bounded(0.9, 0.0, 1.0)
-    side_load_window: int = bounded(3, 0, 300)
+    side_load_window: int = bounded(0, 0, 300)
     track_squeeze_only: bool = True
-    mu_hold_settled: bool = True
+    mu_hold_settled: bool = False
 
     def __post_init__(self) -> None:
         _check_numbers(
@@ -285,7 +285,7 @@ OWNER: dict[str, str] = {f.name: block for block, cls in BLOCKS.items() for f in
 """Field name -> the block that owns it (names are unique across blocks)."""
 assert len(OWNER) == sum(len(fields(cls)) for cls in BLOCKS.values()), "field names must be unique"
 
-BEFORE_THEY_EXISTED: dict[str, object] = {"mass_memory": 0.0, "mu_hold_settled": False}
+BEFORE_THEY_EXISTED: dict[str, object] = {"mass_memory": 0.0}
 """Fields whose default changed the controller's behaviour when they were added, with the
 value that gives the code before them: a recording's parameters that lack such a field were
 in effect with this value (`recorded_params`)."""

@@ -127,7 +127,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         scenario = disturb_scenario(args.force_direction)
     if not 0 < args.force_scale <= 5:
         raise ValueError(f"--force-scale must be in (0, 5] object weights, got {args.force_scale}")
-    servo, params = _goal_current(args.rig_config or args.rig, args.goal_current, params)
+    servo = _goal_current(args.rig_config or args.rig, args.goal_current)
     config = EpisodeConfig(
         object=args.object,
         method=args.method,
@@ -179,13 +179,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0 if result.success or not args.strict else 1
 
 
-def _goal_current(rig: str, milliamps, params):
-    """(servo, params) for --goal-current (`rigs.with_goal_current`); its errors name the
-    option."""
-    from tacdexgrasp.rigs import with_goal_current
+def _goal_current(rig: str, milliamps):
+    """The servo configuration for --goal-current (`rigs.servo_at_current`); its errors name
+    the option."""
+    from tacdexgrasp.rigs import servo_at_current
 
     try:
-        return with_goal_current(rig, milliamps, params)
+        return servo_at_current(rig, milliamps)
     except ValueError as exc:
         raise ValueError(f"--{exc}") from None
 
@@ -292,8 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
     rig_help = "rig kind: realistic (the real hand's and sensors' imperfections, varied per "
     rig_help += "seed) or ideal (the nominal models, for debugging)"
 
-    current_help = "the servos' goal current [mA] for every method, up to 550 (default: the rig's "
-    current_help += "own, 350 on the realistic rig); the improved method's force caps follow it"
+    current_help = "the servos' goal current [mA] for every method, up to 550 (default 550, the "
+    current_help += "full LEAP hand; 350 models the LEAP Hand lite); the controller's force caps "
+    current_help += "follow the rig's torque at it"
     console = sub.add_parser("console", help="serve the operator console on the simulated hand")
     add_arguments(console)
     if not any("--rig" in a.option_strings for a in console._actions):

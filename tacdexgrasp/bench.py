@@ -146,7 +146,7 @@ def select(
     """Check a bench's choices; bad ones raise ValueError (FileNotFoundError for a missing
     preset) naming the field and the valid values. params: a ControllerParams, a preset file
     (.json or .toml, see ControllerParams.load) or None for the defaults. goal_current_ma: the
-    servos' goal current [mA] for every method (`rigs.with_goal_current`; None: the rig's own)."""
+    servos' goal current [mA] for every method (`rigs.servo_at_current`; None: the rig's own)."""
     objs = resolve_objects(objects)
     meths = tuple(check_choice("methods", m, METHODS) for m in _names("methods", methods))
     names = []
@@ -168,9 +168,9 @@ def select(
             raise FileNotFoundError(f"params: {_one_line(exc)}") from None
         except ValueError as exc:
             raise ValueError(f"params: {_one_line(exc)}") from None
-    from tacdexgrasp.rigs import with_goal_current
+    from tacdexgrasp.rigs import servo_at_current
 
-    servo, params = with_goal_current(rig, goal_current_ma, params)
+    servo = servo_at_current(rig, goal_current_ma)
     return Selection(objs, meths, scens, int(seeds), rig, params, label, servo, goal_current_ma)
 
 

@@ -176,7 +176,6 @@ class Episode:
     """
 
     def __init__(self, config: EpisodeConfig, rig: Rig | None = None):
-        self.config = config
         if rig is None:
             rig = build_rig(
                 config.rig,
@@ -187,6 +186,8 @@ class Episode:
                 config.tactile,
             )
         self.rig: Rig = rig
+        self.config = replace(config, params=self._with_rig_limits(config.params))
+        config = self.config
         self.truth = rig.truth
         self.object_spec: ObjectSpec = rig.object_spec
         self.kin = HandKinematics()
@@ -353,8 +354,18 @@ class Episode:
         """The rig time [s] at which the transport stage began (None before)."""
         return self._transport_t0 if self._trajectory is not None else None
 
+    def _with_rig_limits(self, params: ControllerParams) -> ControllerParams:
+        """`params` with the force caps' joint torque set from the rig driven (its hand's
+        `torque_limit` at the configured current [N*m]): the one place the controller learns
+        how strong its hand is; a value given in the parameters is replaced (None: the
+        defaults)."""
+        params = params if params is not None else ControllerParams()
+        return params.with_changes(joint_torque_cap=float(self.rig.hand.torque_limit))
+
     def update_params(self, params: ControllerParams) -> None:
-        """Use new controller parameters from the next tick on (estimates are kept)."""
+        """Use new controller parameters from the next tick on (estimates are kept; the joint
+        torque limit stays the rig's)."""
+        params = self._with_rig_limits(params)
         self.method.update_params(params)
         self.config = replace(self.config, params=params)
         self._params_json = json.dumps(params.to_dict())

@@ -28,6 +28,9 @@ class Hand(Protocol):
 
     lower: np.ndarray  # [rad]
     upper: np.ndarray  # [rad]
+    torque_limit: float
+    """Each joint's torque at the servos' configured current limit [N*m]: the one value the
+    controller's force caps are set from (`Episode`), simulated or real."""
 
     def joint_state(self) -> JointState: ...
 

@@ -24,6 +24,22 @@ JOINT_NAMES: tuple[str, ...] = (
 
 N_JOINTS = len(JOINT_NAMES)
 
+XC330_TORQUE_CONSTANT = 0.93 / 1.80
+"""Output torque per amp of the hand's Dynamixel XC330-M288-T at 5 V [N*m/A] (e-manual:
+0.93 N*m stall torque at 1.80 A; measured at the horn, gear losses included)."""
+
+FULL_HAND_CURRENT = 0.55
+"""Current limit of the full 16-DoF LEAP hand, the paper's [A]: the LEAP maintainers'
+recommendation for XC330-M288-T, and the largest the LEAP README allows."""
+
+LITE_HAND_CURRENT = 0.35
+"""Current limit of the LEAP Hand lite [A] (the LEAP API main script's 350 mA)."""
+
+
+def joint_torque_limit(current: float) -> float:
+    """Each joint's torque at the servos' current limit `current` [A] -> [N*m]."""
+    return float(current) * XC330_TORQUE_CONSTANT
+
 FINGER_JOINTS: dict[str, tuple[int, ...]] = {
     "index": (0, 1, 2, 3),
     "middle": (4, 5, 6, 7),

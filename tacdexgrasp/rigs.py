@@ -69,29 +69,26 @@ def build_rig(
     return make_sim_rig(kind, spec, position, yaw, seed=seed, servo=servo, tactile=tactile)
 
 
-def with_goal_current(kind: str, milliamps: float | None, params):
-    """(servo configuration, params) for simulated rig `kind` with the servos' goal current
-    at `milliamps` [mA] (`sim.factory.servo_with_goal_current`; the LEAP API's 350 mA on the
-    realistic rig by default). The improved method's force caps (`robust.joint_torque_cap`)
-    follow the configured current: a controller knows how its hand is set up (the drawn
-    imperfections stay unknown to it). None: (None, params) unchanged. ValueError for a current
-    outside (0, 550] mA or a real rig (its current is its rig file's `current_limit_ma`)."""
+def servo_at_current(kind: str, milliamps: float | None):
+    """The servo configuration of simulated rig `kind` with the servos' goal current at
+    `milliamps` [mA] (`sim.factory.servo_with_goal_current`; every rig's default is the full
+    LEAP hand's 550 mA, 350 mA models the LEAP Hand lite); None: None, the rig's own. The
+    controller's force caps follow from the rig built with it (`hardware.Hand.torque_limit`,
+    read by the Episode), not from here. ValueError for a current outside (0, 550] mA or a
+    real rig (its current is its rig file's `hand.current_limit_ma`)."""
     if milliamps is None:
-        return None, params
+        return None
     if is_rig_config(kind):
         raise ValueError(
             "goal-current: a real rig takes its current from its rig file (hand.current_limit_ma)"
         )
     _check_sim_kind(kind)
-    from tacdexgrasp.control.params import ControllerParams
     from tacdexgrasp.sim.factory import servo_with_goal_current
 
     try:
-        servo = servo_with_goal_current(kind, milliamps)
+        return servo_with_goal_current(kind, milliamps)
     except ValueError as exc:
         raise ValueError(f"goal-current: {exc}") from None
-    params = (params or ControllerParams()).with_changes(joint_torque_cap=servo.torque_cap)
-    return servo, params
 
 
 # -- what a front end needs to know about the rigs, without importing the simulator itself ----

@@ -325,3 +325,17 @@ def test_the_console_sends_the_sensors_calibration_only_with_the_hand_open(light
     assert not simulated.episode.can("calibrate")
     with pytest.raises(Refused, match="simulated"):
         apply(simulated, c.CalibrateSensors())
+
+
+def test_a_real_rig_reports_the_torque_of_its_files_current_and_the_caps_follow(light_rig):
+    path, _, _ = light_rig
+    text = path.read_text().replace("current_limit_ma = 550", "current_limit_ma = 400")
+    assert text != path.read_text()
+    path.write_text(text)
+    rig = build_rig_from_config(path)
+    try:
+        assert rig.hand.torque_limit == pytest.approx(0.40 * 0.93 / 1.80)
+        episode = Episode(EpisodeConfig(object="white_box", method="robust"), rig=rig)
+        assert episode.method.params.get("joint_torque_cap") == pytest.approx(0.40 * 0.93 / 1.8)
+    finally:
+        rig.close()

@@ -43,7 +43,7 @@ from tacdexgrasp.backends.leap_motor import (
 )
 from tacdexgrasp.backends.rate_meter import RateMeter
 from tacdexgrasp.backends.rig_config import HandConfig
-from tacdexgrasp.leap_hand import N_JOINTS
+from tacdexgrasp.leap_hand import N_JOINTS, joint_torque_limit
 from tacdexgrasp.types import JointState
 
 log = logging.getLogger("tacdexgrasp.hardware.hand")
@@ -68,6 +68,8 @@ class LeapDynamixelHand:
         self.config = config
         self._clock = clock
         self.lower, self.upper = joint_limits(config)
+        self.torque_limit = joint_torque_limit(config.current_limit_ma / 1000.0)
+        """Each joint's torque at the rig file's current limit [N*m] (XC330-M288-T)."""
         self._offsets = np.array(config.offsets, float)
         self._target = np.zeros(N_JOINTS)
         self._pending: np.ndarray | None = None

@@ -21,6 +21,8 @@ import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
+from tacdexgrasp.leap_hand import FULL_HAND_CURRENT, joint_torque_limit
+
 SOLVERS = ("socp", "pyramid")
 TRACKING = ("normal", "full")
 PID_BASES = ("command", "measured")
@@ -216,10 +218,12 @@ class RobustParams:
         normal force, each tick it slips.
     grip_relax [N per tick]: how fast a grip floor falls again while its contact sticks.
     gate_timeout [s]: longest the lift waits at its first centimetre for a settled grip.
-    joint_torque_cap [N*m]: the servos' torque at their current limit (LEAP API 350 mA times
-        the XC330's 0.517 N*m/A); cap_fraction: the share of each finger's tip force at that
-        torque the allocation may ask for (the rest covers gear friction, about 0.02 N*m,
-        and the servos' spread); see `robust_allocation`.
+    joint_torque_cap [N*m]: the servos' torque at their current limit, set by the Episode
+        from the rig it drives (`hardware.Hand.torque_limit`; a value given here is replaced);
+        the default is the full hand's 550 mA times the XC330's 0.517 N*m/A.
+    cap_fraction: the share of each finger's tip force at that torque the allocation may ask
+        for (the rest covers gear friction, about 0.02 N*m, and the servos' spread); see
+        `robust_allocation`.
     moment_length [m]: > 0 adds the moment balance about the contacts' centroid to the
         allocation, torque residuals weighted as forces at this arm (`robust_allocation`);
         0 leaves it out. moment_window [ticks]: levers averaged for it.
@@ -250,7 +254,7 @@ class RobustParams:
     slip_gain: float = bounded(0.0, 0.0, 1.0)
     grip_relax: float = bounded(0.005, 0.0, 0.5)
     gate_timeout: float = bounded(3.0, 0.0, 10.0)
-    joint_torque_cap: float = bounded(0.181, 0.01, 2.0)
+    joint_torque_cap: float = bounded(joint_torque_limit(FULL_HAND_CURRENT), 0.01, 2.0)
     cap_fraction: float = bounded(0.8, 0.1, 1.0)
     moment_length: float = bounded(0.0, 0.0, 1.0)
     moment_window: int = bounded(10, 1, 300)

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.kinematics import HandKinematics
 from tacdexgrasp.planning.grip_capacity import grip_capacity, planned_caps
 from tacdexgrasp.types import GRAVITY
@@ -40,10 +39,9 @@ def capacity_row(
     """One object and seed (module doc): its plan, caps [N], the three capacity ratios and,
     with `pushes`, one ratio per push direction."""
     from tacdexgrasp.episode import Episode, EpisodeConfig
-    from tacdexgrasp.rigs import with_goal_current
+    from tacdexgrasp.rigs import servo_at_current
 
-    servo, params = with_goal_current(rig, goal_current_ma, None)
-    params = params or ControllerParams()
+    servo = servo_at_current(rig, goal_current_ma)
     episode = Episode(
         EpisodeConfig(
             object=obj,
@@ -52,9 +50,9 @@ def capacity_row(
             vary_object=seed > 0,
             rig=rig,
             servo=servo,
-            params=params,
         )
     )
+    params = episode.config.params  # the caps set from the rig's torque limit
     episode.rig.wait(0.3)
     truth = episode.truth
     mass, mu = truth.object_mass(), truth.object_friction()

@@ -38,9 +38,10 @@ def default_tactile(kind: str = "realistic", rows: int = 10, cols: int = 10) -> 
 
 def servo_with_goal_current(kind: str, milliamps: float | None):
     """The servo configuration of rig `kind` with the servos' goal current at `milliamps` [mA]
-    (the LEAP hand's current limit, written at start-up; the realistic rig's own is the LEAP
-    API's 350 mA, the ideal rig's 550 mA); None: the kind's own configuration (returned as
-    None). ValueError outside (0, 550] mA, the limit the LEAP hand's README allows."""
+    (the LEAP hand's current limit, written at start-up; both kinds' own is the full hand's
+    550 mA, `leap_hand.FULL_HAND_CURRENT`; 350 mA models the LEAP Hand lite); None: the kind's
+    own configuration (returned as None). ValueError outside (0, 550] mA, the limit the LEAP
+    hand's README allows."""
     _check_kind(kind)
     if milliamps is None:
         return None

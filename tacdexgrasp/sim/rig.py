@@ -54,6 +54,12 @@ class SimHand:
         self._apply()
 
     @property
+    def torque_limit(self) -> float:
+        """Each joint's torque at the configured current limit [N*m] (nominal: the drawn
+        torque constants stay unknown to a controller)."""
+        return self._rig.servo.torque_cap
+
+    @property
     def nominal_joint_stiffness(self) -> np.ndarray:
         """(16,) servo stiffness [N*m/rad] a nominal-model controller may assume."""
         return self._rig.servo.joint_stiffness()

@@ -29,7 +29,8 @@ firmware's error rate is in its own velocity unit). With the LEAP API's P 600, D
   = 4.69 * 651.9 * 1.34e-3 A * 0.517 = 2.12 N*m/rad;
 - kd = 200/16 [unit/vel unit] / 0.02398 [rad/s per vel unit] * 1.34 mA * 0.517 N*m/A
   = 12.5 * 41.7 * 1.34e-3 A * 0.517 = 0.361 N*m*s/rad;
-- torque cap at the 350 mA goal current: 0.35 A * 0.517 N*m/A = 0.181 N*m.
+- torque cap at the full hand's 550 mA goal current: 0.55 A * 0.517 N*m/A = 0.284 N*m (the
+  LEAP Hand lite's 350 mA: 0.181 N*m).
 
 The side (abduction) servos, IDs 0, 4 and 8, get 0.75x both gains, as the LEAP API sets them.
 """
@@ -41,7 +42,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from tacdexgrasp.leap_hand import JOINT_NAMES, N_JOINTS
+from tacdexgrasp.leap_hand import (
+    FULL_HAND_CURRENT,
+    JOINT_NAMES,
+    N_JOINTS,
+    XC330_TORQUE_CONSTANT,
+)
 from tacdexgrasp.sim.servo import SIDE_JOINT_IDS
 
 PULSES_PER_RAD = 4096 / (2 * np.pi)
@@ -53,7 +59,7 @@ VELOCITY_UNIT = 0.229 * 2 * np.pi / 60
 CURRENT_UNIT = 1.34e-3
 """Current unit [A] (Goal / Present Current)."""
 
-MAX_GOAL_CURRENT = 0.55
+MAX_GOAL_CURRENT = FULL_HAND_CURRENT
 """Largest goal current the LEAP hand's README allows [A]."""
 
 
@@ -63,7 +69,8 @@ class XC330Config:
 
     p_gain, d_gain: Position P / D Gain registers (LEAP API: 600, 200; I gain 0, so none here).
     side_gain_scale: factor on both for the side servos (LEAP API: 0.75).
-    goal_current [A]: the current limit (LEAP API main script: 350 mA; up to MAX_GOAL_CURRENT).
+    goal_current [A]: the current limit (the full hand's 550 mA, `leap_hand.FULL_HAND_CURRENT`;
+        the LEAP Hand lite runs 350 mA; up to MAX_GOAL_CURRENT).
     torque_constant [N*m/A]: output torque per amp (e-manual, 5 V: 0.93 N*m / 1.80 A).
     static_friction [N*m]: load-independent gear friction. No XC330 figure is published;
         2.5% of the 0.93 N*m stall torque, the ratio identified for the Dynamixel MX-106
@@ -80,8 +87,8 @@ class XC330Config:
     p_gain: int = 600
     d_gain: int = 200
     side_gain_scale: float = 0.75
-    goal_current: float = 0.35
-    torque_constant: float = 0.93 / 1.80
+    goal_current: float = FULL_HAND_CURRENT
+    torque_constant: float = XC330_TORQUE_CONSTANT
     static_friction: float = 0.025 * 0.93
     viscous_friction: float = 2e-3
     backlash: float = np.deg2rad(0.5)

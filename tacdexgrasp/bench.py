@@ -334,9 +334,11 @@ def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
     """Per object for one method: G~/G, mu~/mu, F_max/G, F_peak/G (means), successes under
     ours and the public thresholds, and the smallest grip capacity of the object's planned
     grasps over its weight (`EpisodeResult.grip_capacity_over_g`: below 1 no controller holds
-    it with that grasp). objects: the row order (default the paper's)."""
+    it with that grasp), how many episodes were holdable (`EpisodeResult.holdable`) and the
+    successes among those (a failure there is the controller's). objects: the row order
+    (default the paper's)."""
     rows = [["Category", "Object", "G~/G", "mu~/mu", "F_max/G", "F_peak/G", "Success (#/K)",
-             "Public (#/K)", "Capacity/G (min)"]]
+             "Public (#/K)", "Capacity/G (min)", "Holdable (#/K)", "Success if holdable"]]
     for name in _objects_in([r for r in results if r.method == method], objects):
         sel = [r for r in results if r.method == method and r.object == name]
         rows.append([
@@ -349,8 +351,23 @@ def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
             f"{sum(r.success for r in sel)}/{len(sel)}",
             f"{sum(r.success_public for r in sel)}/{len(sel)}",
             _least([r.grip_capacity_over_g for r in sel], "{:.2f}"),
+            *_holdable_cells(sel),
         ])
     return rows
+
+
+def _holdable_counts(results: list[EpisodeResult]) -> tuple[int, int, int]:
+    """(episodes with a known capacity, holdable ones, successes among the holdable)."""
+    known = [r for r in results if r.holdable is not None]
+    held = [r for r in known if r.holdable]
+    return len(known), len(held), sum(r.success for r in held)
+
+
+def _holdable_cells(results: list[EpisodeResult]) -> list[str]:
+    known, held, won = _holdable_counts(results)
+    if not known:
+        return ["-", "-"]
+    return [f"{held}/{known}", f"{won}/{held}" if held else "-"]
 
 
 def _least(values, fmt: str, none: str = "-") -> str:
@@ -361,7 +378,8 @@ def _least(values, fmt: str, none: str = "-") -> str:
 
 TABLE_TWO_CSV_HEAD = ["scenario", "method", "category", "object", "g_est_over_g",
                       "mu_est_over_mu", "f_max_over_g", "f_peak_contact_over_g", "successes",
-                      "successes_public", "episodes", "grip_capacity_over_g_min"]
+                      "successes_public", "episodes", "grip_capacity_over_g_min",
+                      "capacity_known", "holdable", "successes_holdable"]
 
 
 def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
@@ -378,6 +396,7 @@ def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
             f"{np.mean([r.f_peak_contact_over_g for r in sel]):.4f}",
             sum(r.success for r in sel), sum(r.success_public for r in sel), len(sel),
             _least([r.grip_capacity_over_g for r in sel], "{:.4f}", none=""),
+            *_holdable_counts(sel),
         ])
     return rows
 
@@ -518,9 +537,9 @@ def run_bench(
     names = list(sel.objects)
     tables = [_header(sel, results, wall)]
     t1_csv, t2_csv = [TABLE_ONE_CSV_HEAD], [TABLE_TWO_CSV_HEAD]
-    # Table II for the paper's method and the improved (default) one, where they ran
-    table2_methods = [m for m in (DEFAULT_METHOD, "tacdexgrasp") if m in sel.methods]
-    table2_methods = table2_methods or list(sel.methods)
+    # Table II for every method: the improved (default) one and the paper's first
+    first = [m for m in (DEFAULT_METHOD, "tacdexgrasp") if m in sel.methods]
+    table2_methods = first + [m for m in sel.methods if m not in first]
     for sc in sel.scenarios:
         res = [r for r, j in zip(main, jobs, strict=True) if j.scenario == sc]
         tables.append(
@@ -577,6 +596,8 @@ def run_bench(
         "tables": str(out / "tables.md"),
         "plots": [str(p) for p in plots],
         "failure_counts": failures,
+        "holdable": dict(zip(("capacity_known", "holdable", "successes_holdable"),
+                             _holdable_counts(main), strict=True)),
     }
 
 

@@ -51,6 +51,12 @@ HAND_PARTS: tuple[str, ...] = (*FINGERS, "palm")
 """Keys of the `finger_forces` that MetricsTracker.update takes, in trace column order."""
 
 
+HOLDABLE_CAPACITY = 1.2
+"""A planned grasp is holdable when its grip capacity (moment included) is at least this
+multiple of the weight: the improved method plans for 1.2 G~ (`robust.load_margin`), so below
+it no controller's margin fits within the fingers' caps."""
+
+
 @dataclass(frozen=True)
 class EpisodeResult:
     """Metrics of one episode (see module doc).
@@ -68,6 +74,7 @@ class EpisodeResult:
     fingers' force caps at the true friction, with the moment about the true centre of mass
     (rigid objects), over the true weight (`planning.grip_capacity`; below 1 no controller
     holds the object with this grasp); NaN without the simulation's truth or a plan.
+    `holdable`: whether that capacity reaches HOLDABLE_CAPACITY.
     """
 
     object: str
@@ -94,6 +101,13 @@ class EpisodeResult:
     faults: list = field(default_factory=list)
     set_down: bool = False
     grip_capacity_over_g: float = float("nan")
+
+    @property
+    def holdable(self) -> bool | None:
+        """The planned grasp could carry HOLDABLE_CAPACITY times the weight (a failure is then
+        the controller's); None when its capacity is unknown (no truth or no plan)."""
+        c = self.grip_capacity_over_g
+        return None if not np.isfinite(c) else bool(c >= HOLDABLE_CAPACITY)
 
     def summary(self) -> dict:
         """The metrics without traces, JSON-ready (numpy values as Python numbers and lists)."""

@@ -272,17 +272,26 @@ def _display_name(name: str) -> str:
 
 
 def _stats(results: list[EpisodeResult]) -> dict[str, float]:
-    """Means of both F/G readings and both success rates (NaN without results)."""
+    """Means of both F/G readings, of F_max over its floor (where known) and both success
+    rates (NaN without results)."""
     if not results:
         nan = float("nan")
-        return {"n": 0, "f_max": nan, "f_peak": nan, "success": nan, "success_public": nan}
+        return {"n": 0, "f_max": nan, "f_peak": nan, "f_floor": nan, "success": nan,
+                "success_public": nan}
     return {
         "n": len(results),
         "f_max": float(np.mean([r.f_max_over_g for r in results])),
         "f_peak": float(np.mean([r.f_peak_contact_over_g for r in results])),
+        "f_floor": _finite_mean([r.f_max_over_floor for r in results]),
         "success": float(np.mean([r.success for r in results])),
         "success_public": float(np.mean([r.success_public for r in results])),
     }
+
+
+def _finite_mean(values) -> float:
+    """The mean of the finite values (NaN when there is none)."""
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.mean(finite)) if finite else float("nan")
 
 
 def _categories(results: list[EpisodeResult]) -> list[str]:
@@ -292,7 +301,7 @@ def _categories(results: list[EpisodeResult]) -> list[str]:
 
 def table_one(results: list[EpisodeResult], methods) -> list[list[str]]:
     """Rows: categories present and total; columns: methods; cells
-    'F_max/G (F_peak/G) / success % (public success %)'."""
+    'F_max/G (F_peak/G) [F_max/floor] / success % (public success %)'."""
     rows = [["Object"] + [METHOD_TITLES.get(m, m) for m in methods]]
     for cat in (*_categories(results), "total"):
         row = [cat.capitalize()]
@@ -300,7 +309,7 @@ def table_one(results: list[EpisodeResult], methods) -> list[list[str]]:
             sel = [r for r in results if r.method == m and (cat == "total" or r.category == cat)]
             st = _stats(sel)
             row.append(
-                f"{st['f_max']:.2f} ({st['f_peak']:.2f}) / "
+                f"{st['f_max']:.2f} ({st['f_peak']:.2f}) [{st['f_floor']:.2f}] / "
                 f"{st['success'] * 100:.0f}% ({st['success_public'] * 100:.0f}%)"
             )
         rows.append(row)
@@ -315,12 +324,14 @@ def table_one_csv(results: list[EpisodeResult], methods, scenario: str) -> list[
             sel = [r for r in results if r.method == m and (cat == "total" or r.category == cat)]
             st = _stats(sel)
             rows.append([scenario, cat, m, st["n"], f"{st['f_max']:.4f}", f"{st['f_peak']:.4f}",
-                         f"{st['success']:.4f}", f"{st['success_public']:.4f}"])
+                         f"{st['success']:.4f}", f"{st['success_public']:.4f}",
+                         f"{st['f_floor']:.4f}"])
     return rows
 
 
 TABLE_ONE_CSV_HEAD = ["scenario", "category", "method", "episodes", "f_max_over_g",
-                      "f_peak_contact_over_g", "success_rate", "success_public_rate"]
+                      "f_peak_contact_over_g", "success_rate", "success_public_rate",
+                      "f_max_over_floor"]
 
 
 def _objects_in(results: list[EpisodeResult], objects: Sequence[str] | None) -> list[str]:
@@ -337,8 +348,9 @@ def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
     it with that grasp), how many episodes were holdable (`EpisodeResult.holdable`) and the
     successes among those (a failure there is the controller's). objects: the row order
     (default the paper's)."""
-    rows = [["Category", "Object", "G~/G", "mu~/mu", "F_max/G", "F_peak/G", "Success (#/K)",
-             "Public (#/K)", "Capacity/G (min)", "Holdable (#/K)", "Success if holdable"]]
+    rows = [["Category", "Object", "G~/G", "mu~/mu", "F_max/G", "F_peak/G", "F_max/floor",
+             "Success (#/K)", "Public (#/K)", "Capacity/G (min)", "Holdable (#/K)",
+             "Success if holdable"]]
     for name in _objects_in([r for r in results if r.method == method], objects):
         sel = [r for r in results if r.method == method and r.object == name]
         rows.append([
@@ -348,6 +360,7 @@ def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
             f"{np.nanmean([r.mu_est_over_mu for r in sel]):.2f}",
             f"{np.mean([r.f_max_over_g for r in sel]):.2f}",
             f"{np.mean([r.f_peak_contact_over_g for r in sel]):.2f}",
+            f"{_finite_mean([r.f_max_over_floor for r in sel]):.2f}",
             f"{sum(r.success for r in sel)}/{len(sel)}",
             f"{sum(r.success_public for r in sel)}/{len(sel)}",
             _least([r.grip_capacity_over_g for r in sel], "{:.2f}"),
@@ -379,7 +392,7 @@ def _least(values, fmt: str, none: str = "-") -> str:
 TABLE_TWO_CSV_HEAD = ["scenario", "method", "category", "object", "g_est_over_g",
                       "mu_est_over_mu", "f_max_over_g", "f_peak_contact_over_g", "successes",
                       "successes_public", "episodes", "grip_capacity_over_g_min",
-                      "capacity_known", "holdable", "successes_holdable"]
+                      "capacity_known", "holdable", "successes_holdable", "f_max_over_floor"]
 
 
 def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
@@ -397,6 +410,7 @@ def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
             sum(r.success for r in sel), sum(r.success_public for r in sel), len(sel),
             _least([r.grip_capacity_over_g for r in sel], "{:.4f}", none=""),
             *_holdable_counts(sel),
+            f"{_finite_mean([r.f_max_over_floor for r in sel]):.4f}",
         ])
     return rows
 
@@ -405,7 +419,7 @@ EPISODE_CSV_FIELDS = ("scenario", "seed", "object", "category", "method", "rig",
                       "success_public", "f_max_over_g", "f_peak_contact_over_g", "g_est_over_g",
                       "mu_est_over_mu", "max_slip", "max_rotation_deg", "lifted", "mass",
                       "friction", "failure_reason", "failure_reason_public",
-                      "grip_capacity_over_g")
+                      "grip_capacity_over_g", "force_floor_over_g", "f_max_over_floor")
 """Columns of episodes.csv: one row per episode (max_slip [m], max_rotation_deg [deg],
 mass [kg])."""
 
@@ -543,7 +557,7 @@ def run_bench(
     for sc in sel.scenarios:
         res = [r for r, j in zip(main, jobs, strict=True) if j.scenario == sc]
         tables.append(
-            f"## Table I: F_max/G (F_peak/G) / success (public success), {sc}, "
+            f"## Table I: F_max/G (F_peak/G) [F_max/floor] / success (public success), {sc}, "
             f"{sel.seeds} seeds per object\n\n{markdown(table_one(res, sel.methods))}"
         )
         t1_csv += table_one_csv(res, sel.methods, sc)
@@ -623,7 +637,9 @@ def _note(r: EpisodeResult) -> str:
         "F_max/G: peak over time of the summed contact-force magnitudes between hand (fingers "
         "and palm) and object (simulator truth), over the true weight. F_peak/G: peak over time "
         "of the largest single finger's force (all contacts of that finger), over the true "
-        "weight. Success: lifted and transported for the scenario, never dropped, moving "
+        "weight. F_max/floor: F_max over the least summed force with which the planned contacts "
+        "could hold the object at its true friction (1 = no controller could use less). Success: "
+        "lifted and transported for the scenario, never dropped, moving "
         f"< {c['max_slip'] * 100:.0f} cm and turning < {c['max_rotation_deg']:.0f} deg in the "
         f"hand; public: the same with < {p['max_slip'] * 100:.0f} cm and "
         f"< {p['max_rotation_deg']:.0f} deg (the public simulation protocol's thresholds)."

@@ -50,6 +50,7 @@ from tacdexgrasp.hardware import Rig, RigFault
 from tacdexgrasp.kinematics import HandKinematics
 from tacdexgrasp.leap_hand import FINGER_JOINTS
 from tacdexgrasp.metrics import EpisodeResult, MetricsTracker, SuccessCriteria
+from tacdexgrasp.planning.force_floor import plan_force_floor
 from tacdexgrasp.planning.grasp_file import GraspTarget
 from tacdexgrasp.planning.grasp_planner import GraspPlan, GraspPlanningError, PlannerOptions
 from tacdexgrasp.planning.grip_capacity import plan_capacity
@@ -279,9 +280,9 @@ class Episode:
         self._set_stage(Stage.APPROACH)
 
     def _measure_capacity(self, plan) -> None:
-        """The plan's grip capacity from the simulation's truth, for the metrics (an analysis
-        figure: no controller sees it). Only for a planned grasp (a grasp file names no
-        contacts) on a simulated rig."""
+        """The plan's grip capacity and force floor from the simulation's truth, for the
+        metrics (analysis figures: no controller sees them). Only for a planned grasp (a grasp
+        file names no contacts) on a simulated rig."""
         servo = getattr(self.rig, "servo", None)
         if not isinstance(plan, GraspPlan) or self.truth is None or servo is None:
             return
@@ -289,8 +290,12 @@ class Episode:
             return
         truth = self.truth
         weight = truth.object_mass() * GRAVITY
+        mu, com = truth.object_friction(), truth.object_com()
         self.metrics.grip_capacity = plan_capacity(
-            plan, self.kin, servo.torque_cap, truth.object_friction(), weight, truth.object_com()
+            plan, self.kin, servo.torque_cap, mu, weight, com
+        )
+        self.metrics.force_floor = plan_force_floor(
+            plan, self.kin, servo.torque_cap, mu, weight, com
         )
 
     def transport(self) -> None:

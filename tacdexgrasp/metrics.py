@@ -75,6 +75,11 @@ class EpisodeResult:
     (rigid objects), over the true weight (`planning.grip_capacity`; below 1 no controller
     holds the object with this grasp); NaN without the simulation's truth or a plan.
     `holdable`: whether that capacity reaches HOLDABLE_CAPACITY.
+    force_floor_over_g: the least summed contact force with which the planned contacts hold
+    the object at the true friction (moment included where the capacity's is, within the
+    caps), over the true weight (`planning.force_floor`): the floor of f_max_over_g for that
+    grasp; NaN where the capacity is, or where the contacts cannot hold the weight at all.
+    f_max_over_floor: f_max_over_g over that floor (1 = no controller could use less).
     """
 
     object: str
@@ -101,6 +106,8 @@ class EpisodeResult:
     faults: list = field(default_factory=list)
     set_down: bool = False
     grip_capacity_over_g: float = float("nan")
+    force_floor_over_g: float = float("nan")
+    f_max_over_floor: float = float("nan")
 
     @property
     def holdable(self) -> bool | None:
@@ -171,6 +178,8 @@ class MetricsTracker:
         self.set_down_ok = False
         self.grip_capacity = float("nan")
         """The plan's grip capacity over the true weight (EpisodeResult.grip_capacity_over_g)."""
+        self.force_floor = float("nan")
+        """The plan's force floor over the true weight (EpisodeResult.force_floor_over_g)."""
         keys = ("time", "stage", "target_normal", "measured_normal", "mu_est", "mass_est",
                 "mass_true", "total_force", "part_forces", "wrist_z")
         self.traces: dict[str, list] = {k: [] for k in keys}
@@ -315,4 +324,6 @@ class MetricsTracker:
             faults=[f.as_dict() if hasattr(f, "as_dict") else dict(f) for f in self.faults],
             set_down=self.set_down_ok,
             grip_capacity_over_g=float(self.grip_capacity),
+            force_floor_over_g=float(self.force_floor),
+            f_max_over_floor=float(self.f_peak / self.force_floor),
         )

@@ -283,7 +283,7 @@ def test_one_cell_runs_exactly_one_episode(monkeypatch, tmp_path, capsys):
     assert summary["params"] == str(preset) and summary["objects"] == ["bottle"]
     tables = (out / "tables.md").read_text()
     assert tables.startswith("# Bench on the ideal rig")
-    assert "F_max/G (F_peak/G) / success (public success)" in tables
+    assert "F_max/G (F_peak/G) [F_max/floor] / success (public success)" in tables
     assert "| Elongated |" in tables and "| Rigid |" not in tables  # only what ran
     assert "F_peak/G" in tables and "Public (#/K)" in tables
     t1 = (out / "table1.csv").read_text().splitlines()

@@ -104,9 +104,10 @@ def test_the_report_on_the_realistic_rig():
         assert row["pushes"]["+z"] is None
         assert all(r <= row["force"] * np.sqrt(2) for d, r in row["pushes"].items() if r)
         assert set(row["caps"]) == set(row["plan"].split()[1].split("+"))
-    # the bottle is well within the hand; the shampoo, 180 g at mu 0.35-0.4, is not
+    # the bottle is well within the full hand; the shampoo, 180 g at mu 0.35-0.4, held
+    # 2.8 cm off its centre of mass, is not holdable (its moment below 1.2 of the weight)
     assert rows["bottle"]["moment"] > 2.0
-    assert rows["shampoo"]["force"] < 1.0
+    assert rows["shampoo"]["moment"] < 1.2 < rows["shampoo"]["force"]
 
 
 def test_an_episode_reports_its_plans_capacity():

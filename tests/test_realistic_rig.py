@@ -44,20 +44,30 @@ def test_stall_torque_is_the_goal_current_times_the_torque_constant(goal_current
 
 
 def test_fingertip_force_cap_follows_the_current_limit():
-    """At the LEAP default 350 mA (0.181 N*m) the pad force is about 0.181/0.275 of the ideal
-    rig's 550 mA cap, less the gear friction; every saturated motor sits at the cap."""
-    realistic, ideal = [], []
+    """At the LEAP Hand lite's 350 mA (0.181 N*m) the pad force is about 0.181/0.275 of the
+    ideal rig's 550 mA cap, less the gear friction; at the full hand's default 550 mA
+    (0.284 N*m) it rises, though less than the torque (not every joint saturates); no motor
+    passes its cap."""
+    lite, full, ideal = [], [], []
     for finger, poses in TYPICAL_POSES.items():
         for pose in poses[:2]:
-            force, drive = xc330_fingertip_force_cap(finger, pose)
             joints = list(FINGER_JOINTS[finger])
-            assert np.max(np.abs(drive.motor_torque[joints])) == pytest.approx(0.35 * 0.93 / 1.8)
-            realistic.append(force)
+            for amps, out in ((0.35, lite), (0.55, full)):
+                config = XC330Config(goal_current=amps)
+                force, drive = xc330_fingertip_force_cap(finger, pose, config)
+                peak = np.max(np.abs(drive.motor_torque[joints]))
+                if amps == 0.35:  # the lite's current saturates a joint of every finger
+                    assert peak == pytest.approx(amps * 0.93 / 1.8)
+                assert peak <= amps * 0.93 / 1.8 + 1e-9
+                out.append(force)
             ideal.append(fingertip_force_cap(finger, pose))
-    ratio = np.array(realistic) / np.array(ideal)
+    assert XC330Config().goal_current == 0.55  # the full hand by default
+    ratio = np.array(lite) / np.array(ideal)
     assert np.all(ratio < 1.0)
     assert 0.5 < np.median(ratio) < 0.9
-    assert 1.3 < np.median(realistic) < 2.4
+    assert 1.3 < np.median(lite) < 2.4
+    gain = np.array(full) / np.array(lite)
+    assert np.all(gain > 1.1) and 1.2 < np.median(gain) < 0.55 / 0.35
 
 
 def test_backlash_is_lost_motion_at_a_torque_reversal():
@@ -272,4 +282,6 @@ def test_ideal_rig_reproduces_the_reference_exactly():
     assert rig.variation is None
     out = fixed_command_run(rig, *(ref[k] for k in INPUTS))
     for key, value in out.items():
-        assert np.array_equal(value, ref[key]), key
+        # to rounding: another CPU's vector units (fused multiply-adds) give 1e-15 .. 1e-13
+        # over the run; any change to the rig's model moves it by orders of magnitude more
+        np.testing.assert_allclose(value, ref[key], rtol=0, atol=1e-9, err_msg=key)

@@ -1,6 +1,6 @@
 """Value objects shared by the hardware layer and the controller.
 
-Conventions (see shared DESIGN.md): SI units, world z up, gravity (0, 0, -9.81).
+Conventions: SI units, world z up, gravity (0, 0, -9.81).
 Forces are those the finger applies to the object unless a name says otherwise.
 """
 

@@ -391,6 +391,19 @@ def test_infeasible_problem_raises_with_problem_and_replays(allocator, tmp_path)
     )
 
 
+@pytest.mark.parametrize("allocator", [SocpAllocator(), PyramidAllocator()], ids=["socp", "pyr"])
+def test_per_contact_caps_keep_the_solvers_status_in_the_error(allocator):
+    """The improved method caps each contact on its own (gamma_up an array): a failed solve
+    still reports the solver's status and the caps, not a formatting error."""
+    p = infeasible_problem()
+    caps = AllocationProblem(p.bases, p.mu, p.gravity_support, p.f_prev, p.gamma_low,
+                             np.array([2.5, 2.0, 1.5, 1.0]))
+    with pytest.raises(AllocationError) as info:
+        allocator.solve(caps)
+    assert "Infeasible" in info.value.status
+    assert "gamma_up=2.5 (max of 4) N" in str(info.value)
+
+
 def test_iteration_limit_raises_allocation_error():
     allocator = SocpAllocator(settings={"max_iter": 1})
     with pytest.raises(AllocationError) as info:

@@ -247,6 +247,13 @@ class AllocationProblem:
         """Number of contacts m."""
         return int(self.bases.shape[0])
 
+    def describe(self) -> str:
+        """One line for error messages: m, mu~ and the normal-force cap (its largest value
+        when there is one per contact) [N]."""
+        caps = np.asarray(self.gamma_up, float)
+        cap = f"{float(caps):.3g}" if caps.ndim == 0 else f"{caps.max():.3g} (max of {caps.size})"
+        return f"m={self.n_contacts}, mu={self.mu:.3g}, gamma_up={cap} N"
+
     def grasp_matrix(self) -> np.ndarray:
         """(3, 3m) map from stacked local forces to the net world force [B_1 ... B_m]."""
         return self.bases.transpose(1, 0, 2).reshape(3, 3 * self.n_contacts)

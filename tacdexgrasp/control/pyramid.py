@@ -124,7 +124,7 @@ class PyramidAllocator:
         if not result.found or result.x is None:
             raise AllocationError(
                 f"pyramid QP not solved by {self.solver}: status {status} "
-                f"(m={m}, mu={problem.mu:.3g}, gamma_up={np.max(problem.gamma_up):.3g} N)",
+                f"({problem.describe()})",
                 problem,
                 status,
             )

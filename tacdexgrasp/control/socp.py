@@ -211,7 +211,7 @@ class SocpAllocator:
         if status not in self._accepted:
             raise AllocationError(
                 f"SOCP not solved: Clarabel status {status} after {result.iterations} "
-                f"iterations (m={m}, mu={problem.mu:.3g}, gamma_up={problem.gamma_up:.3g} N)",
+                f"iterations ({problem.describe()})",
                 problem,
                 status,
             )

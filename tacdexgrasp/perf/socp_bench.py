@@ -17,6 +17,7 @@ from ..control.allocation import AllocationProblem, tighten_lower_bounds
 from ..control.contact import tangent_basis
 from ..control.pyramid import PyramidAllocator
 from ..control.socp import SocpAllocator
+from ..types import GRAVITY
 
 _NOMINAL_NORMALS = np.array(
     [
@@ -47,7 +48,7 @@ def grasp_problem_stream(n: int, n_contacts: int = 4, seed: int = 0):
         normals = 0.98 * normals + 0.02 * _NOMINAL_NORMALS[:n_contacts]
         mass = float(np.clip(mass + rng.normal(0.0, 0.001), 0.05, 0.2))
         mu = float(np.clip(mu + rng.normal(0.0, 0.005), 0.4, 1.0))
-        support = mass * 9.81 * np.array([0.0, 0.0, 1.0]) + rng.normal(0.0, 0.01, 3)
+        support = mass * GRAVITY * np.array([0.0, 0.0, 1.0]) + rng.normal(0.0, 0.01, 3)
         tangential = np.abs(rng.normal(0.15, 0.05, n_contacts))
         gamma_low = tighten_lower_bounds(tangential, mu, 2.5)
         bases = np.array([_basis(v) for v in normals])

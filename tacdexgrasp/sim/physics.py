@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import mujoco
 
+from tacdexgrasp.types import GRAVITY
+
 TIMESTEP = 1e-3
 """Physics step [s] (1 kHz)."""
 
@@ -36,4 +38,4 @@ def apply_options(spec: mujoco.MjSpec) -> None:
     opt.noslip_iterations = NOSLIP_ITERATIONS
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
-    opt.gravity = (0.0, 0.0, -9.81)
+    opt.gravity = (0.0, 0.0, -GRAVITY)

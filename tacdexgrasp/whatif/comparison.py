@@ -2,7 +2,7 @@
 
 Compared on the ticks where the recorded controller's blocks stepped and their answer was
 the one recorded (transport ticks, not the tick a set-down began). Per tick the summed force
-is sum_i |f_i| [N] over the fingers' targets (as F_max/G, DESIGN.md). The cone is that of
+is sum_i |f_i| [N] over the fingers' targets (as F_max/G, `metrics`). The cone is that of
 the recorded contact: its inward normal with the object's true mu where the recording has it
 (simulation), else the recorded controller's mu~; a target's margin is mu f_n - |f_t| [N]
 (negative: outside the cone, the contact would slip if it got that target).

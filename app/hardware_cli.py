@@ -38,7 +38,11 @@ def add_parsers(subparsers) -> None:
     listen.add_argument("--frames", type=int, default=10, help="frames to print")
     listen.add_argument("--timeout", type=float, default=5.0, help="seconds to wait per frame")
     listen.add_argument("--rig-config", help="take the sensor's mount and signs from this file")
-    listen.add_argument("--bind", default=None, help="local address (default 0.0.0.0)")
+    listen.add_argument(
+        "--bind", default=None,
+        help="local IPv4 address on the sensors' network (default: the rig file's, else "
+        "127.0.0.1)",
+    )
     listen.add_argument("--calibrate", action="store_true", help="send $C after the 1st frame")
     listen.add_argument("--json", action="store_true", help="one JSON object per frame")
     hardware.set_defaults(func=run)
@@ -74,7 +78,7 @@ def _check(args: argparse.Namespace) -> int:
 def _listen_config(args: argparse.Namespace) -> SensorsConfig:
     finger = next((f for f, p in TAC3D_PORTS.items() if p == args.port), "index")
     if args.rig_config is None:
-        return SensorsConfig((SensorConfig(finger, args.port),), bind=args.bind or "0.0.0.0")
+        return SensorsConfig((SensorConfig(finger, args.port),), bind=args.bind or "127.0.0.1")
     config = load_rig_config(args.rig_config).sensors
     match = [s for s in config.sensors if s.port == args.port]
     if not match:
@@ -141,15 +145,23 @@ def _listen(args: argparse.Namespace) -> int:
             if printed == 1 and args.calibrate:
                 sensors.calibrate()
                 print("sent $C (calibrate) to the sensor", file=sys.stderr)
+        drops = sensors.drops()
+        if drops:
+            print(f"dropped on UDP port {args.port}: {_drops_text(drops)}", file=sys.stderr)
     finally:
         sensors.close()
     return 0
 
 
+def _drops_text(drops: dict) -> str:
+    """'3 malformed, 1 wrong_sn' from {reason: count}."""
+    return ", ".join(f"{n} {reason}" for reason, n in drops.items())
+
+
 def _report_silence(args: argparse.Namespace, status: dict) -> None:
     st = next(iter(status.values()))
     d = {k: v for k, v in st["dropped"].items() if v}
-    why = f"; frames dropped: {d} {st['last_error']}".rstrip() if d else ""
+    why = f"; dropped: {_drops_text(d)} (last: {st['last_error']})" if d else ""
     print(
         f"tacdexgrasp hardware tac3d-listen: no frame on UDP port {args.port} for "
         f"{args.timeout:g} s{why}",

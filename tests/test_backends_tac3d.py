@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from app import hardware_cli
-from tacdexgrasp.backends import tac3d_yaml
+from tacdexgrasp.backends import tac3d_head
 from tacdexgrasp.backends.rig_config import Mount, SensorConfig, SensorsConfig
 from tacdexgrasp.backends.tac3d_emitter import Tac3DEmitter, free_udp_ports, sensor_fields
 from tacdexgrasp.backends.tac3d_sensors import Tac3DSensors, pad_reading
@@ -88,18 +88,49 @@ def send(emitter, sensors, pads, n: int = 1, period: float = 0.02) -> TactileFra
     return frame
 
 
-def test_the_head_reader_reads_the_sdk_head():
-    head = tac3d_yaml.loads(HEAD)
+def test_the_head_is_read_as_yaml_in_any_style_and_checked():
+    head = tac3d_head.load(HEAD.encode())
     assert head["index"] == 17 and head["SN"] == "AD2-0046R" and head["timestamp"] == 1234.5
     assert head["msg"] == "" and len(head["data"]) == 2
     item = {"name": "3D_Positions", "type": "mat", "dtype": "f64", "width": 3, "height": 400}
     assert head["data"][0] == {**item, "offset": 0, "length": 9600}
-    assert head["data"][1]["name"] == "InitializeProgress"
-    assert tac3d_yaml.loads(tac3d_yaml.dumps(head)) == head
-    nested = tac3d_yaml.loads("a:\n  - x: 1\n    y: [1, 2.5, z]\n  - 3\nb: null\n")
-    assert nested == {"a": [{"x": 1, "y": [1, 2.5, "z"]}, 3], "b": None}
-    with pytest.raises(tac3d_yaml.HeadError, match="line 2"):
-        tac3d_yaml.loads("a: 1\n  b: 2\n")
+    checked = tac3d_head.check_head(head, 9604)
+    assert checked.sn == "AD2-0046R" and checked.index == 17 and checked.timestamp == 1234.5
+    assert [i.name for i in checked.items] == ["3D_Positions", "InitializeProgress"]
+    assert checked.items[0] == tac3d_head.Item("3D_Positions", "mat", 0, 9600, "f64", 3, 400)
+    # the same head with its data items as flow mappings, as some recorded frames are
+    flow = tac3d_head.dump(head, flow_items=True)
+    assert "- {name: 3D_Positions, type: mat" in flow
+    assert tac3d_head.load(flow.encode()) == head == tac3d_head.load(tac3d_head.dump(head).encode())
+    # every field checked: type, range, finiteness, the payload's bounds
+    bad = [
+        ("width: 3", "width: abc", "width"),
+        ("width: 3", "width: -1", "width"),
+        ("height: 400", "height: -8", "height"),
+        ("index: 17", "index: .inf", "index"),
+        ('SN: "AD2-0046R"', "SN: [1, 2]", "SN"),
+        ("offset: 9600", "offset: 9601", "length"),
+        ("length: 9600", "length: 9592", "does not fill"),
+        ("dtype: f64", "dtype: f128", "dtype"),
+        ("timestamp: 1234.5", "timestamp: .nan", "timestamp"),
+    ]
+    for old, new, word in bad:
+        text = HEAD.replace(old, new, 1)
+        assert text != HEAD
+        with pytest.raises(tac3d_head.HeadError, match=word):
+            tac3d_head.parse_head(text.encode(), 9604)
+    with pytest.raises(tac3d_head.HeadError, match="InitializeProgress"):
+        tac3d_head.parse_head(b"InitializeProgress: abc\n", 0)
+    with pytest.raises(tac3d_head.HeadError, match="deeper than"):
+        tac3d_head.load(("- " * 3000 + "1\n").encode())
+    with pytest.raises(tac3d_head.HeadError, match="alias"):
+        tac3d_head.load(b"a: &x [1]\nb: *x\n")
+    with pytest.raises(tac3d_head.HeadError, match="at most"):
+        tac3d_head.load(b"#" * (tac3d_head.MAX_HEAD_BYTES + 1))
+    with pytest.raises(tac3d_head.HeadError, match="not valid YAML"):
+        tac3d_head.load(b"a: [1, 2\n")
+    with pytest.raises(tac3d_head.HeadError, match="mapping"):
+        tac3d_head.check_head([1, 2], 0)
 
 
 def test_packets_in_any_order_and_interleaved_frames_are_reassembled():

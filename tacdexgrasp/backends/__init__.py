@@ -7,7 +7,7 @@ checked by `rig_check` (`tacdexgrasp hardware check`).
   `dynamixel_bus` (dynamixel-sdk: port, sync write, fast or plain sync read), with the motor
   conversion in `leap_motor`.
 - The Tac3D sensors: `tac3d_sensors` (UDP ports, pad mapping, combined frames) over the wire
-  format in `tac3d_wire` and its head reader `tac3d_yaml`.
+  format in `tac3d_wire` and its head reader `tac3d_head`.
 - The arm: `ur_arm` (ur-rtde, servoL follower with limits) or `fixed_wrist`; `rotations`.
 - The camera stand-ins: `camera`. Measured rates: `rate_meter`.
 

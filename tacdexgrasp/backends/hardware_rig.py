@@ -140,14 +140,21 @@ class HardwareRig:
         }
 
     def status_line(self) -> str:
-        """'hand read 99 Hz, command 30 Hz | tactile index 31 middle 30 ... Hz | arm 100 Hz'"""
+        """'hand read 99 Hz, command 30 Hz | tactile index 31 middle 30 ... Hz (dropped: 3
+        malformed) | arm 100 Hz'; the drops are the sensors' datagrams and frames refused,
+        by reason (shown once there are any)."""
         r = self.rates()
         hand = f"hand read {r['hand']['read_hz']:.0f} Hz, command {r['hand']['command_hz']:.0f} Hz"
         tactile = " ".join(f"{f} {hz:.0f}" for f, hz in r["tactile_hz"].items())
+        drops = getattr(self.sensors, "drops", dict)()
+        if drops:
+            tactile += " Hz (dropped: " + ", ".join(f"{n} {k}" for k, n in drops.items()) + ")"
+        else:
+            tactile += " Hz"
         arm = r["arm"]
         arm_text = f"arm {arm['servo_hz']:.0f} Hz" if arm.get("type") == "ur" else "fixed wrist"
         fault = self.fault
-        return f"{hand} | tactile {tactile} Hz | {arm_text}" + (
+        return f"{hand} | tactile {tactile} | {arm_text}" + (
             f" | FAULT: {fault}" if fault else ""
         )
 
@@ -201,7 +208,7 @@ def _why(status: dict) -> str:
         return f"still initialising ({status['initialize_progress']:.0f} %)"
     if d["wrong_sn"]:
         return f"frames come from SN {status['sn']}, not the configured one"
-    if d["bad"] or d["malformed"]:
+    if d["bad"] or d["malformed"] or d["bad_head"] or d["oversized"]:
         return f"frames cannot be decoded: {status['last_error']}"
     return ""
 

@@ -48,6 +48,9 @@ def check_sensors(config: RigConfig, seconds: float) -> list[CheckItem]:
     finally:
         sensors.close()
     items = []
+    if sc.bind == "0.0.0.0":
+        text = "the sensors' ports listen on every network (bind 0.0.0.0): set [sensors] bind"
+        items.append(CheckItem("sensors", True, text + " to this computer's address on theirs"))
     for s in sc.sensors:
         st, frame = status[s.finger], frames[s.finger]
         where = f"{s.finger} sensor on UDP port {s.port}"
@@ -58,7 +61,8 @@ def check_sensors(config: RigConfig, seconds: float) -> list[CheckItem]:
             text = f"{where}: {st['rate_hz']:.1f} frames/s, SN {st['sn']}{rest}"
             dropped = {k: v for k, v in d.items() if v}
             if dropped:
-                text += f" (dropped: {dropped})"
+                counts = ", ".join(f"{n} {reason}" for reason, n in dropped.items())
+                text += f" (dropped: {counts}; last: {st['last_error']})"
             items.append(CheckItem(s.finger, True, text, st))
         elif d["initializing"]:
             progress = st["initialize_progress"]
@@ -67,7 +71,7 @@ def check_sensors(config: RigConfig, seconds: float) -> list[CheckItem]:
         elif d["wrong_sn"]:
             text = f"{where}: frames come from SN {st['sn']}, the config expects {s.sn}"
             items.append(CheckItem(s.finger, False, text + " (cables or ports swapped?)", st))
-        elif d["bad"] or d["malformed"]:
+        elif d["bad"] or d["malformed"] or d["bad_head"] or d["oversized"]:
             text = f"{where}: frames arrive but cannot be decoded: {st['last_error']}"
             items.append(CheckItem(s.finger, False, text, st))
         else:

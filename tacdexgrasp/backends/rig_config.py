@@ -13,7 +13,7 @@ arm, the camera stand-in and the object. `docs/rig.example.toml` shows every fie
     open_pose = [0.0, ...]      # [rad] where "open" moves the hand
     read_rate_hz = 100          watchdog_s = 0.25   fast_sync_read = "auto"  # on | off
     [sensors]                   # options for all pads, then one table per finger
-    bind = "0.0.0.0"            position_unit = 0.001   force_sign = 1.0   normal_sign = 1.0
+    bind = "127.0.0.1"          position_unit = 0.001   force_sign = 1.0   normal_sign = 1.0
     [sensors.index]
     port = 9988                 sn = "AD2-0046R"        # sn optional
     mount = { xyz = [0, 0, 0], rpy = [0, 0, 0] }        # pad from sensor [m], [rad]
@@ -28,6 +28,7 @@ Errors (RigConfigError, a ValueError) name the file, the table, the field and wh
 
 from __future__ import annotations
 
+import ipaddress
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -134,7 +135,9 @@ class SensorConfig:
 class SensorsConfig:
     """The Tac3D sensors and how their frames become pad readings.
 
-    bind: local address the UDP ports listen on. grid: points per pad (rows, cols).
+    bind: the local IPv4 address the UDP ports listen on: this computer's address on the
+    sensors' network (the default 127.0.0.1 hears only Tac3D cores on this computer; "0.0.0.0",
+    every network, only when written so). grid: points per pad (rows, cols).
     position_unit: metres per unit of 3D_Positions (the SDK reports mm). force_sign,
     normal_sign: +1 or -1 applied to the forces and normals before the mount, so that a
     press reads as a negative pad z force and a normal about +z (check with
@@ -146,7 +149,7 @@ class SensorsConfig:
     """
 
     sensors: tuple[SensorConfig, ...] = ()
-    bind: str = "0.0.0.0"
+    bind: str = "127.0.0.1"
     grid: tuple[int, int] = (20, 20)
     position_unit: float = 0.001
     force_sign: float = 1.0
@@ -347,7 +350,7 @@ def _sensors(data: Any, where: str) -> SensorsConfig:
         t.fail("grid", f"must be 2..64 points per side, got {list(grid)}")
     config = SensorsConfig(
         sensors=tuple(sensors),
-        bind=t.string("bind", d.bind),
+        bind=_ipv4(t, "bind", d.bind),
         grid=grid,
         position_unit=t.number("position_unit", d.position_unit, 1e-6, 1.0),
         force_sign=_sign(t, "force_sign", d.force_sign),
@@ -360,6 +363,16 @@ def _sensors(data: Any, where: str) -> SensorsConfig:
     )
     t.done(extra=FINGERS)
     return config
+
+
+def _ipv4(t: _Table, key: str, default: str) -> str:
+    value = t.string(key, default)
+    try:
+        ipaddress.IPv4Address(value)
+    except ValueError:
+        t.fail(key, f"must be an IPv4 address (this computer's on the sensors' network), "
+                    f"got {value!r}")
+    return value
 
 
 def _sign(t: _Table, key: str, default: float) -> float:

@@ -16,7 +16,12 @@ The pads' frames arrive unsynchronised; a new `TactileFrame` is published when e
 pad has sent a frame since the last one, or `max_skew_s` after the first of them arrived.
 A pad silent for `stale_after_s` is left out (a missing finger, as on a dropout); a sensor
 silent for `timeout_s` is a fault (`fault`). `calibrate()` sends the SDK's `$C` back to the
-address each sensor sends from.
+address each sensor's last taken frame came from.
+
+No datagram can stop the receiver: the ports listen on `bind` only (the sensors' network,
+from the rig file), reassembly is bounded (`tac3d_wire.FrameAssembler`), heads are checked
+field by field (`tac3d_head`), a flood on one port is read in batches, and every error is
+counted by reason (`status()["dropped"]`, `drops()`) and the datagram dropped.
 """
 
 from __future__ import annotations
@@ -43,6 +48,15 @@ RESTART_SILENCE = 0.5
 """A frame index at or below the newest taken one is late or repeated and dropped, unless it is
 RESTART_GAP below it or comes after RESTART_SILENCE [s] without frames: then the sensor
 restarted its counter."""
+
+
+DRAIN_BATCH = 256
+"""Most datagrams read from one port before the others get their turn."""
+
+FRAME_DROP_REASONS: tuple[str, ...] = ("out_of_order", "initializing", "wrong_sn", "bad", "error")
+"""Why a decoded frame is not taken: late or repeated, still initialising, another SN than
+the configured one, not mappable to the pad grid, or an unexpected error (counted; the
+receiver goes on). The assembler's reasons (`tac3d_wire.DROP_REASONS`) come before these."""
 
 
 class SensorError(RuntimeError):
@@ -96,10 +110,9 @@ class _Pad:
     received_at: float = -np.inf
     sender: tuple | None = None
     sn_seen: str = ""
-    dropped: dict = field(
-        default_factory=lambda: {"out_of_order": 0, "initializing": 0, "wrong_sn": 0, "bad": 0}
-    )
+    dropped: dict = field(default_factory=lambda: dict.fromkeys(FRAME_DROP_REASONS, 0))
     progress: float | None = None
+    datagrams: int = 0
 
 
 class Tac3DSensors:
@@ -178,7 +191,8 @@ class Tac3DSensors:
 
     # -- the console's and the check's --------------------------------------------------------
     def calibrate(self, fingers=None) -> list[str]:
-        """Send `$C` (re-zero) to the sender of each finger's frames; the fingers it reached."""
+        """Send `$C` (re-zero) to where each finger's last taken frame came from (a frame with
+        the configured SN: a spoofed one never sets it); the fingers it was sent to."""
         sent = []
         for finger, pad in self._pads.items():
             if (fingers is None or finger in fingers) and pad.sender is not None:
@@ -221,10 +235,21 @@ class Tac3DSensors:
                 "sn": pad.sn_seen,
                 "index": pad.frame.index if pad.frame is not None else None,
                 "initialize_progress": pad.progress,
-                "dropped": {**pad.dropped, "incomplete": a.incomplete, "malformed": a.malformed},
+                "datagrams": pad.datagrams,
+                "dropped": {**a.dropped, **pad.dropped},
+                "pending_bytes": a.pending_bytes,
                 "last_error": a.last_error,
             }
         return out
+
+    def drops(self) -> dict[str, int]:
+        """Datagrams and frames dropped, by reason, summed over the sensors (zeros left out)."""
+        total: dict[str, int] = {}
+        for pad in self._pads.values():
+            for reason, n in {**pad.assembler.dropped, **pad.dropped}.items():
+                if n:
+                    total[reason] = total.get(reason, 0) + n
+        return total
 
     def last_frame(self, finger: str) -> Tac3DFrame | None:
         pad = self._pads.get(finger)
@@ -245,21 +270,27 @@ class Tac3DSensors:
                     self._publish()
 
     def _drain(self, finger: str) -> None:
+        """Read up to DRAIN_BATCH datagrams of one port (a flood on one port cannot starve the
+        others or the publishing); every error is counted and the datagram dropped."""
         pad = self._pads[finger]
-        while True:
+        for _ in range(DRAIN_BATCH):
             try:
                 data, sender = pad.sock.recvfrom(65536)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
                 return
-            frame = pad.assembler.add(data, self._clock())
-            if frame is not None:
-                self._take(pad, frame, sender)
+            pad.datagrams += 1
+            try:
+                frame = pad.assembler.add(data, self._clock())
+                if frame is not None:
+                    self._take(pad, frame, sender)
+            except Exception as exc:  # never let one frame stop the receiver thread
+                pad.dropped["error"] += 1
+                pad.assembler.last_error = f"frame not handled ({type(exc).__name__}: {exc})"
 
     def _take(self, pad: _Pad, frame: Tac3DFrame, sender) -> None:
         s = pad.sensor
-        pad.sender = sender
         pad.sn_seen = frame.sn
         if s.sn is not None and frame.sn != s.sn:
             pad.dropped["wrong_sn"] += 1
@@ -283,6 +314,7 @@ class Tac3DSensors:
             return
         now = self._clock()
         pad.frame, pad.reading, pad.received_at = frame, reading, now
+        pad.sender = sender  # only a frame taken (the configured SN) says where $C goes
         pad.rate.tick()
         if self.on_frame is not None:
             self.on_frame(s.finger, frame, reading)

@@ -3,7 +3,7 @@
 Every UDP packet starts with a little-endian `=IHH` header: the frame's serial number
 (uint32), the number N of payload packets (uint16) and this packet's number (uint16).
 Packet 0 carries the frame head, packets 1..N the payload, concatenated in packet order.
-The head is ASCII YAML (`tac3d_yaml`) with `index`, `SN`, `timestamp` (the send time, in
+The head is ASCII YAML (read and checked by `tac3d_head`) with `index`, `SN`, `timestamp` (the send time, in
 the sensor's clock [s]), `msg` and a `data` list; each item has `name`, `type` (`mat`, `f64`,
 `i32`, `img`), for `mat` a `dtype` (`f64`), `width` and `height`, and `offset` and
 `length` (bytes into the payload). Matrices are little-endian, row-major, `height` rows of
@@ -11,18 +11,22 @@ the sensor's clock [s]), `msg` and a `data` list; each item has `name`, `type` (
 `3D_Forces`, 1 x 3 for `3D_ResultantForce` and `3D_ResultantMoment`. A frame whose
 `InitializeProgress` is present and not 100 is still initialising (the receiver drops it).
 
-`FrameAssembler` puts packets back together (in any order, several frames interleaved);
+`FrameAssembler` puts packets back together (in any order, several frames interleaved), within
+fixed bounds on parts, bytes, pending frames and age, and never raises;
 `encode_frame` writes a frame as the sensor would (for the emulator and the tests).
 """
 
 from __future__ import annotations
 
+import math
 import struct
+import time
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from tacdexgrasp.backends import tac3d_yaml
+from tacdexgrasp.backends import tac3d_head
 
 HEADER = struct.Struct("=IHH")
 """Serial number, payload packet count, packet number."""
@@ -45,7 +49,7 @@ CALIBRATE = b"$C"
 
 QUIT = b"$Q"
 
-_DTYPES = {"f64": "<f8", "f32": "<f4", "i32": "<i4", "u8": "u1"}
+_DTYPES = tac3d_head.DTYPES
 
 
 class FrameError(ValueError):
@@ -77,7 +81,8 @@ class Tac3DFrame:
 
     @property
     def initialize_progress(self) -> float | None:
-        """The `InitializeProgress` item (or head key), None when absent."""
+        """The `InitializeProgress` item (or head key) [%], checked in [0, 100]; None when
+        absent."""
         value = self.fields.get("InitializeProgress", self.head.get("InitializeProgress"))
         return None if value is None else float(value)
 
@@ -87,88 +92,40 @@ class Tac3DFrame:
         return progress is None or progress == 100
 
 
-_VARYING = ("index:", "timestamp:", "sendTimestamp:")
-"""Top-level head keys that change every frame; the rest of a sensor's head does not."""
-
-
-def parse_head(head_bytes: bytes, cache: dict | None = None) -> dict:
-    """The parsed frame head. With a `cache` (one per sender), the part of the head that
-    does not change from frame to frame is parsed once and only the varying lines again."""
+def decode_frame(head_bytes: bytes, payload: bytes, serial: int, recv_time: float) -> Tac3DFrame:
+    """A frame from its head (packet 0's bytes after the header) and concatenated payload.
+    FrameError names what is wrong: the head (`tac3d_head`), a matrix with non-finite
+    values, or an InitializeProgress item outside [0, 100]."""
     try:
-        text = head_bytes.rstrip(b"\0").decode("ascii")
-        if cache is None:
-            return tac3d_yaml.loads(text)
-        lines = text.splitlines()
-        varying = [line for line in lines if line.startswith(_VARYING)]
-        rest = "\n".join(line for line in lines if not line.startswith(_VARYING))
-        fixed = cache.get(rest)
-        if fixed is None:
-            fixed = tac3d_yaml.loads(rest)
-            if len(cache) >= 8:
-                cache.clear()
-            cache[rest] = fixed
-        head = dict(fixed) if isinstance(fixed, dict) else fixed
-        if isinstance(head, dict) and varying:
-            head.update(tac3d_yaml.loads("\n".join(varying)))
-        return head
-    except (UnicodeDecodeError, tac3d_yaml.HeadError) as exc:
-        raise FrameError(f"frame head is not ASCII YAML: {exc}") from None
+        head = tac3d_head.parse_head(head_bytes, len(payload))
+    except tac3d_head.HeadError as exc:
+        raise FrameError(f"bad frame head: {exc}") from None
+    fields = {item.name: _item(item, payload) for item in head.items}
+    progress = fields.get("InitializeProgress")
+    if progress is not None:
+        try:
+            fields["InitializeProgress"] = tac3d_head.progress_of(progress)
+        except tac3d_head.HeadError as exc:
+            raise FrameError(f"bad data item: {exc}") from None
+    raw = dict(head.raw)
+    if head.progress is not None:
+        raw["InitializeProgress"] = head.progress
+    return Tac3DFrame(head.sn, head.index, head.timestamp, recv_time, serial, fields, raw)
 
 
-def decode_frame(
-    head_bytes: bytes, payload: bytes, serial: int, recv_time: float, cache: dict | None = None
-) -> Tac3DFrame:
-    """A frame from its head (packet 0's bytes after the header) and concatenated payload
-    (`cache`: see parse_head)."""
-    head = parse_head(head_bytes, cache)
-    if not isinstance(head, dict):
-        raise FrameError("frame head is not a mapping")
-    items = head.get("data") or []
-    if not isinstance(items, list):
-        raise FrameError("frame head's 'data' is not a list")
-    fields = {}
-    for item in items:
-        if not isinstance(item, dict) or "name" not in item:
-            raise FrameError(f"frame head's data item {item!r} has no name")
-        fields[str(item["name"])] = _item(item, payload)
-    try:
-        index = int(head.get("index", -1))
-        stamp = float(head.get("timestamp", head.get("sendTimestamp", float("nan"))))
-    except (TypeError, ValueError):
-        raise FrameError("frame head's index or timestamp is not a number") from None
-    return Tac3DFrame(str(head.get("SN", "")), index, stamp, recv_time, serial, fields, head)
-
-
-def _item(item: dict, payload: bytes):
-    name, kind = item["name"], item.get("type", "mat")
-    try:
-        offset, length = int(item.get("offset", 0)), int(item.get("length", 0))
-    except (TypeError, ValueError):
-        raise FrameError(f"data item {name!r}: offset and length must be integers") from None
-    if offset < 0 or length < 0 or offset + length > len(payload):
-        raise FrameError(
-            f"data item {name!r}: bytes {offset}..{offset + length} outside the payload "
-            f"({len(payload)} bytes)"
-        )
-    raw = payload[offset : offset + length]
-    if kind == "mat":
-        dtype = _DTYPES.get(str(item.get("dtype", "f64")))
-        width, height = int(item.get("width", 0)), int(item.get("height", 0))
-        if dtype is None:
-            raise FrameError(f"data item {name!r}: unknown dtype {item.get('dtype')!r}")
-        if width * height * np.dtype(dtype).itemsize != length:
-            raise FrameError(
-                f"data item {name!r}: {height} x {width} {item.get('dtype')} does not fill "
-                f"{length} bytes"
-            )
-        return np.frombuffer(raw, dtype).astype(float).reshape(height, width)
-    if kind == "f64":
-        if length != 8:
-            raise FrameError(f"data item {name!r}: an f64 needs 8 bytes, got {length}")
-        return struct.unpack("<d", raw)[0]
-    if kind == "i32":
-        if length != 4:
-            raise FrameError(f"data item {name!r}: an i32 needs 4 bytes, got {length}")
+def _item(item: tac3d_head.Item, payload: bytes):
+    raw = payload[item.offset : item.offset + item.length]
+    if item.type == "mat":
+        values = np.frombuffer(raw, _DTYPES[item.dtype]).astype(float)
+        if not np.all(np.isfinite(values)):
+            raise FrameError(f"data item {item.name!r} holds non-finite values")
+        return values.reshape(item.height, item.width)
+    if item.type == "f64":
+        value = struct.unpack("<d", raw)[0]
+        if not math.isfinite(value):
+            raise FrameError(f"data item {item.name!r} is not finite ({value})")
+        return value
+    if item.type == "i32":
         return struct.unpack("<i", raw)[0]
     return bytes(raw)  # img and unknown types: kept as bytes
 
@@ -181,9 +138,11 @@ def encode_frame(
     serial: int,
     packet_payload: int = PACKET_PAYLOAD,
     msg: str = "",
+    flow_items: bool = False,
 ) -> list[bytes]:
     """The UDP packets of one frame. `fields`: name -> (height, width) float array (sent as
-    f64 `mat`), int (i32) or float (f64)."""
+    f64 `mat`), int (i32) or float (f64). flow_items: write each data item of the head as
+    a YAML flow mapping (`- {name: ..., type: mat, ...}`)."""
     items, chunks, offset = [], [], 0
     for name, value in fields.items():
         if isinstance(value, np.ndarray):
@@ -204,59 +163,126 @@ def encode_frame(
     payload = b"".join(chunks)
     parts = [payload[k : k + packet_payload] for k in range(0, len(payload), packet_payload)]
     count = len(parts)
-    packets = [HEADER.pack(serial & 0xFFFFFFFF, count, 0) + tac3d_yaml.dumps(head).encode()]
+    text = tac3d_head.dump(head, flow_items).encode()
+    packets = [HEADER.pack(serial & 0xFFFFFFFF, count, 0) + text]
     packets += [HEADER.pack(serial & 0xFFFFFFFF, count, k + 1) + p for k, p in enumerate(parts)]
     return packets
 
 
-class FrameAssembler:
-    """Packets of one sender back into frames. `add` returns a frame when its last missing
-    packet arrives; frames still incomplete when `max_pending` newer ones are under way are
-    dropped (`incomplete`); malformed packets and frames are counted (`malformed`)."""
+MAX_PARTS = 1024
+"""Most payload packets a frame may claim (an SDK frame of six 400 x 3 matrices has 42)."""
 
-    def __init__(self, max_pending: int = 4):
+MAX_FRAME_BYTES = 1 << 20
+"""Most bytes one frame may gather (head and payload) before it is dropped [bytes]."""
+
+MAX_PENDING = 4
+"""Frames under reassembly at once, per sender; a new one evicts the oldest-started."""
+
+MAX_AGE = 0.5
+"""A frame still incomplete this long after its first packet is dropped [s]."""
+
+DROP_REASONS: tuple[str, ...] = ("malformed", "oversized", "incomplete", "bad_head")
+"""Why the assembler drops: a packet that is no Tac3D packet or disagrees with its frame
+(`malformed`), a frame over MAX_PARTS or MAX_FRAME_BYTES (`oversized`), a frame evicted or
+expired before its last packet came (`incomplete`), a complete frame whose head or fields
+fail their checks (`bad_head`)."""
+
+
+@dataclass
+class _Pending:
+    count: int
+    started: float
+    parts: dict = field(default_factory=dict)
+    size: int = 0
+
+
+class FrameAssembler:
+    """Packets of one sender back into frames, within fixed bounds (module constants): `add`
+    returns a frame when its last missing packet arrives, never raises, and holds at most
+    `max_pending` frames of at most MAX_FRAME_BYTES each (so at most max_pending x 1 MiB).
+
+    A new frame beyond `max_pending` evicts the one started longest ago (not the lowest
+    serial: a sensor that restarts its counter, or forged high serials, cannot block the
+    new frames); frames older than `max_age` [s] are dropped. `dropped` counts the drops by
+    reason (DROP_REASONS), `last_error` says the latest; `clock` [s] times the age limit."""
+
+    def __init__(self, max_pending: int = MAX_PENDING, max_age: float = MAX_AGE, clock=None):
         self.max_pending = max_pending
-        self._pending: dict[int, dict] = {}
-        self._heads: dict = {}
+        self.max_age = max_age
+        self._clock = clock or time.monotonic
+        self._pending: dict[int, _Pending] = {}
         self.packets = 0
         self.frames = 0
-        self.incomplete = 0
-        self.malformed = 0
+        self.dropped: Counter = Counter(dict.fromkeys(DROP_REASONS, 0))
         self.last_error = ""
+
+    @property
+    def incomplete(self) -> int:
+        return self.dropped["incomplete"]
+
+    @property
+    def malformed(self) -> int:
+        """Packets and frames refused as malformed, oversized or with a bad head."""
+        return self.dropped["malformed"] + self.dropped["oversized"] + self.dropped["bad_head"]
+
+    @property
+    def pending_bytes(self) -> int:
+        """Bytes held by the frames under reassembly."""
+        return sum(p.size for p in self._pending.values())
 
     def add(self, datagram: bytes, recv_time: float) -> Tac3DFrame | None:
         self.packets += 1
-        if len(datagram) < HEADER.size:
-            self._bad("a packet shorter than its header")
+        try:
+            return self._add(datagram, recv_time)
+        except Exception as exc:  # a bug must not stop the receiver: counted, dropped
+            self._drop("malformed", f"packet not handled ({type(exc).__name__}: {exc})")
             return None
+
+    def _add(self, datagram: bytes, recv_time: float) -> Tac3DFrame | None:
+        if len(datagram) < HEADER.size:
+            return self._drop("malformed", f"a {len(datagram)}-byte packet, shorter than its header")
         serial, count, number = HEADER.unpack_from(datagram)
         if number > count:
-            self._bad(f"packet {number} of a frame with {count} payload packets")
-            return None
+            return self._drop("malformed", f"packet {number} of a frame of {count} packets")
+        if count > MAX_PARTS:
+            return self._drop("oversized", f"a frame of {count} packets (at most {MAX_PARTS})")
+        now = self._clock()
+        self._expire(now)
         entry = self._pending.get(serial)
         if entry is None:
-            entry = self._pending[serial] = {"count": count, "parts": {}}
-            while len(self._pending) > self.max_pending:
-                del self._pending[min(self._pending)]
-                self.incomplete += 1
-        if entry["count"] != count:
+            while len(self._pending) >= self.max_pending:
+                oldest = min(self._pending, key=lambda s: self._pending[s].started)
+                del self._pending[oldest]
+                self._drop("incomplete", f"frame {oldest} evicted by newer frames")
+            entry = self._pending[serial] = _Pending(count, now)
+        if entry.count != count:
             del self._pending[serial]
-            self._bad(f"frame {serial}: packets disagree on the packet count")
-            return None
-        entry["parts"][number] = datagram[HEADER.size :]
-        if len(entry["parts"]) < count + 1:
+            return self._drop("malformed", f"frame {serial}: packets disagree on the count")
+        body = datagram[HEADER.size :]
+        previous = entry.parts.get(number)
+        entry.size += len(body) - (len(previous) if previous is not None else 0)
+        entry.parts[number] = body
+        if entry.size > MAX_FRAME_BYTES:
+            del self._pending[serial]
+            return self._drop("oversized", f"frame {serial} over {MAX_FRAME_BYTES} bytes")
+        if len(entry.parts) < count + 1:
             return None
         del self._pending[serial]
-        parts = entry["parts"]
+        parts = entry.parts
         payload = b"".join(parts[k] for k in range(1, count + 1))
         try:
-            frame = decode_frame(parts[0], payload, serial, recv_time, self._heads)
+            frame = decode_frame(parts[0], payload, serial, recv_time)
         except FrameError as exc:
-            self._bad(str(exc))
-            return None
+            return self._drop("bad_head", str(exc))
         self.frames += 1
         return frame
 
-    def _bad(self, why: str) -> None:
-        self.malformed += 1
+    def _expire(self, now: float) -> None:
+        for serial in [s for s, p in self._pending.items() if now - p.started > self.max_age]:
+            del self._pending[serial]
+            self._drop("incomplete", f"frame {serial} incomplete after {self.max_age:g} s")
+
+    def _drop(self, reason: str, why: str) -> None:
+        self.dropped[reason] += 1
         self.last_error = why
+        return None

@@ -145,6 +145,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from tacdexgrasp.backends.hardware_rig import RIG_ERRORS
         from tacdexgrasp.rigs import build_rig_from_config
 
+        _one_line_rig_faults()
         try:
             hardware = build_rig_from_config(args.rig_config)  # closed when the run ends
         except RIG_ERRORS as exc:
@@ -177,6 +178,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     summary = result.summary()
     _print(summary, args.json)
     return 0 if result.success or not args.strict else 1
+
+
+def _one_line_rig_faults() -> None:
+    """The real rig logs its faults (`tacdexgrasp.hardware`); without a logging setup those
+    records would reach stderr through logging's last-resort handler, beside the one line
+    `run` prints with the fault's cause. A NullHandler keeps them off stderr (a configured
+    logging still receives them)."""
+    import logging
+
+    logger = logging.getLogger("tacdexgrasp.hardware")
+    if not any(isinstance(h, logging.NullHandler) for h in logger.handlers):
+        logger.addHandler(logging.NullHandler())
 
 
 def _goal_current(rig: str, milliamps, params):

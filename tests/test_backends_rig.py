@@ -325,3 +325,76 @@ def test_the_console_sends_the_sensors_calibration_only_with_the_hand_open(light
     assert not simulated.episode.can("calibrate")
     with pytest.raises(Refused, match="simulated"):
         apply(simulated, c.CalibrateSensors())
+
+
+# -- a sensor fault under estop = "open": the hand opens before anything else -------------------
+CLOSED = np.array([0.0, 0.9, 0.8, 0.6] * 3 + [0.5, 0.6, 0.5, 0.5])
+"""[rad] a closed grip, far from the open pose (zeros)."""
+
+RUNS = 3
+"""Sensor faults per test run (20 of 20 were measured once with RUNS = 20)."""
+
+
+def _registers(bus, address: int) -> np.ndarray:
+    return np.array([bus.register(i, address, 4, signed=True) for i in range(16)])
+
+
+def test_a_sensor_fault_opens_the_hand_before_the_torque_goes_off(light_rig):
+    from tacdexgrasp.backends.leap_motor import joint_to_units
+
+    path, bus, stream = light_rig
+    open_units = joint_to_units(np.zeros(16), np.zeros(16))
+    closed_units = joint_to_units(CLOSED, np.zeros(16))
+    for run in range(RUNS):
+        stream.emitter.unmute("ring")
+        rig = build_rig_from_config(path)
+        try:
+            assert rig.hand.command(CLOSED)
+            end = time.monotonic() + 3.0
+            while time.monotonic() < end and np.abs(_registers(
+                    bus, dxl.ADDR_PRESENT_POSITION) - closed_units).max() > 20:
+                rig.wait(0.02)
+            assert np.abs(_registers(bus, dxl.ADDR_PRESENT_POSITION) - closed_units).max() <= 20
+            stream.emitter.mute("ring")
+            with pytest.raises(RigFault, match="ring"):
+                for _ in range(200):
+                    rig.wait_for_frame()
+        finally:
+            rig.close()
+        # read from the emulated servos: every goal at the open pose, every joint there, and
+        # only then torque off (the config's torque_off_on_close)
+        goals, present = (_registers(bus, a) for a in (dxl.ADDR_GOAL_POSITION,
+                                                       dxl.ADDR_PRESENT_POSITION))
+        assert np.abs(goals - open_units).max() <= 2, (run, goals)
+        assert np.abs(present - open_units).max() <= 40, (run, present)  # 0.05 rad = 33 units
+        assert rig.hand.open_reached is True
+        assert torque_untouched(bus), run
+
+
+def test_a_rig_fault_is_one_line_with_its_cause_even_without_pytest_logging(
+        light_rig, capsys, monkeypatch):
+    """Bad CRC replies are not a bus that stopped answering; the library's log records do not
+    add lines of their own (logging's last-resort handler is what a plain shell sees)."""
+    import logging
+
+    from app.cli import main
+
+    monkeypatch.setattr(logging.getLogger(), "handlers", [])  # as outside pytest
+    path, bus, _ = light_rig
+
+    def corrupt_once_torque_is_on() -> None:
+        end = time.monotonic() + 20.0
+        while time.monotonic() < end and bus.register(0, dxl.ADDR_TORQUE_ENABLE, 1) != 1:
+            time.sleep(0.01)
+        time.sleep(0.5)
+        bus.corrupt(10**6)
+
+    thread = threading.Thread(target=corrupt_once_torque_is_on, daemon=True)
+    thread.start()
+    code = main(["run", "--rig-config", str(path), "--grasp", str(GRASP), "--scenario",
+                 "lift_hold"])
+    thread.join()
+    bus.corrupt(-10**6)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert "corrupted packets (bad CRC)" in err[0] and "stopped answering" not in err[0], err

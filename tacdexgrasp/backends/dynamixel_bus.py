@@ -142,6 +142,13 @@ class BusConnection:
         self._release()
         return int(model) if result == self._s.COMM_SUCCESS else None
 
+    def ping_word(self, dxl_id: int) -> str:
+        """One ping's outcome: "ok", or what failed (timeout: nothing came back; corrupt: an
+        answer with a bad CRC or framing; busy, other)."""
+        _, result, _ = self.ph.ping(self.port, dxl_id)
+        self._release()
+        return "ok" if result == self._s.COMM_SUCCESS else self._result_word(result)
+
     def info(self, dxl_id: int) -> ServoInfo:
         """Ping and a few health registers of one servo."""
         model = self.ping(dxl_id)

@@ -48,6 +48,12 @@ from tacdexgrasp.types import JointState
 
 log = logging.getLogger("tacdexgrasp.hardware.hand")
 
+OPEN_TIMEOUT = 2.0
+"""How long closing after an "open" E-stop waits for the open pose [s]."""
+
+OPEN_TOLERANCE = 0.05
+"""A joint this close to its open-pose angle [rad] has reached it."""
+
 
 def joint_limits(config: HandConfig) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) [rad]: the URDF's limits, narrowed by the config's where it gives any."""
@@ -81,6 +87,8 @@ class LeapDynamixelHand:
         self._fault: str | None = None
         self.estopped = False
         self.torque_on = False
+        self.open_reached: bool | None = None
+        """After closing from an "open" E-stop: whether the open pose was reached."""
         self.refused = 0
         self.reads = RateMeter(clock=clock)
         self.commands = RateMeter(clock=clock)
@@ -138,9 +146,15 @@ class LeapDynamixelHand:
         return self
 
     def close(self) -> None:
-        """Stop the bus thread, disable torque if `torque_off_on_close`, close the port."""
+        """Stop the bus thread and close the port. After an E-stop under the "open" policy the
+        hand opens first: the open pose is written (on the bus thread, before anything else)
+        and waited for, up to OPEN_TIMEOUT; only then is torque disabled, if
+        `torque_off_on_close`. A faulted bus is left as its fault left it."""
         if self._thread is not None:
-            if self.config.torque_off_on_close and self._fault is None:
+            healthy = self._fault is None and self._thread.is_alive()
+            if healthy and self.estopped and self.config.estop == "open":
+                self.open_reached = self._open_and_wait()
+            if self.config.torque_off_on_close and healthy:
                 self._call(self._torque_off)
             self._stop.set()
             self._wake.set()
@@ -207,6 +221,40 @@ class LeapDynamixelHand:
             self._call(self._torque_off)
         else:
             self._set_goal(np.array(self.config.open_pose, float))
+
+    @property
+    def open_pose(self) -> np.ndarray:
+        """The E-stop's open pose (16,) [rad], inside the joint limits."""
+        return np.clip(np.array(self.config.open_pose, float), self.lower, self.upper)
+
+    def _open_and_wait(self, timeout: float | None = None) -> bool:
+        """Write the open pose now (torque on, on the bus thread) and wait until every joint
+        reads within OPEN_TOLERANCE of it; whether it was reached in `timeout` [s]."""
+        q_open = self.open_pose
+        with self._lock:
+            self._target, self._pending = q_open.copy(), None
+
+        def write() -> None:
+            if not self.torque_on:
+                self._bus.broadcast_byte(dxl.ADDR_TORQUE_ENABLE, 1)
+                self.torque_on = True
+            for _ in range(TRIES):
+                if self._bus.write_goals(joint_to_units(q_open, self._offsets)):
+                    self.commands.tick()
+                    return
+
+        self._call(write)
+        written = self._clock()
+        end = time.monotonic() + (OPEN_TIMEOUT if timeout is None else timeout)
+        while time.monotonic() < end and self._thread is not None and self._thread.is_alive():
+            state = self._state
+            if state is not None and state.stamp >= written and np.all(
+                np.abs(state.q - q_open) <= OPEN_TOLERANCE
+            ):
+                return True
+            time.sleep(0.005)
+        log.warning("the hand did not reach its open pose in %.1f s before closing", OPEN_TIMEOUT)
+        return False
 
     def rearm(self) -> None:
         """Leave the E-stop: torque on (if it was off) holding the present pose."""
@@ -295,8 +343,15 @@ class LeapDynamixelHand:
         return False
 
     def _diagnose(self, age: float) -> str:
+        """One sentence with the cause, from one ping per servo: no answer at all (power,
+        cable, U2D2), some servos silent, answers with a bad CRC (wiring, termination, baud
+        rate), or pings fine but reads failing."""
         c, bus = self.config, self._bus
-        silent = bus.silent_ids(tries=1)
+        words = {i: bus.ping_word(i) for i in c.ids}
+        silent = [i for i, w in words.items() if w == "timeout"]
+        garbled = [i for i, w in words.items() if w not in ("ok", "timeout")]
+        e = self.read_errors
+        counts = f"{e['corrupt']} corrupt packets, {e['timeout']} timeouts so far"
         if len(silent) == len(c.ids):
             return (
                 f"the hand's bus stopped answering: no servo on {c.port} has answered for "
@@ -305,11 +360,15 @@ class LeapDynamixelHand:
         if silent:
             names = ", ".join(joint_label(c.ids, i) for i in silent)
             return f"servo(s) {names} stopped answering on {c.port} ({age:.2f} s without a read)"
-        e = self.read_errors
+        if garbled:
+            return (
+                f"the hand's bus answers with corrupted packets (bad CRC) from "
+                f"{len(garbled)} of {len(c.ids)} servos for {age:.2f} s ({counts}): check the "
+                "cable, its termination and the baud rate"
+            )
         return (
             f"the hand's bus answers pings but its reads keep failing for {age:.2f} s "
-            f"({e['corrupt']} corrupt packets, {e['timeout']} timeouts so far): check the "
-            "cable, its termination and the baud rate"
+            f"({counts}): check the cable, its termination and the baud rate"
         )
 
     def _on_fault(self, reason: str) -> None:
@@ -325,7 +384,6 @@ class LeapDynamixelHand:
             if self.config.estop == "torque_off":
                 self._torque_off()
             else:
-                q_open = np.clip(self.config.open_pose, self.lower, self.upper)
-                self._bus.write_goals(joint_to_units(q_open, self._offsets))
+                self._bus.write_goals(joint_to_units(self.open_pose, self._offsets))
         except Exception as exc:  # best effort on a bus that is failing
             log.error("E-stop policy after the fault did not go out: %s", exc)

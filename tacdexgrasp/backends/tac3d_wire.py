@@ -3,11 +3,11 @@
 Every UDP packet starts with a little-endian `=IHH` header: the frame's serial number
 (uint32), the number N of payload packets (uint16) and this packet's number (uint16).
 Packet 0 carries the frame head, packets 1..N the payload, concatenated in packet order.
-The head is ASCII YAML (read and checked by `tac3d_head`) with `index`, `SN`, `timestamp` (the send time, in
-the sensor's clock [s]), `msg` and a `data` list; each item has `name`, `type` (`mat`, `f64`,
-`i32`, `img`), for `mat` a `dtype` (`f64`), `width` and `height`, and `offset` and
-`length` (bytes into the payload). Matrices are little-endian, row-major, `height` rows of
-`width` columns: 400 x 3 for `3D_Positions`, `3D_Normals`, `3D_Displacements` and
+The head is ASCII YAML (read and checked by `tac3d_head`) with `index`, `SN`, `timestamp`
+(the send time, in the sensor's clock [s]), `msg` and a `data` list; each item has `name`,
+`type` (`mat`, `f64`, `i32`, `img`), for `mat` a `dtype` (`f64`), `width` and `height`,
+and `offset` and `length` (bytes into the payload). Matrices are little-endian, row-major,
+`height` rows of `width` columns: 400 x 3 for `3D_Positions`, `3D_Normals`, `3D_Displacements` and
 `3D_Forces`, 1 x 3 for `3D_ResultantForce` and `3D_ResultantMoment`. A frame whose
 `InitializeProgress` is present and not 100 is still initialising (the receiver drops it).
 
@@ -240,7 +240,7 @@ class FrameAssembler:
 
     def _add(self, datagram: bytes, recv_time: float) -> Tac3DFrame | None:
         if len(datagram) < HEADER.size:
-            return self._drop("malformed", f"a {len(datagram)}-byte packet, shorter than its header")
+            return self._drop("malformed", f"a {len(datagram)}-byte packet (no header)")
         serial, count, number = HEADER.unpack_from(datagram)
         if number > count:
             return self._drop("malformed", f"packet {number} of a frame of {count} packets")

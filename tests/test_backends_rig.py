@@ -5,6 +5,7 @@ answers."""
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from argparse import Namespace
@@ -331,8 +332,8 @@ def test_the_console_sends_the_sensors_calibration_only_with_the_hand_open(light
 CLOSED = np.array([0.0, 0.9, 0.8, 0.6] * 3 + [0.5, 0.6, 0.5, 0.5])
 """[rad] a closed grip, far from the open pose (zeros)."""
 
-RUNS = 3
-"""Sensor faults per test run (20 of 20 were measured once with RUNS = 20)."""
+RUNS = int(os.environ.get("TDG_SENSOR_FAULT_RUNS", "3"))
+"""Sensor faults per test run (20 of 20 were measured once with TDG_SENSOR_FAULT_RUNS=20)."""
 
 
 def _registers(bus, address: int) -> np.ndarray:

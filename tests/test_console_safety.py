@@ -385,3 +385,64 @@ def test_teleop_keeps_the_wrist_in_the_workspace(tmp_path):
     loop.submit(c.TeleopPose((0.0, float("nan"), 0.2)))
     loop.step_once()
     assert "TeleopPose refused" in loop.message and "finite" in loop.message
+
+
+# -- only the console's own pages may drive it (Host and Origin checked) -------------------------
+def _status(port: int, headers: dict) -> int:
+    import http.client
+
+    connection = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+    try:
+        connection.request("GET", "/", headers=headers)
+        return connection.getresponse().status
+    finally:
+        connection.close()
+
+
+def test_a_foreign_origin_or_host_gets_no_websocket_and_no_page(served):
+    import viser
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    console, _, _ = served
+    port = console.port
+    own = f"127.0.0.1:{port}"
+    protocol = [f"viser-v{viser.__version__}"]
+    assert _status(port, {"Host": own}) == 200
+    assert _status(port, {"Host": f"localhost:{port}", "Origin": f"http://localhost:{port}"}) == 200
+    # DNS rebinding: a foreign name that resolves to this machine
+    assert _status(port, {"Host": f"evil.example:{port}"}) == 403
+    assert _status(port, {"Host": own, "Origin": "http://evil.example"}) == 403
+    # cross-site WebSocket hijacking: a page elsewhere opening the console's WebSocket
+    for origin in ("http://evil.example", f"http://127.0.0.1:{port + 1}", "null"):
+        with pytest.raises(InvalidStatus) as info:
+            connect(f"ws://{own}", origin=origin, subprotocols=protocol, open_timeout=5)
+        assert info.value.response.status_code == 403, origin
+    with pytest.raises(InvalidStatus):
+        connect(f"ws://{own}", additional_headers={"Host": f"evil.example:{port}"},
+                subprotocols=protocol, open_timeout=5)
+    with connect(f"ws://{own}", origin=f"http://{own}", subprotocols=protocol,
+                 open_timeout=5) as ws:  # the console's own page
+        assert ws.response.status_code == 101
+    assert console.server.origin_guard.refused == 6
+
+
+def test_allow_origin_admits_a_deliberate_remote_page():
+    import argparse
+
+    from app.console.options import add_arguments
+    from app.console.origin import OriginPolicy
+
+    parser = add_arguments(argparse.ArgumentParser())
+    args = parser.parse_args(["--allow-origin", "HTTP://Lab-PC.local:8080/"])
+    assert args.allow_origin == ["http://lab-pc.local:8080"]
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--allow-origin", "lab-pc.local:8080/path"])
+    policy = OriginPolicy("0.0.0.0", tuple(args.allow_origin))
+    remote = {"Host": "lab-pc.local:8080", "Origin": "http://lab-pc.local:8080"}
+    assert policy.refusal(remote, 8080, "192.168.1.5") is None
+    assert policy.refusal({"Host": "192.168.1.5:8080"}, 8080, "192.168.1.5") is None
+    assert "Host" in policy.refusal({"Host": "evil.example:8080"}, 8080, "192.168.1.5")
+    assert "Origin" in policy.refusal(
+        {"Host": "192.168.1.5:8080", "Origin": "http://evil.example"}, 8080, "192.168.1.5")
+    assert "Host" in OriginPolicy("127.0.0.1").refusal(remote, 8080, "127.0.0.1")

@@ -15,6 +15,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     add = parser.add_argument
     add("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     add("--port", type=int, default=8080, help="port (0 picks a free one; a busy one: the next)")
+    add(
+        "--allow-origin", action="append", type=_origin, metavar="URL",
+        help="also accept pages from this origin (http://name:port; repeatable): only for a "
+        "deliberate remote set-up; by default only the console's own host:port may connect",
+    )
     add("--object", default="white_box", help="built-in name or object file")
     add("--method", default=DEFAULT_METHOD, choices=list(METHODS), help="default: %(default)s")
     add("--scenario", default="transport", choices=list(SCENARIOS))
@@ -37,6 +42,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     )
     add("--rig-config", metavar="TOML", help="drive the real rig this file describes (README)")
     return parser
+
+
+def _origin(text: str) -> str:
+    from app.console.origin import parse_origin
+
+    try:
+        return parse_origin(text)
+    except ValueError as exc:
+        why = str(exc).removeprefix(f"--allow-origin {text!r} ")
+        raise argparse.ArgumentTypeError(why) from None
 
 
 def config_from_args(args: argparse.Namespace) -> EpisodeConfig:

@@ -273,7 +273,9 @@ def open_replay(
 
     recording = read_recording(Path(path))
     records = recording.frames()
-    server = viser.ViserServer(host=host, port=port, verbose=verbose)
+    from app.console.origin import OriginPolicy, guarded_viser_server
+
+    server = guarded_viser_server(OriginPolicy(host), host=host, port=port, verbose=verbose)
     server.gui.configure_theme(show_share_button=False, brand_color=(230, 120, 20))
     cam = server.initial_camera
     cam.position, cam.look_at, cam.up = CAMERA_POSITION, CAMERA_LOOK_AT, (0.0, 0.0, 1.0)

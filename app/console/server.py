@@ -24,6 +24,7 @@ from app.console.controls import ClientControls
 from app.console.frame import ViewFrame
 from app.console.lock import ControlLock
 from app.console.loop import ConsoleLoop, Notice
+from app.console.origin import OriginPolicy, guarded_viser_server
 from app.console.panels import MonitorPanel
 from app.console.scene import SceneView
 from app.console.teleop import TeleopGizmo
@@ -95,10 +96,12 @@ class Console:
     """Server, loop, views, lock and the connected sessions.
 
     The episode is built before the server starts, so a bad object or method fails before
-    anything listens. hold_for_viewer: the simulation waits for the first browser. presets:
-    the presets folder; recorder: a `recording.ConsoleRecorder` (None: no recording); record:
-    start recording at once. `start()` runs the loop on a thread (tests, benchmarks);
-    `serve_forever()` blocks. `port_warning` says when the requested port was busy.
+    anything listens. allow_origins: origins besides its own whose pages may connect
+    (`origin.py`; foreign Host or Origin headers get 403). hold_for_viewer: the simulation
+    waits for the first browser. presets: the presets folder; recorder: a
+    `recording.ConsoleRecorder` (None: no recording); record: start recording at once.
+    `start()` runs the loop on a thread (tests, benchmarks); `serve_forever()` blocks.
+    `port_warning` says when the requested port was busy.
     """
 
     def __init__(
@@ -114,6 +117,7 @@ class Console:
         presets="presets",
         recorder=None,
         record: bool = False,
+        allow_origins: tuple[str, ...] = (),
     ):
         self.loop = ConsoleLoop(
             config,
@@ -126,7 +130,9 @@ class Console:
             presets=presets,
             recorder=recorder,
         )
-        self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
+        self.server = guarded_viser_server(  # only its own pages may drive it (origin.py)
+            OriginPolicy(host, tuple(allow_origins)), host=host, port=port, verbose=verbose
+        )
         self.port_warning = ""
         if port and self.server.get_port() != port:
             self.port_warning = (
@@ -334,6 +340,7 @@ def run_console(args) -> int:
         presets=getattr(args, "presets", "presets"),
         recorder=recorder,
         record=bool(getattr(args, "record", False)),
+        allow_origins=tuple(getattr(args, "allow_origin", None) or ()),
     )
     host = getattr(args, "host", "127.0.0.1")
     if console.port_warning:

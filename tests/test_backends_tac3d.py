@@ -297,3 +297,154 @@ def test_tac3d_listen_says_when_nothing_arrives(capsys):
     (port,) = free_udp_ports(1)
     assert hardware_cli.run(listen_args(port, frames=1, timeout=0.2)) == 1
     assert f"no frame on UDP port {port}" in capsys.readouterr().err
+
+
+# -- what faces the network: bounded reassembly, checked heads, a receiver nothing stops --------
+def _fields() -> dict:
+    fields = sensor_fields(pressed("index"), Mount())
+    fields["InitializeProgress"] = 100
+    return fields
+
+
+def test_reassembly_is_bounded_and_forged_serials_cannot_block_new_frames():
+    from tacdexgrasp.backends import tac3d_wire as wire
+
+    now = [0.0]
+    assembler = FrameAssembler(clock=lambda: now[0])
+    # four 9-byte datagrams with high serials (a frame of one payload packet, never finished)
+    for i in range(4):
+        assert assembler.add(wire.HEADER.pack(0xFFFFFFF0 + i, 1, 0) + b"x", 0.0) is None
+    # a real frame (serial 3, below all of them: a sensor that restarted) still comes through
+    frames = [assembler.add(d, 0.0) for d in encode_frame("SN1", 3, 0.0, _fields(), 3)]
+    assert frames[-1] is not None and frames[-1].index == 3 and frames[-1].serial == 3
+    # a frame that claims 65535 parts is refused at its first packet; one that gathers more
+    # than MAX_FRAME_BYTES is dropped, and the pending bytes stay bounded throughout
+    part = b"\0" * 60000
+    assert assembler.add(wire.HEADER.pack(77, 65535, 1) + part, 0.0) is None
+    assert assembler.dropped["oversized"] == 1 and assembler.pending_bytes < 100
+    for k in range(1, 40):
+        assembler.add(wire.HEADER.pack(78, 1000, k) + part, 0.0)
+        assert assembler.pending_bytes <= wire.MAX_PENDING * wire.MAX_FRAME_BYTES
+    assert assembler.dropped["oversized"] >= 2 and assembler.pending_bytes <= 21 * 60000
+    # frames left incomplete expire after MAX_AGE
+    now[0] = 10.0
+    assert assembler.add(wire.HEADER.pack(5, 2, 0) + b"a: 1", 0.0) is None
+    assert assembler.pending_bytes == 4 and assembler.incomplete >= 3
+    assert assembler.last_error
+
+
+def _crafted(rng: random.Random) -> list[list[bytes]]:
+    """Datagram sequences that stopped or blinded the old receiver, and random ones."""
+    from tacdexgrasp.backends import tac3d_wire as wire
+
+    def frame(head: str, payload: bytes = b"\0" * 8, serial: int = 900) -> list[bytes]:
+        return [wire.HEADER.pack(serial, 1, 0) + head.encode(), wire.HEADER.pack(serial, 1, 1)
+                + payload]
+
+    item = "data:\n- {name: 3D_Forces, type: mat, dtype: f64, width: %s, height: %s, offset: 0, "
+    item += "length: 8}\n"
+    sequences = [
+        frame("SN: EMU-INDEX\nindex: 1\n" + item % ("abc", 1)),
+        frame("SN: EMU-INDEX\nindex: 1\n" + item % (-1, -8)),
+        frame("SN: EMU-INDEX\nindex: .inf\n"),
+        frame("SN: EMU-INDEX\nindex: 5\nInitializeProgress: abc\n"),
+        frame("SN: EMU-INDEX\ndata:\n- {name: InitializeProgress, type: f64, offset: 0, "
+              "length: 8}\n", b"\0\0\0\0\0\0\xf8\x7f"),  # a NaN progress
+        frame("- " * 3000 + "x\n"),
+        frame("[" * 3000 + "]" * 3000),
+        frame("a: &a [1, 2]\nb: [*a, *a, *a]\n"),
+        frame("SN: EMU-INDEX\nindex: 99999999999999999999999\n"),
+        frame("k: " + "v" * 20000 + "\n"),  # a head over MAX_HEAD_BYTES
+        frame("SN: EMU-INDEX\ndata: 7\n"),
+        frame("SN: EMU-INDEX\nindex: 2\ndata:\n- {name: a, type: f64, offset: 4, length: 8}\n"),
+        frame("SN: EMU-INDEX\ntimestamp: 2001-02-30\n"),
+        frame("\xff\xfe garbage", b""),
+        [wire.HEADER.pack(0xFFFFFFF0 + i, 1, 0) + b"x" for i in range(4)],
+        [wire.HEADER.pack(4242, 65535, k) + b"\0" * 60000 for k in range(1, 4)],
+        [wire.HEADER.pack(4243, 200, k) + b"\0" * 60000 for k in range(1, 20)],
+        [b"", b"\x01", b"\x00" * 7],
+        [wire.HEADER.pack(11, 1, 5)],  # a packet number above the count
+    ]
+    for _ in range(40):
+        n = rng.randrange(1, 4)
+        sequences.append([
+            rng.randbytes(rng.randrange(0, 64)) if rng.random() < 0.3 else
+            wire.HEADER.pack(rng.getrandbits(32), rng.randrange(0, 8), rng.randrange(0, 8))
+            + rng.randbytes(rng.randrange(0, 1500))
+            for _ in range(n)
+        ])
+    return sequences
+
+
+def test_no_datagram_stops_the_receiver_and_every_valid_frame_is_decoded():
+    """Loopback fuzz: crafted and random datagrams, before, between and inside valid frames
+    (block and flow-style heads); every valid frame is decoded, memory stays bounded, the
+    drops are counted by reason, and a frame with a foreign SN does not redirect $C."""
+    import socket
+
+    from tacdexgrasp.backends import tac3d_wire as wire
+
+    rng = random.Random(25)
+    (port,) = free_udp_ports(1)
+    sensors = Tac3DSensors(config({"index": port}, timeout_s=0.0)).start()
+    emitter = Tac3DEmitter({"index": port}, mounts=MOUNTS)
+    spoofer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    spoofer.bind(("127.0.0.1", 0))
+    spoofer.setblocking(False)
+    decoded, sent = [], 0
+    sensors.on_frame = lambda finger, frame, reading: decoded.append(frame.index)
+    fields = sensor_fields(pressed("index"), MOUNTS["index"])
+    pad = sensors._pads["index"]
+
+    def settle(n_sent: int) -> None:  # paced: the kernel's buffer never overflows
+        end = time.monotonic() + 5.0
+        while pad.datagrams < n_sent and time.monotonic() < end:
+            time.sleep(0.001)
+
+    peak = 0
+    try:
+        for k, garbage in enumerate(_crafted(rng)):
+            index = k + 1
+            packets = encode_frame("EMU-INDEX", index, 0.0, fields, serial=1000 + index,
+                                   flow_items=k % 2 == 1)
+            cut = rng.randrange(1, len(packets))
+            mixed = packets[:cut] + garbage[:4] + packets[cut:] if len(garbage) <= 4 else (
+                garbage + packets)
+            for datagram in mixed:
+                emitter.send_packets("index", [datagram])
+                sent += 1
+                if len(datagram) > 8000:
+                    settle(sent)
+            settle(sent)
+            peak = max(peak, pad.assembler.pending_bytes)
+            assert sensors._thread.is_alive()
+        # a frame from another SN, sent from another address, is dropped and not followed
+        spoof = encode_frame("AD2-9999X", 10**6, 0.0, fields, serial=5)
+        for datagram in spoof:
+            spoofer.sendto(datagram, ("127.0.0.1", port))
+            sent += 1
+        settle(sent)
+        assert sensors.calibrate() == ["index"]
+        time.sleep(0.05)
+        emitter.poll_commands()
+        assert emitter.commands["index"] == [b"$C"]
+        assert _nothing(spoofer)
+    finally:
+        sensors.close()
+        emitter.close()
+        spoofer.close()
+    n_valid = len(_crafted(random.Random(25)))
+    assert decoded == list(range(1, n_valid + 1)), decoded
+    assert peak <= wire.MAX_PENDING * wire.MAX_FRAME_BYTES
+    drops = {**pad.assembler.dropped, **pad.dropped}  # kept after close
+    print("fuzz drops:", drops, "peak pending bytes:", peak, "datagrams:", sent)
+    assert drops["bad_head"] >= 12 and drops["oversized"] >= 2 and drops["malformed"] >= 3
+    assert drops["wrong_sn"] == 1 and drops["error"] == 0
+
+
+def _nothing(sock) -> bool:
+    try:
+        sock.recv(16)
+    except BlockingIOError:
+        return True
+    return False

@@ -176,7 +176,7 @@ MAX_FRAME_BYTES = 1 << 20
 """Most bytes one frame may gather (head and payload) before it is dropped [bytes]."""
 
 MAX_PENDING = 4
-"""Frames under reassembly at once, per sender; a new one evicts the oldest-started."""
+"""Frames under reassembly at once, per port; a new one evicts the least advanced."""
 
 MAX_AGE = 0.5
 """A frame still incomplete this long after its first packet is dropped [s]."""
@@ -201,9 +201,10 @@ class FrameAssembler:
     returns a frame when its last missing packet arrives, never raises, and holds at most
     `max_pending` frames of at most MAX_FRAME_BYTES each (so at most max_pending x 1 MiB).
 
-    A new frame beyond `max_pending` evicts the one started longest ago (not the lowest
-    serial: a sensor that restarts its counter, or forged high serials, cannot block the
-    new frames); frames older than `max_age` [s] are dropped. `dropped` counts the drops by
+    A new frame beyond `max_pending` evicts the pending one with the fewest packets, the
+    oldest of those (never by serial: a sensor that restarts its counter, or forged high
+    serials, cannot block the new frames, and one-packet forgeries go before a real frame
+    under way); frames older than `max_age` [s] are dropped. `dropped` counts the drops by
     reason (DROP_REASONS), `last_error` says the latest; `clock` [s] times the age limit."""
 
     def __init__(self, max_pending: int = MAX_PENDING, max_age: float = MAX_AGE, clock=None):
@@ -251,9 +252,9 @@ class FrameAssembler:
         entry = self._pending.get(serial)
         if entry is None:
             while len(self._pending) >= self.max_pending:
-                oldest = min(self._pending, key=lambda s: self._pending[s].started)
-                del self._pending[oldest]
-                self._drop("incomplete", f"frame {oldest} evicted by newer frames")
+                least = min(self._pending, key=self._progress)
+                del self._pending[least]
+                self._drop("incomplete", f"frame {least} evicted by newer frames")
             entry = self._pending[serial] = _Pending(count, now)
         if entry.count != count:
             del self._pending[serial]
@@ -276,6 +277,12 @@ class FrameAssembler:
             return self._drop("bad_head", str(exc))
         self.frames += 1
         return frame
+
+    def _progress(self, serial: int) -> tuple[int, float]:
+        """Eviction order: fewest packets first, then the oldest (forged one-packet frames
+        go before a real frame under way)."""
+        entry = self._pending[serial]
+        return len(entry.parts), entry.started
 
     def _expire(self, now: float) -> None:
         for serial in [s for s, p in self._pending.items() if now - p.started > self.max_age]:

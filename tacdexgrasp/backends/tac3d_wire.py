@@ -228,8 +228,9 @@ class FrameAssembler:
 
     @property
     def pending_bytes(self) -> int:
-        """Bytes held by the frames under reassembly."""
-        return sum(p.size for p in self._pending.values())
+        """Bytes held by the frames under reassembly (safe to read from another thread: the
+        list is copied in one step under the GIL)."""
+        return sum(p.size for p in list(self._pending.values()))
 
     def add(self, datagram: bytes, recv_time: float) -> Tac3DFrame | None:
         self.packets += 1

@@ -178,6 +178,9 @@ MAX_FRAME_BYTES = 1 << 20
 MAX_PENDING = 4
 """Frames under reassembly at once, per port; a new one evicts the least advanced."""
 
+SERIAL_WINDOW = 64
+"""Serials up to this far after the last decoded frame's are the sender's next ones."""
+
 MAX_AGE = 0.5
 """A frame still incomplete this long after its first packet is dropped [s]."""
 
@@ -201,10 +204,11 @@ class FrameAssembler:
     returns a frame when its last missing packet arrives, never raises, and holds at most
     `max_pending` frames of at most MAX_FRAME_BYTES each (so at most max_pending x 1 MiB).
 
-    A new frame beyond `max_pending` evicts the pending one with the fewest packets, the
-    oldest of those (never by serial: a sensor that restarts its counter, or forged high
-    serials, cannot block the new frames, and one-packet forgeries go before a real frame
-    under way); frames older than `max_age` [s] are dropped. `dropped` counts the drops by
+    A new frame beyond `max_pending` evicts a pending one: first those off the sender's
+    serial sequence, then the one with the fewest packets, the oldest of those. A frame is
+    never refused for its serial: a sensor that restarts its counter, or forged high
+    serials, cannot block the new frames, and forgeries go before a real frame under way.
+    Frames older than `max_age` [s] are dropped. `dropped` counts the drops by
     reason (DROP_REASONS), `last_error` says the latest; `clock` [s] times the age limit."""
 
     def __init__(self, max_pending: int = MAX_PENDING, max_age: float = MAX_AGE, clock=None):
@@ -212,6 +216,7 @@ class FrameAssembler:
         self.max_age = max_age
         self._clock = clock or time.monotonic
         self._pending: dict[int, _Pending] = {}
+        self._last_serial: int | None = None
         self.packets = 0
         self.frames = 0
         self.dropped: Counter = Counter(dict.fromkeys(DROP_REASONS, 0))
@@ -277,13 +282,17 @@ class FrameAssembler:
         except FrameError as exc:
             return self._drop("bad_head", str(exc))
         self.frames += 1
+        self._last_serial = serial
         return frame
 
-    def _progress(self, serial: int) -> tuple[int, float]:
-        """Eviction order: fewest packets first, then the oldest (forged one-packet frames
-        go before a real frame under way)."""
+    def _progress(self, serial: int) -> tuple[bool, int, float]:
+        """Eviction order: frames off the sender's serial sequence first (the next
+        SERIAL_WINDOW after the last decoded one are on it), then the fewest packets, then
+        the oldest: forged frames go before a real one under way."""
         entry = self._pending[serial]
-        return len(entry.parts), entry.started
+        last = self._last_serial
+        on_sequence = last is not None and 0 < (serial - last) % 2**32 <= SERIAL_WINDOW
+        return on_sequence, len(entry.parts), entry.started
 
     def _expire(self, now: float) -> None:
         for serial in [s for s, p in self._pending.items() if now - p.started > self.max_age]:

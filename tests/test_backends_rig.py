@@ -84,6 +84,7 @@ def light_rig(tmp_path):
 def test_the_example_config_is_valid_and_errors_name_the_field(tmp_path):
     config = load_rig_config(EXAMPLE)
     assert config.hand.estop == "open" and config.hand.current_limit_ma == 550
+    assert config.sensors.bind == "127.0.0.1"  # not every network unless the file says so
     ports = {s.finger: s.port for s in config.sensors.sensors}
     assert ports == {"index": 9988, "middle": 9989, "ring": 9990, "thumb": 9991}
     assert config.arm.type == "fixed" and config.camera.point_cloud is None
@@ -97,6 +98,7 @@ def test_the_example_config_is_valid_and_errors_name_the_field(tmp_path):
         ('[arm]\ntype = "ur"\n', ["[arm] field 'host'"]),
         ("[hand]\nbaud = 'fast'\n", ["[hand] field 'baud'", "integer"]),
         ("[wrist]\n", ["'wrist'", "valid"]),
+        ('[sensors]\nbind = "lab"\n', ["[sensors] field 'bind'", "IPv4 address"]),
     ):
         path.write_text(text)
         with pytest.raises(RigConfigError) as info:
@@ -105,7 +107,7 @@ def test_the_example_config_is_valid_and_errors_name_the_field(tmp_path):
 
 
 def test_a_rig_from_its_config_file_runs_behind_the_rig_interface(light_rig):
-    path, bus, _ = light_rig
+    path, bus, stream = light_rig
     rig = build_rig_from_config(path)
     try:
         assert rig.truth is None and rig.taxel_grid == (20, 20) and rig.tactile_rate_hz == 30
@@ -122,6 +124,12 @@ def test_a_rig_from_its_config_file_runs_behind_the_rig_interface(light_rig):
         rates = rig.rates()
         assert rates["hand"]["read_hz"] > 5 and min(rates["tactile_hz"].values()) > 5
         assert "hand read" in rig.status_line() and "fixed wrist" in rig.status_line()
+        assert "dropped" not in rig.status_line()
+        stream.emitter.send_packets("ring", [b"\x01\x02"])  # a stray datagram: counted
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end and "dropped" not in rig.status_line():
+            time.sleep(0.01)
+        assert "(dropped: 1 malformed)" in rig.status_line()
         # no camera: the prediction stage fails and says what to do instead
         episode = Episode(EpisodeConfig(object="white_box"), rig=rig)
         assert episode.predict() is None and episode.stage == Stage.FAILED
@@ -176,8 +184,12 @@ def test_a_missing_sensor_is_reported_before_any_motor_moves(light_rig):
 def test_hardware_check_says_what_answers_and_what_is_missing(light_rig, capsys):
     path, bus, stream = light_rig
     args = Namespace(hardware_command="check", rig_config=str(path), seconds=0.6, json=False)
+    stray = threading.Thread(target=_stray_heads, args=(stream.emitter, "index", 0.3))
+    stray.start()
     assert hardware_cli.run(args) == 0
+    stray.join()
     out = capsys.readouterr().out
+    assert "bad_head" in out and "dropped:" in out, out
     assert "16 of 16 servos answer" in out and "fast sync read of all servos" in out
     assert "index sensor on UDP port" in out and "frames/s" in out
     assert "no arm" in out and "everything answers" in out
@@ -189,6 +201,17 @@ def test_hardware_check_says_what_answers_and_what_is_missing(light_rig, capsys)
     assert "MISSING" in out and "3 (index_dip)" in out
     assert "ring sensor on UDP port" in out and "no frames" in out
     assert torque_untouched(bus)
+
+
+def _stray_heads(emitter, finger: str, seconds: float) -> None:
+    """Frames with a bad head on one sensor's port for `seconds` (a thread's body)."""
+    from tacdexgrasp.backends.tac3d_wire import HEADER
+
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        emitter.send_packets(finger, [HEADER.pack(7, 1, 0) + b"index: .inf\n",
+                                      HEADER.pack(7, 1, 1) + b"\0" * 8])
+        time.sleep(0.02)
 
 
 def torque_untouched(bus) -> bool:

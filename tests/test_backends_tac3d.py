@@ -448,3 +448,36 @@ def _nothing(sock) -> bool:
     except BlockingIOError:
         return True
     return False
+
+
+def test_tac3d_listen_goes_on_after_a_bad_head_and_counts_the_drop(capsys):
+    """The issue's repro: one bad head and an 8-byte part, then three valid frames."""
+    from tacdexgrasp.backends import tac3d_wire as wire
+
+    (port,) = free_udp_ports(1)
+    emitter = Tac3DEmitter({"index": port}, sns={"index": "AD2-0046R"})
+    stop = threading.Event()
+
+    def emit():
+        time.sleep(0.3)  # the listener is up
+        bad_width = "data:\n- {name: 3D_Forces, type: mat, width: abc, height: 1, length: 8}\n"
+        for head in (bad_width, "InitializeProgress: abc"):
+            emitter.send_packets("index", [wire.HEADER.pack(9, 1, 0) + head.encode(),
+                                           wire.HEADER.pack(9, 1, 1) + b"\0" * 8])
+        k = 0
+        while not stop.is_set() and k < 100:
+            emitter.send(TactileFrame(0.0, k, {"index": pressed("index")}), 10.0 + k)
+            k += 1
+            time.sleep(0.03)
+
+    thread = threading.Thread(target=emit, daemon=True)
+    thread.start()
+    try:
+        assert hardware_cli.run(listen_args(port, frames=3, timeout=3.0)) == 0
+    finally:
+        stop.set()
+        thread.join(timeout=2.0)
+        emitter.close()
+    captured = capsys.readouterr()
+    assert len(captured.out.splitlines()) == 3
+    assert f"dropped on UDP port {port}: 2 bad_head" in captured.err

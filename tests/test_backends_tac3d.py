@@ -364,6 +364,8 @@ def _crafted(rng: random.Random) -> list[list[bytes]]:
         [wire.HEADER.pack(4243, 200, k) + b"\0" * 60000 for k in range(1, 20)],
         [b"", b"\x01", b"\x00" * 7],
         [wire.HEADER.pack(11, 1, 5)],  # a packet number above the count
+        encode_frame("EMU-INDEX", 10**9, 0.0, {"3D_Positions": np.zeros((400, 3)),
+                                               "3D_Forces": np.full((400, 3), 1e308)}, 901),
     ]
     for _ in range(40):
         n = rng.randrange(1, 4)
@@ -439,7 +441,7 @@ def test_no_datagram_stops_the_receiver_and_every_valid_frame_is_decoded():
     drops = {**pad.assembler.dropped, **pad.dropped}  # kept after close
     print("fuzz drops:", drops, "peak pending bytes:", peak, "datagrams:", sent)
     assert drops["bad_head"] >= 12 and drops["oversized"] >= 2 and drops["malformed"] >= 3
-    assert drops["wrong_sn"] == 1 and drops["error"] == 0
+    assert drops["wrong_sn"] == 1 and drops["bad"] == 1 and drops["error"] == 0
 
 
 def _nothing(sock) -> bool:

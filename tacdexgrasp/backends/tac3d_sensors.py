@@ -50,6 +50,11 @@ RESTART_GAP below it or comes after RESTART_SILENCE [s] without frames: then the
 restarted its counter."""
 
 
+MAX_POSITION = 1.0
+MAX_FORCE = 1000.0
+"""A frame with a point beyond MAX_POSITION [m] of the pad or a point force beyond MAX_FORCE
+[N] (a Tac3D reads tens of N) is refused: such values could only overflow downstream."""
+
 DRAIN_BATCH = 256
 """Most datagrams read from one port before the others get their turn."""
 
@@ -76,8 +81,14 @@ def pad_reading(frame: Tac3DFrame, finger: str, sensor: SensorConfig, config: Se
             f"(grid {rows} x {cols})"
         )
     R, t = sensor.mount.rotation, sensor.mount.translation
-    positions = (P * config.position_unit) @ R.T + t
-    forces = config.force_sign * (F @ R.T)
+    with np.errstate(over="ignore", invalid="ignore"):
+        positions = (P * config.position_unit) @ R.T + t
+        forces = config.force_sign * (F @ R.T)
+    if not (np.abs(positions).max() <= MAX_POSITION and np.abs(forces).max() <= MAX_FORCE):
+        raise FrameError(
+            f"{finger}: 3D_Positions beyond {MAX_POSITION:g} m or 3D_Forces beyond "
+            f"{MAX_FORCE:g} N per point (no sensor reads that)"
+        )
     N = frame.mat("3D_Normals")
     normals = config.normal_sign * (N @ R.T) if N is not None and N.shape == (n, 3) else None
     press = np.clip(-forces[:, 2], 0.0, None)

@@ -145,6 +145,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from tacdexgrasp.backends.hardware_rig import RIG_ERRORS
         from tacdexgrasp.rigs import build_rig_from_config
 
+        _one_line_rig_faults()
         try:
             hardware = build_rig_from_config(args.rig_config)  # closed when the run ends
         except RIG_ERRORS as exc:
@@ -179,10 +180,29 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0 if result.success or not args.strict else 1
 
 
+<<<<<<< HEAD
 def _goal_current(rig: str, milliamps):
     """The servo configuration for --goal-current (`rigs.servo_at_current`); its errors name
     the option."""
     from tacdexgrasp.rigs import servo_at_current
+=======
+def _one_line_rig_faults() -> None:
+    """The real rig logs its faults (`tacdexgrasp.hardware`); without a logging setup those
+    records would reach stderr through logging's last-resort handler, beside the one line
+    `run` prints with the fault's cause. A NullHandler keeps them off stderr (a configured
+    logging still receives them)."""
+    import logging
+
+    logger = logging.getLogger("tacdexgrasp.hardware")
+    if not any(isinstance(h, logging.NullHandler) for h in logger.handlers):
+        logger.addHandler(logging.NullHandler())
+
+
+def _goal_current(rig: str, milliamps, params):
+    """(servo, params) for --goal-current (`rigs.with_goal_current`); its errors name the
+    option."""
+    from tacdexgrasp.rigs import with_goal_current
+>>>>>>> issue25
 
     try:
         return servo_at_current(rig, milliamps)

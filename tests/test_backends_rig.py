@@ -5,6 +5,7 @@ answers."""
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from argparse import Namespace
@@ -83,6 +84,7 @@ def light_rig(tmp_path):
 def test_the_example_config_is_valid_and_errors_name_the_field(tmp_path):
     config = load_rig_config(EXAMPLE)
     assert config.hand.estop == "open" and config.hand.current_limit_ma == 550
+    assert config.sensors.bind == "127.0.0.1"  # not every network unless the file says so
     ports = {s.finger: s.port for s in config.sensors.sensors}
     assert ports == {"index": 9988, "middle": 9989, "ring": 9990, "thumb": 9991}
     assert config.arm.type == "fixed" and config.camera.point_cloud is None
@@ -96,6 +98,7 @@ def test_the_example_config_is_valid_and_errors_name_the_field(tmp_path):
         ('[arm]\ntype = "ur"\n', ["[arm] field 'host'"]),
         ("[hand]\nbaud = 'fast'\n", ["[hand] field 'baud'", "integer"]),
         ("[wrist]\n", ["'wrist'", "valid"]),
+        ('[sensors]\nbind = "lab"\n', ["[sensors] field 'bind'", "IPv4 address"]),
     ):
         path.write_text(text)
         with pytest.raises(RigConfigError) as info:
@@ -104,7 +107,7 @@ def test_the_example_config_is_valid_and_errors_name_the_field(tmp_path):
 
 
 def test_a_rig_from_its_config_file_runs_behind_the_rig_interface(light_rig):
-    path, bus, _ = light_rig
+    path, bus, stream = light_rig
     rig = build_rig_from_config(path)
     try:
         assert rig.truth is None and rig.taxel_grid == (20, 20) and rig.tactile_rate_hz == 30
@@ -121,6 +124,12 @@ def test_a_rig_from_its_config_file_runs_behind_the_rig_interface(light_rig):
         rates = rig.rates()
         assert rates["hand"]["read_hz"] > 5 and min(rates["tactile_hz"].values()) > 5
         assert "hand read" in rig.status_line() and "fixed wrist" in rig.status_line()
+        assert "dropped" not in rig.status_line()
+        stream.emitter.send_packets("ring", [b"\x01\x02"])  # a stray datagram: counted
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end and "dropped" not in rig.status_line():
+            time.sleep(0.01)
+        assert "(dropped: 1 malformed)" in rig.status_line()
         # no camera: the prediction stage fails and says what to do instead
         episode = Episode(EpisodeConfig(object="white_box"), rig=rig)
         assert episode.predict() is None and episode.stage == Stage.FAILED
@@ -175,8 +184,12 @@ def test_a_missing_sensor_is_reported_before_any_motor_moves(light_rig):
 def test_hardware_check_says_what_answers_and_what_is_missing(light_rig, capsys):
     path, bus, stream = light_rig
     args = Namespace(hardware_command="check", rig_config=str(path), seconds=0.6, json=False)
+    stray = threading.Thread(target=_stray_heads, args=(stream.emitter, "index", 0.3))
+    stray.start()
     assert hardware_cli.run(args) == 0
+    stray.join()
     out = capsys.readouterr().out
+    assert "bad_head" in out and "dropped:" in out, out
     assert "16 of 16 servos answer" in out and "fast sync read of all servos" in out
     assert "index sensor on UDP port" in out and "frames/s" in out
     assert "no arm" in out and "everything answers" in out
@@ -188,6 +201,17 @@ def test_hardware_check_says_what_answers_and_what_is_missing(light_rig, capsys)
     assert "MISSING" in out and "3 (index_dip)" in out
     assert "ring sensor on UDP port" in out and "no frames" in out
     assert torque_untouched(bus)
+
+
+def _stray_heads(emitter, finger: str, seconds: float) -> None:
+    """Frames with a bad head on one sensor's port for `seconds` (a thread's body)."""
+    from tacdexgrasp.backends.tac3d_wire import HEADER
+
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        emitter.send_packets(finger, [HEADER.pack(7, 1, 0) + b"index: .inf\n",
+                                      HEADER.pack(7, 1, 1) + b"\0" * 8])
+        time.sleep(0.02)
 
 
 def torque_untouched(bus) -> bool:
@@ -339,3 +363,76 @@ def test_a_real_rig_reports_the_torque_of_its_files_current_and_the_caps_follow(
         assert episode.method.params.get("joint_torque_cap") == pytest.approx(0.40 * 0.93 / 1.8)
     finally:
         rig.close()
+
+
+# -- a sensor fault under estop = "open": the hand opens before anything else -------------------
+CLOSED = np.array([0.0, 0.9, 0.8, 0.6] * 3 + [0.5, 0.6, 0.5, 0.5])
+"""[rad] a closed grip, far from the open pose (zeros)."""
+
+RUNS = int(os.environ.get("TDG_SENSOR_FAULT_RUNS", "3"))
+"""Sensor faults per test run (20 of 20 were measured once with TDG_SENSOR_FAULT_RUNS=20)."""
+
+
+def _registers(bus, address: int) -> np.ndarray:
+    return np.array([bus.register(i, address, 4, signed=True) for i in range(16)])
+
+
+def test_a_sensor_fault_opens_the_hand_before_the_torque_goes_off(light_rig):
+    from tacdexgrasp.backends.leap_motor import joint_to_units
+
+    path, bus, stream = light_rig
+    open_units = joint_to_units(np.zeros(16), np.zeros(16))
+    closed_units = joint_to_units(CLOSED, np.zeros(16))
+    for run in range(RUNS):
+        stream.emitter.unmute("ring")
+        rig = build_rig_from_config(path)
+        try:
+            assert rig.hand.command(CLOSED)
+            end = time.monotonic() + 3.0
+            while time.monotonic() < end and np.abs(_registers(
+                    bus, dxl.ADDR_PRESENT_POSITION) - closed_units).max() > 20:
+                rig.wait(0.02)
+            assert np.abs(_registers(bus, dxl.ADDR_PRESENT_POSITION) - closed_units).max() <= 20
+            stream.emitter.mute("ring")
+            with pytest.raises(RigFault, match="ring"):
+                for _ in range(200):
+                    rig.wait_for_frame()
+        finally:
+            rig.close()
+        # read from the emulated servos: every goal at the open pose, every joint there, and
+        # only then torque off (the config's torque_off_on_close)
+        goals, present = (_registers(bus, a) for a in (dxl.ADDR_GOAL_POSITION,
+                                                       dxl.ADDR_PRESENT_POSITION))
+        assert np.abs(goals - open_units).max() <= 2, (run, goals)
+        assert np.abs(present - open_units).max() <= 40, (run, present)  # 0.05 rad = 33 units
+        assert rig.hand.open_reached is True
+        assert torque_untouched(bus), run
+
+
+def test_a_rig_fault_is_one_line_with_its_cause_even_without_pytest_logging(
+        light_rig, capsys, monkeypatch):
+    """Bad CRC replies are not a bus that stopped answering; the library's log records do not
+    add lines of their own (logging's last-resort handler is what a plain shell sees)."""
+    import logging
+
+    from app.cli import main
+
+    monkeypatch.setattr(logging.getLogger(), "handlers", [])  # as outside pytest
+    path, bus, _ = light_rig
+
+    def corrupt_once_torque_is_on() -> None:
+        end = time.monotonic() + 20.0
+        while time.monotonic() < end and bus.register(0, dxl.ADDR_TORQUE_ENABLE, 1) != 1:
+            time.sleep(0.01)
+        time.sleep(0.5)
+        bus.corrupt(10**6)
+
+    thread = threading.Thread(target=corrupt_once_torque_is_on, daemon=True)
+    thread.start()
+    code = main(["run", "--rig-config", str(path), "--grasp", str(GRASP), "--scenario",
+                 "lift_hold"])
+    thread.join()
+    bus.corrupt(-10**6)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert "corrupted packets (bad CRC)" in err[0] and "stopped answering" not in err[0], err

@@ -180,12 +180,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0 if result.success or not args.strict else 1
 
 
-<<<<<<< HEAD
-def _goal_current(rig: str, milliamps):
-    """The servo configuration for --goal-current (`rigs.servo_at_current`); its errors name
-    the option."""
-    from tacdexgrasp.rigs import servo_at_current
-=======
 def _one_line_rig_faults() -> None:
     """The real rig logs its faults (`tacdexgrasp.hardware`); without a logging setup those
     records would reach stderr through logging's last-resort handler, beside the one line
@@ -198,11 +192,10 @@ def _one_line_rig_faults() -> None:
         logger.addHandler(logging.NullHandler())
 
 
-def _goal_current(rig: str, milliamps, params):
-    """(servo, params) for --goal-current (`rigs.with_goal_current`); its errors name the
-    option."""
-    from tacdexgrasp.rigs import with_goal_current
->>>>>>> issue25
+def _goal_current(rig: str, milliamps):
+    """The servo configuration for --goal-current (`rigs.servo_at_current`); its errors name
+    the option."""
+    from tacdexgrasp.rigs import servo_at_current
 
     try:
         return servo_at_current(rig, milliamps)

@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from tacdexgrasp.com_regrasp import ComStage
 from tacdexgrasp.control.method import Observation, TickReport
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import make_method
@@ -54,7 +55,8 @@ from tacdexgrasp.planning.force_floor import plan_force_floor
 from tacdexgrasp.planning.grasp_file import GraspTarget
 from tacdexgrasp.planning.grasp_planner import GraspPlan, GraspPlanningError, PlannerOptions
 from tacdexgrasp.planning.grip_capacity import plan_capacity
-from tacdexgrasp.prediction import predict_grasp
+from tacdexgrasp.planning.planner import plan_grasp
+from tacdexgrasp.prediction import capture_cloud
 from tacdexgrasp.rigs import build_rig
 from tacdexgrasp.scenarios import Scenario, get_scenario
 from tacdexgrasp.tick_record import TickRecord
@@ -89,6 +91,7 @@ class Stage(StrEnum):
     CLOSING = "closing"
     GRASPED = "grasped"
     TRANSPORT = "transport"
+    REGRASP = "regrasp"
     DONE = "done"
     RELEASE = "release"
     SETDOWN = "setdown"
@@ -101,13 +104,14 @@ LEGAL: dict[str, frozenset[Stage]] = {
     "grasp": frozenset({Stage.PREDICTED}),
     "transport": frozenset({Stage.GRASPED}),
     "release": frozenset({Stage.GRASPED, Stage.TRANSPORT, Stage.DONE}),
-    "wrist": frozenset(Stage) - {Stage.APPROACH, Stage.CLOSING, Stage.SETDOWN, Stage.ESTOP},
+    "wrist": frozenset(Stage)
+    - {Stage.APPROACH, Stage.CLOSING, Stage.SETDOWN, Stage.ESTOP, Stage.REGRASP},
     "calibrate": frozenset({Stage.IDLE, Stage.PREDICTED, Stage.RELEASE, Stage.FAILED}),
 }
 """From which stages each operator action is allowed (never while the E-stop is latched).
 "wrist" covers the operator's wrist motions (`shake`, `trace_letters`, `move_wrist`): not
 while the hand approaches the pregrasp or closes, when the wrist must follow the grasp, nor
-while it sets the object down after losing its sensing. "calibrate" (re-zero a real rig's
+while it sets the object down after losing its sensing or to grasp it again (`regrasp`). "calibrate" (re-zero a real rig's
 tactile sensors) only while no finger touches anything, and only on a rig that can."""
 
 HOLDING = frozenset({Stage.GRASPED, Stage.TRANSPORT, Stage.DONE})
@@ -224,6 +228,10 @@ class Episode:
         """Every fault found so far (`sensor_health.Fault`), in the order found."""
         self.rig_fault: str | None = None
         """The rig's fault (`hardware.RigFault`) that ended the episode, or None."""
+        self._cloud: np.ndarray | None = None  # the cloud the plan came from
+        self.com: ComStage | None = None
+        """The centre-of-mass probe and regrasps (`com_regrasp`), for a method that probes."""
+        self._com_truth: float = float("nan")  # analysis only: the true offset at the probe
         self.health_check = None
         self._raw_frame = None
         self._last_good: float | None = None
@@ -259,7 +267,8 @@ class Episode:
         """Prediction stage: capture a segmented point cloud and plan a grasp from it."""
         self._require("predict")
         try:
-            self.plan = predict_grasp(self.rig.camera, self.kin, self.config.planner)
+            self._cloud = capture_cloud(self.rig.camera)
+            self.plan = plan_grasp(self._cloud, self.kin, self.config.planner)
         except GraspPlanningError as exc:
             self._fail(f"grasp planning failed: {exc}")
             return None
@@ -309,7 +318,68 @@ class Episode:
         self._gate_since: float | None = None
         self._pending_events = sorted(self.scenario.events, key=lambda e: e.time)
         self.metrics.start_transport(self.rig.time)
+        self._start_com_probe()
         self._set_stage(Stage.TRANSPORT)
+
+    # -- the centre-of-mass stage (com_regrasp) ----------------------------------------
+    def _start_com_probe(self) -> None:
+        """Probe this lift for the centre of mass, for a method that does
+        (`Composition.probes_com` and `robust.com_probe`) on an elongated planned grasp."""
+        probes = self.method.composition.probes_com and self.config.params.robust.com_probe
+        if self.com is None:
+            if not probes or self._cloud is None:
+                return
+            self.com = ComStage(self, self._cloud)
+        if ComStage.applies(self.plan, self.com.params):
+            self.com.start_lift(self.plan)
+            self._com_truth = float("nan")
+
+    def _probe_com(self, obs: Observation) -> bool:
+        """One tick of the probe during the lift; True when it has sent the episode back to
+        grasp (stage `regrasp`)."""
+        com = self.com
+        if com is None or com.probe is None:
+            return False
+        t_lift = self._trajectory.local_time(self.rig.time - self._transport_t0)
+        first = com.probe.ref is None
+        fired = com.on_lift(obs, t_lift, self.scenario.gate_time)
+        if first and com.probe is not None and com.probe.ref is not None:
+            self._com_truth = self._true_com_offset(com.probe)
+        if com.probe is None and com.estimate is not None:  # the probe concluded
+            self.metrics.com_estimated(com.estimate.s, com.estimate.offset - self._com_truth,
+                                       com.regrasps)
+        if fired:
+            self.metrics.regrasp()
+            self._set_stage(Stage.REGRASP)
+        return fired
+
+    def _true_com_offset(self, probe) -> float:
+        """Analysis only (the metrics): the true centre of mass's offset [m] along the
+        probe's long axis from the grip it starts from; NaN without the truth."""
+        com = self.truth.object_com() if self.truth is not None else None
+        if com is None:
+            return float("nan")
+        return float((com - probe.centre) @ probe.e_s) - probe.grip
+
+    def lift_start_pose(self) -> Pose:
+        """Where the wrist was when this lift began (the grasp pose)."""
+        return self._trajectory.inner.pose(0.0)
+
+    def open_hand(self) -> None:
+        """Open the hand to the plan's pregrasp (the wrist keeps its motion)."""
+        self.rig.hand.command(self.plan.q_pregrasp)
+        self.last_report = TickReport(self.rig.hand.target)
+
+    def begin_closing(self, plan: GraspPlan) -> None:
+        """Close again with `plan` from its pregrasp, the wrist at its grasp (a regrasp); the
+        lift follows the closing at once."""
+        self.plan = plan
+        self._frozen.clear()
+        self._measure_capacity(plan)
+        self.method.begin(plan.q_pregrasp, plan.dq_grasp, plan.fingers)
+        self.metrics.start_grasp(self.rig.time)
+        self._grasp_limit = self.rig.time + GRASP_STAGE_TIMEOUT
+        self._set_stage(Stage.CLOSING)
 
     def release(self) -> None:
         """Open the hand to the pregrasp and hold the wrist where it is."""
@@ -642,7 +712,11 @@ class Episode:
                     if self.truth is not None:
                         self.metrics.grasped(self.truth.object_pose(), obs.wrist)
                     self._set_stage(Stage.GRASPED)
+                    if self.com is not None and self.com.regrasps > 0:
+                        self.transport()  # a regrasp: the lift starts over at once
             return report
+        if stage == Stage.REGRASP:
+            return self.com.regrasp_step(obs)
         if stage in (Stage.GRASPED, Stage.TRANSPORT, Stage.DONE):
             if stage == Stage.TRANSPORT:
                 self._run_events()
@@ -650,7 +724,7 @@ class Episode:
                     self.metrics.end_transport(rig.time)
                     self._set_stage(Stage.DONE)
             report = self.method.transport_step(obs)
-            if stage == Stage.TRANSPORT:
+            if stage == Stage.TRANSPORT and not self._probe_com(obs):
                 self._gate_lift(report)
             return report
         return None
@@ -896,10 +970,13 @@ class Episode:
         self.run_grasp(on_tick)
         if self.stage == Stage.GRASPED:
             self.transport()
-            while self.stage in (Stage.TRANSPORT, Stage.SETDOWN):
+            again = (Stage.TRANSPORT, Stage.SETDOWN, Stage.REGRASP, Stage.CLOSING)
+            while self.stage in again:
                 self._emit(self.tick(), on_tick)
                 if self.metrics.dropped:
                     break
+                if self.stage == Stage.CLOSING and self.rig.time >= self._grasp_limit:
+                    self._fail("grasping stage did not finish (stage closing, regrasp)")
         return self.metrics.result()
 
     def switch_method(self, method: str, scenario: str) -> None:

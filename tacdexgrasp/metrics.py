@@ -80,6 +80,10 @@ class EpisodeResult:
     caps), over the true weight (`planning.force_floor`): the floor of f_max_over_g for that
     grasp; NaN where the capacity is, or where the contacts cannot hold the weight at all.
     f_max_over_floor: f_max_over_g over that floor (1 = no controller could use less).
+    com_estimate: the centre-of-mass probe's last estimate [m] along the cloud's long axis
+        from its centre (`com_regrasp`); com_error: that estimate minus the truth [m], both
+        taken from the grip at the probe (analysis only); NaN where no probe concluded.
+    regrasps: how many times the probe sent the episode back to grasp.
     """
 
     object: str
@@ -108,6 +112,9 @@ class EpisodeResult:
     grip_capacity_over_g: float = float("nan")
     force_floor_over_g: float = float("nan")
     f_max_over_floor: float = float("nan")
+    com_estimate: float = float("nan")
+    com_error: float = float("nan")
+    regrasps: int = 0
 
     @property
     def holdable(self) -> bool | None:
@@ -180,6 +187,8 @@ class MetricsTracker:
         """The plan's grip capacity over the true weight (EpisodeResult.grip_capacity_over_g)."""
         self.force_floor = float("nan")
         """The plan's force floor over the true weight (EpisodeResult.force_floor_over_g)."""
+        self.com_estimate = self.com_error = float("nan")
+        self.regrasps = 0
         keys = ("time", "stage", "target_normal", "measured_normal", "mu_est", "mass_est",
                 "mass_true", "total_force", "part_forces", "wrist_z")
         self.traces: dict[str, list] = {k: [] for k in keys}
@@ -204,6 +213,20 @@ class MetricsTracker:
         self.set_down_ok = bool(on_table) and not self.dropped
         self.in_transport = False
         self.transport_done = False
+
+    def com_estimated(self, estimate: float, error: float, regrasps: int) -> None:
+        """The centre-of-mass probe concluded: its estimate [m], its error against the truth
+        [m] (NaN without it) and the regrasps so far."""
+        self.com_estimate, self.com_error = float(estimate), float(error)
+        self.regrasps = int(regrasps)
+
+    def regrasp(self) -> None:
+        """The object is set down to be grasped again: motion in the hand counts from the
+        next grasp on (the pivot that sent it back is not a slip of the grasp that holds)."""
+        self.regrasps += 1
+        self.ref = None
+        self.in_transport = False
+        self.max_slip = self.max_rot = 0.0
 
     def mass_changed(self, mass: float) -> None:
         self.mass_true = mass
@@ -326,4 +349,7 @@ class MetricsTracker:
             grip_capacity_over_g=float(self.grip_capacity),
             force_floor_over_g=float(self.force_floor),
             f_max_over_floor=float(self.f_peak / self.force_floor),
+            com_estimate=float(self.com_estimate),
+            com_error=float(self.com_error),
+            regrasps=int(self.regrasps),
         )

@@ -241,6 +241,9 @@ class RobustParams:
         it has: a contact that a later load (a push, a shake) drives past the estimate slides
         at the true mu, read a few percent high by the pads, and would otherwise widen the
         planned cones just when the grip should tighten.
+    com_probe: probe the gentle first centimetre of an elongated object's lift for its centre
+        of mass, and when it pivots about the pads, set it down and grasp it again over the
+        estimate (`tacdexgrasp.com_regrasp`; the Episode's stage, not a controller block).
     """
 
     mu_quantile: float = bounded(1.0, 0.5, 1.0)
@@ -262,6 +265,7 @@ class RobustParams:
     side_load_window: int = bounded(0, 0, 300)
     track_squeeze_only: bool = True
     mu_hold_settled: bool = False
+    com_probe: bool = True
 
     def __post_init__(self) -> None:
         _check_numbers(
@@ -269,10 +273,9 @@ class RobustParams:
             ("mu_average", "weight_rise_window", "settle_window", "moment_window",
              "side_load_window"),
         )
-        if not isinstance(self.track_squeeze_only, bool):
-            raise ValueError(
-                f"track_squeeze_only must be true or false, got {self.track_squeeze_only!r}"
-            )
+        for name in ("track_squeeze_only", "com_probe"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
 
 
 BLOCKS: dict[str, type] = {
@@ -289,7 +292,7 @@ OWNER: dict[str, str] = {f.name: block for block, cls in BLOCKS.items() for f in
 """Field name -> the block that owns it (names are unique across blocks)."""
 assert len(OWNER) == sum(len(fields(cls)) for cls in BLOCKS.values()), "field names must be unique"
 
-BEFORE_THEY_EXISTED: dict[str, object] = {"mass_memory": 0.0}
+BEFORE_THEY_EXISTED: dict[str, object] = {"mass_memory": 0.0, "com_probe": False}
 """Fields whose default changed the controller's behaviour when they were added, with the
 value that gives the code before them: a recording's parameters that lack such a field were
 in effect with this value (`recorded_params`)."""

@@ -84,6 +84,7 @@ COMPOSITIONS: dict[str, Composition] = {
         {"estimator": ("estimator", "robust"), "allocator": ("allocator", "robust"),
          "tracker": ("tracker", "robust")},
         gates_lift=True,
+        probes_com=True,
     ),
     "tacdexgrasp": Composition(
         "tacdexgrasp", contact_closing, tactile_estimator, cone_allocation, pid_tracker,

@@ -45,6 +45,9 @@ class Composition:
     gates_lift: bool = False
     """Whether the method asks the lift to wait at its first centimetre until its grip is
     ready (`TickReport.ready`)."""
+    probes_com: bool = False
+    """Whether the Episode probes the lift of an elongated object for its centre of mass and
+    grasps it again over it (`com_regrasp`; `robust.com_probe` switches it off)."""
 
 
 class GraspMethod:

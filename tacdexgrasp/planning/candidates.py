@@ -129,6 +129,14 @@ def centroid(est: ObjectEstimate) -> np.ndarray:
     return est.centre + est.axes[:, 2] * 0.5 * float(est.extents[2])
 
 
+def com_reference(est: ObjectEstimate, options: PlannerOptions) -> np.ndarray:
+    """Where the force score takes the weight to act (3,) [m]: the centroid, moved by
+    `options.off_center` along the long axis (a grasp shifted over an estimated centre of
+    mass is scored for the weight there)."""
+    shift = 0.0 if options.off_center is None else float(options.off_center)
+    return centroid(est) + shift * est.axes[:, 0]
+
+
 def grasp_frames(est: ObjectEstimate, options: PlannerOptions) -> list[tuple[ObjectEstimate, bool]]:
     """(frame, turned) of each grasp direction: across the narrow axis, and across the long
     axis when it is no longer than `max_width` (not for a round footprint: the same)."""
@@ -185,7 +193,7 @@ def enumerate_candidates(
     for c in out:
         points, normals = planned_contacts(problem(c, 1.0, None, options))
         score = score_contacts(
-            points, normals, centroid(est), est.axes, length, options, cases=cases
+            points, normals, com_reference(est, options), est.axes, length, options, cases=cases
         )
         scored.append(replace(c, score=score, curve_cache=c.curve_cache))
     return scored, errors

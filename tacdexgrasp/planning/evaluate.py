@@ -16,7 +16,7 @@ import numpy as np
 
 from tacdexgrasp.kinematics import HandKinematics
 from tacdexgrasp.leap_hand import FINGER_JOINTS
-from tacdexgrasp.planning.candidates import Candidate, centroid
+from tacdexgrasp.planning.candidates import Candidate, com_reference
 from tacdexgrasp.planning.collision import (
     HandPoints,
     ObjectHull,
@@ -66,7 +66,7 @@ def evaluate(
     """Solve `problem` (built from `candidate`), check it with the unused fingers at each of
     `postures` (abd, flex, pip, dip) [rad] in turn (None: as in the problem) until one is
     clear, and score the reached contacts about the centroid of `estimate` (the object's,
-    not the candidate's turned frame)."""
+    not the candidate's turned frame), moved by `options.off_center` (`com_reference`)."""
     est = problem.estimate
     grasp = solve_grasp(problem, kin, options.max_tilt, GRASP_JOINT_MARGIN)
     t, R, q_grasp = grasp.t, grasp.R, grasp.q
@@ -127,7 +127,7 @@ def evaluate(
     score = score_contacts(
         np.array([c.point for c in contacts]),
         np.array([c.normal for c in contacts]),
-        centroid(estimate),
+        com_reference(estimate, options),
         estimate.axes,
         float(estimate.extents[0]),
         options,

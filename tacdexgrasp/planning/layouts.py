@@ -73,24 +73,40 @@ def layouts(profile: SideProfile, options: PlannerOptions, radius: float = 0.0) 
 def layout(
     profile: SideProfile, options: PlannerOptions, fingers: tuple[str, ...], radius: float = 0.0
 ) -> Layout:
-    """`fingers` spread along the full-width part, centred `options.off_center` (clamped);
+    """`fingers` spread along the full-width part, centred `options.off_center` (clamped; the
+    pads close up to MIN_SPACING first to reach it, `_reaching_spacing`);
     on a round section of `radius` [m] two pads sit at least MIN_ROUND_SPACING apart and
     three wrap around it at WRAP_SPACING times the radius."""
     s_lo, s_hi = _full_width_span(profile)
     room = s_hi - s_lo
     n = len(fingers)
+    least = MIN_ROUND_SPACING if radius > 0 else MIN_SPACING
     if radius > 0 and n > 2:
         s_lo, s_hi = -radius, radius  # around the circle: any s inside it
         spacing = min(FINGER_SPACING, WRAP_SPACING * radius)
     else:
-        least = MIN_ROUND_SPACING if radius > 0 else MIN_SPACING
         spacing = FINGER_SPACING if n == 1 else min(FINGER_SPACING, max(room / (n - 1), least))
-    span = spacing * (n - 1)
     wanted = 0.0 if options.off_center is None else float(options.off_center)
+    if options.off_center is not None and n > 1 and not (radius > 0 and n > 2):
+        spacing = _reaching_spacing(spacing, least, n, wanted, s_lo, s_hi)
+    span = spacing * (n - 1)
     lo, hi = s_lo + span / 2, s_hi - span / 2
     off = float(np.clip(wanted, lo, hi)) if hi >= lo else 0.5 * (s_lo + s_hi)
     positions = {f: off + spacing * ((n - 1) / 2 - i) for i, f in enumerate(fingers)}
     return Layout(fingers, positions, off)
+
+
+def _reaching_spacing(
+    spacing: float, least: float, n: int, wanted: float, s_lo: float, s_hi: float
+) -> float:
+    """The pad spacing [m] that lets `n` pads centred at `wanted` stay within [s_lo, s_hi]:
+    `spacing`, closed up as far as `least` when the pads at it would reach past the span (a
+    grasp shifted over a centre of mass far from the middle; with the thumb opposite the
+    fingers' middle, closing them up is what lets the thumb get there)."""
+    room = min(wanted - s_lo, s_hi - wanted)
+    if room <= 0:
+        return spacing
+    return float(min(spacing, max(least, 2.0 * room / (n - 1))))
 
 
 def _full_width_span(profile: SideProfile) -> tuple[float, float]:

@@ -346,11 +346,12 @@ def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
     ours and the public thresholds, and the smallest grip capacity of the object's planned
     grasps over its weight (`EpisodeResult.grip_capacity_over_g`: below 1 no controller holds
     it with that grasp), how many episodes were holdable (`EpisodeResult.holdable`) and the
-    successes among those (a failure there is the controller's). objects: the row order
-    (default the paper's)."""
+    successes among those (a failure there is the controller's), and the centre-of-mass
+    probe's mean |error| against the truth with the regrasps it made in all (`com_cell`).
+    objects: the row order (default the paper's)."""
     rows = [["Category", "Object", "G~/G", "mu~/mu", "F_max/G", "F_peak/G", "F_max/floor",
              "Success (#/K)", "Public (#/K)", "Capacity/G (min)", "Holdable (#/K)",
-             "Success if holdable"]]
+             "Success if holdable", "COM err [mm] (regrasps)"]]
     for name in _objects_in([r for r in results if r.method == method], objects):
         sel = [r for r in results if r.method == method and r.object == name]
         rows.append([
@@ -365,8 +366,24 @@ def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
             f"{sum(r.success_public for r in sel)}/{len(sel)}",
             _least([r.grip_capacity_over_g for r in sel], "{:.2f}"),
             *_holdable_cells(sel),
+            com_cell(sel),
         ])
     return rows
+
+
+def _com_numbers(results: list[EpisodeResult]) -> tuple[float, int, int]:
+    """(mean |com_error| [m] over the episodes whose probe concluded (NaN when none), how
+    many those are, the regrasps of all episodes together)."""
+    errors = [abs(r.com_error) for r in results if np.isfinite(r.com_error)]
+    mean = float(np.mean(errors)) if errors else float("nan")
+    return mean, len(errors), sum(int(r.regrasps) for r in results)
+
+
+def com_cell(results: list[EpisodeResult]) -> str:
+    """Table II's centre-of-mass cell: mean |error| [mm] (regrasps in all); "-" when no
+    probe concluded (a method or object that is not probed)."""
+    mean, n, regrasps = _com_numbers(results)
+    return "-" if n == 0 else f"{mean * 1000:.1f} ({regrasps})"
 
 
 def _holdable_counts(results: list[EpisodeResult]) -> tuple[int, int, int]:
@@ -392,7 +409,8 @@ def _least(values, fmt: str, none: str = "-") -> str:
 TABLE_TWO_CSV_HEAD = ["scenario", "method", "category", "object", "g_est_over_g",
                       "mu_est_over_mu", "f_max_over_g", "f_peak_contact_over_g", "successes",
                       "successes_public", "episodes", "grip_capacity_over_g_min",
-                      "capacity_known", "holdable", "successes_holdable", "f_max_over_floor"]
+                      "capacity_known", "holdable", "successes_holdable", "f_max_over_floor",
+                      "com_abs_error_mean", "com_probed", "regrasps"]
 
 
 def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
@@ -411,17 +429,24 @@ def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
             _least([r.grip_capacity_over_g for r in sel], "{:.4f}", none=""),
             *_holdable_counts(sel),
             f"{_finite_mean([r.f_max_over_floor for r in sel]):.4f}",
+            *_com_csv(sel),
         ])
     return rows
+
+
+def _com_csv(results: list[EpisodeResult]) -> list:
+    mean, n, regrasps = _com_numbers(results)
+    return [f"{mean:.5f}" if n else "", n, regrasps]
 
 
 EPISODE_CSV_FIELDS = ("scenario", "seed", "object", "category", "method", "rig", "success",
                       "success_public", "f_max_over_g", "f_peak_contact_over_g", "g_est_over_g",
                       "mu_est_over_mu", "max_slip", "max_rotation_deg", "lifted", "mass",
                       "friction", "failure_reason", "failure_reason_public",
-                      "grip_capacity_over_g", "force_floor_over_g", "f_max_over_floor")
+                      "grip_capacity_over_g", "force_floor_over_g", "f_max_over_floor",
+                      "com_estimate", "com_error", "regrasps")
 """Columns of episodes.csv: one row per episode (max_slip [m], max_rotation_deg [deg],
-mass [kg])."""
+mass [kg], com_estimate and com_error [m])."""
 
 
 def markdown(rows: list[list[str]]) -> str:

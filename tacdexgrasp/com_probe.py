@@ -18,9 +18,9 @@ that point give one equation per probe in the weight W and the centre of mass s_
 s, object coordinates [m]): W (s_c - s_T) = F_z (Lambda - s_T), Lambda = grip + lambda. A
 probe that lifts the object clear gives W = F_z and s_c = Lambda. `solve_com` takes the least
 squares of every probe's equations; with only pivots on one end the weight is not observable
-(any grip position gives the same equation), and a prior (the heaviest weight the probes
-allow, `weight_prior`) closes it: the estimate then errs towards the grip, and the next probe
-either lifts the object or shows which side the mass is on.
+(any grip position gives the same equation), and a prior (`weight_prior`) closes it with
+the last of them, the one nearest the mass, where an error in the weight moves the estimate
+least.
 """
 
 from __future__ import annotations
@@ -30,6 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 
 Z = np.array([0.0, 0.0, 1.0])
+
+TOP_PERCENTILE = 99.0
+"""The cloud's top height is this percentile of its points' heights (the camera's noise puts
+a few points above it)."""
 
 
 @dataclass(frozen=True)
@@ -42,7 +46,8 @@ class ComProbeParams:
     vertical grip force has stopped rising (within `plateau` of its mean over the last
     `plateau_time` [s]: the load the table leaves to the grip); min_force: least vertical grip
     force for a reading; min_length: least long extent / narrow extent for the probe to run
-    (round and square objects are not probed); max_regrasps: most regrasps per episode;
+    (round and square objects are not probed); max_regrasps: most regrasps per episode (one
+    fits the 5 s the probe may add: it fires about 1 s into the lift, the regrasp takes 2.6 s);
     alpha: the first guess's share of the way from the grip's lever to the resting end
     (`weight_prior`); end_tolerance: how far below the top's highest point the top of an
     end may be and still rest on the table; deadband: a regrasp shift smaller than this is
@@ -56,7 +61,7 @@ class ComProbeParams:
     plateau_time: float = 0.3
     min_force: float = 0.2
     min_length: float = 2.0
-    max_regrasps: int = 2
+    max_regrasps: int = 1
     alpha: float = 0.4
     end_tolerance: float = 0.0015
     deadband: float = 0.006
@@ -110,25 +115,32 @@ def contact_tilt(ref: np.ndarray, now: np.ndarray, s_hand: np.ndarray, z_hand: n
     if len(s) < 2 or float(np.ptp(s)) < 0.01:
         return float("nan")
     slope = float(spread @ (dz - dz.mean()) / (spread @ spread))
-    return float(np.arctan(slope))
+    return float(np.arcsin(np.clip(slope, -1.0, 1.0)))  # a turn by t moves z by s sin t
 
 
-def resting_ends(local: np.ndarray, tolerance: float = 0.0015, bin_width: float = 0.004):
+def resting_ends(local: np.ndarray, tolerance: float = 0.0015) -> tuple[float, float]:
     """(s_lo, s_hi) [m]: where along s the object's two ends touch the table when it tips
-    onto them, from the cloud in object coordinates (k, 3) (`ObjectEstimate.to_local`): the
-    outermost bins whose top lies within `tolerance` of the highest top (a flat top reaches
-    its ends, a lying capsule's drops over its rounded ends; the bottom mirrors the top)."""
+    onto them, from the cloud in object coordinates (k, 3) (`ObjectEstimate.to_local`; the
+    bottom mirrors the top). Each end is taken as round, of the radius r that fits both how
+    far the top stays within `tolerance` of its height (the TOP_PERCENTILE of the cloud's
+    heights, not its noisiest point) (s_flat) and how far the cloud
+    reaches (s_max): r - sqrt(2 r tolerance) = s_max - s_flat; the end rests below the
+    rounding's centre, s_max - r (a flat end: r = 2 tolerance, about at its edge; a lying
+    capsule's: its sphere's centre)."""
     local = np.asarray(local, float).reshape(-1, 3)
     if len(local) < 3:
         raise ValueError(f"resting_ends needs a cloud of >= 3 points, got {len(local)}")
     s, z = local[:, 0], local[:, 2]
-    edges = np.arange(s.min(), s.max() + bin_width, bin_width)
-    idx = np.clip(np.digitize(s, edges) - 1, 0, len(edges) - 1)
-    tops = np.full(len(edges), -np.inf)
-    np.maximum.at(tops, idx, z)
-    flat = np.flatnonzero(tops >= tops.max() - tolerance)
-    lo = edges[flat.min()]
-    hi = min(edges[flat.max()] + bin_width, float(s.max()))
+    top = s[z >= np.percentile(z, TOP_PERCENTILE) - tolerance]
+    root = np.sqrt(2.0 * tolerance)
+
+    def end(reach: float, flat: float) -> float:
+        gap = max(reach - flat, 0.0)
+        radius = ((root + np.sqrt(root**2 + 4.0 * gap)) / 2.0) ** 2
+        return reach - radius
+
+    hi = end(float(s.max()), float(top.max()))
+    lo = -end(-float(s.min()), -float(top.min()))
     return float(lo), float(hi)
 
 
@@ -147,19 +159,22 @@ class ProbeReading:
 
 
 def weight_prior(readings: list[ProbeReading], alpha: float) -> float:
-    """[N] the weight taken when the probes cannot tell it: the heaviest grip force seen over
-    (1 - alpha) ** k for k probes that all pivoted on the same end (each one more shows the
-    mass lies further out than the last guess)."""
-    k = sum(1 for r in readings if r.pivot)
-    fmax = max(r.force for r in readings)
-    return float(fmax / (1.0 - alpha) ** max(k, 1))
+    """[N] the weight taken when the probes cannot tell it: the first probe's grip force
+    over (1 - alpha), which puts the centre of mass `alpha` of the way from that grip's lever
+    to the resting end (measured with the true weights: 0.24-0.56 of the way on the shampoo,
+    the offset bar and the long handle), and never less than any grip force seen."""
+    return float(max(readings[0].force / (1.0 - alpha), max(r.force for r in readings)))
 
 
 def solve_com(readings: list[ProbeReading], alpha: float = 0.4) -> tuple[float, float, bool]:
     """(s_c [m], W [N], observed) from the probes' equations (module doc) by least squares;
-    observed is False when the weight came from `weight_prior`."""
+    observed is False when the weight came from `weight_prior`. The last probe that lifted
+    the object clear, where there is one, is taken alone: it measures what the pivots
+    infer through the lever rule."""
     if not readings:
         raise ValueError("solve_com needs at least one probe reading")
+    clear = [r for r in readings if not r.pivot]
+    readings = clear[-1:] if clear else list(readings)
     rows, rhs = [], []
     for r in readings:
         lam = r.grip + r.lever
@@ -171,9 +186,9 @@ def solve_com(readings: list[ProbeReading], alpha: float = 0.4) -> tuple[float, 
             rhs += [r.force, r.force * lam]
     A, b = np.array(rows), np.array(rhs)
     observed = np.linalg.matrix_rank(A, tol=1e-6) >= 2
-    if not observed:
-        A = np.vstack([A, [0.0, 1.0]])
-        b = np.append(b, weight_prior(readings, alpha))
+    if not observed:  # pivots on one end: the last one (nearest the mass) and the prior
+        A = np.array([A[-1], [0.0, 1.0]])
+        b = np.array([b[-1], weight_prior(readings, alpha)])
     (p, w), *_ = np.linalg.lstsq(A, b, rcond=None)
     if not w > 0:
         raise ValueError(f"the probes give no positive weight ({w:.3f} N)")

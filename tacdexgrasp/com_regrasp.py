@@ -184,17 +184,11 @@ class ComStage:
             return False
         self.probe = None
         self.readings.append(reading)
-        s_c, weight, observed = solve_com(self._for_solve(), self.params.alpha)
+        s_c, weight, observed = solve_com(self.readings, self.params.alpha)
         self.estimates.append(ComEstimate(s_c, s_c - reading.grip, weight, observed, reading))
         if not reading.pivot or self.regrasps >= self.params.max_regrasps:
             return False
         return self._begin_regrasp(s_c, reading)
-
-    def _for_solve(self) -> list[ProbeReading]:
-        """The readings the estimate comes from: the last probe that lifted the object clear
-        (its centre of mass is then measured, not inferred), else every pivot."""
-        clear = [r for r in self.readings if not r.pivot]
-        return clear[-1:] if clear else list(self.readings)
 
     def _begin_regrasp(self, s_c: float, reading: ProbeReading) -> bool:
         ep = self.episode

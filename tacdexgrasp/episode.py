@@ -349,7 +349,7 @@ class Episode:
             self.metrics.com_estimated(com.estimate.s, com.estimate.offset - self._com_truth,
                                        com.regrasps)
         if fired:
-            self.metrics.regrasp()
+            self.metrics.regrasp(com.regrasps)
             self._set_stage(Stage.REGRASP)
         return fired
 

@@ -220,10 +220,11 @@ class MetricsTracker:
         self.com_estimate, self.com_error = float(estimate), float(error)
         self.regrasps = int(regrasps)
 
-    def regrasp(self) -> None:
-        """The object is set down to be grasped again: motion in the hand counts from the
-        next grasp on (the pivot that sent it back is not a slip of the grasp that holds)."""
-        self.regrasps += 1
+    def regrasp(self, count: int) -> None:
+        """The object is set down to be grasped again (`count` regrasps so far): motion in
+        the hand counts from the next grasp on (the pivot that sent it back is not a slip of
+        the grasp that holds)."""
+        self.regrasps = int(count)
         self.ref = None
         self.in_transport = False
         self.max_slip = self.max_rot = 0.0

@@ -43,7 +43,7 @@ def test_table_two_counts_holdable_episodes_and_their_successes_per_method():
     apple, shampoo = rows[1], rows[2]
     assert (apple[holdable], apple[among]) == ("2/3", "1/2")
     assert (shampoo[holdable], shampoo[among]) == ("0/1", "-")
-    assert table_two(runs, "cop", ["apple"])[1][holdable:] == ["1/1", "1/1"]
+    assert table_two(runs, "cop", ["apple"])[1][holdable:among + 1] == ["1/1", "1/1"]
     csv = table_two_csv(runs, "robust", "transport", ["apple", "shampoo"])
     cols = [TABLE_TWO_CSV_HEAD.index(c) for c in ("capacity_known", "holdable",
                                                   "successes_holdable")]

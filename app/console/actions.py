@@ -402,6 +402,8 @@ STAGE_TEXT = {
     Stage.RELEASE: "released: the hand is open, the wrist holds",
     Stage.ESTOP: "E-STOP latched: hand open, wrist held; Re-arm to continue",
     Stage.SETDOWN: "setting the object down on the table, then opening (the faults say why)",
+    Stage.REGRASP: "the object pivots off its centre of mass: setting it down to grasp it "
+    "again over the estimate",
 }
 """What each stage means for the operator (transport and failed are built from the episode)."""
 

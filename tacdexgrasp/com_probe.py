@@ -94,7 +94,9 @@ def grip_lever(points: np.ndarray, forces: np.ndarray, s_axis: np.ndarray) -> tu
     p = np.asarray(points, float).reshape(-1, 3)
     f = np.asarray(forces, float).reshape(-1, 3)
     if len(p) == 0 or len(p) != len(f):
-        raise ValueError(f"grip_lever needs as many points as forces (>= 1), got {len(p)}, {len(f)}")
+        raise ValueError(
+            f"grip_lever needs as many points as forces (>= 1), got {len(p)}, {len(f)}"
+        )
     fz = float(f[:, 2].sum())
     if not fz > 0:
         return float("nan"), fz

@@ -111,8 +111,9 @@ LEGAL: dict[str, frozenset[Stage]] = {
 """From which stages each operator action is allowed (never while the E-stop is latched).
 "wrist" covers the operator's wrist motions (`shake`, `trace_letters`, `move_wrist`): not
 while the hand approaches the pregrasp or closes, when the wrist must follow the grasp, nor
-while it sets the object down after losing its sensing or to grasp it again (`regrasp`). "calibrate" (re-zero a real rig's
-tactile sensors) only while no finger touches anything, and only on a rig that can."""
+while it sets the object down after losing its sensing or to grasp it again (`regrasp`).
+"calibrate" (re-zero a real rig's tactile sensors) only while no finger touches anything, and
+only on a rig that can."""
 
 HOLDING = frozenset({Stage.GRASPED, Stage.TRANSPORT, Stage.DONE})
 """Stages in which the hand holds the object."""

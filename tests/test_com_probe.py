@@ -171,3 +171,23 @@ def test_an_off_centre_object_is_grasped_again_over_its_centre_of_mass():
     assert ep.com.regrasp_time < 5.0
     _, paper = run("tacdexgrasp")  # the paper's method is not probed
     assert paper.regrasps == 0 and math.isnan(paper.com_estimate)
+
+
+def test_a_probe_that_does_not_fire_changes_nothing():
+    from tacdexgrasp.episode import Episode, EpisodeConfig
+
+    def run(on: bool):
+        config = EpisodeConfig(object="juice_pack", method="robust", seed=1, vary_object=True)
+        params = config.params.with_changes(com_probe=on)
+        return Episode(EpisodeConfig(object="juice_pack", method="robust", seed=1,
+                                     vary_object=True, params=params)).run()
+
+    probed, plain = run(True), run(False)
+    assert probed.regrasps == 0 and abs(probed.com_error) < 0.005  # centred: measured, kept
+    assert math.isnan(plain.com_estimate)
+    a, b = probed.summary(), plain.summary()
+    for key in ("com_estimate", "com_error"):
+        a.pop(key), b.pop(key)
+    assert a == b
+    for key in ("time", "total_force", "mass_est", "wrist_z"):
+        assert np.array_equal(probed.traces[key], plain.traces[key], equal_nan=True)

@@ -29,7 +29,6 @@ Errors (RigConfigError, a ValueError) name the file, the table, the field and wh
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -444,10 +443,9 @@ def load_rig_config(path: str | Path) -> RigConfig:
     where = f"rig config {str(path)!r}"
     if not path.is_file():
         raise RigConfigError(f"{where} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise RigConfigError(f"{where} is not valid TOML: {exc}") from None
+    from tacdexgrasp.safe_load import read_document
+
+    data = read_document(path, "rig config", "toml", error=RigConfigError, where=where)
     return rig_config_from_dict(data, where, path.resolve())
 
 

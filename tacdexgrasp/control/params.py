@@ -15,9 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import stat
-import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
@@ -41,10 +38,15 @@ def bounded(default, lo, hi):
 
 
 def _check_numbers(obj, integers: tuple[str, ...] = ()) -> None:
-    """Every numeric field a finite number within its range; `integers` whole numbers."""
+    """Every numeric field a finite number within its range, `integers` whole numbers; booleans
+    true or false and strings strings (a preset's "no" is no boolean)."""
     name = type(obj).__name__
     for f in fields(obj):
         value = getattr(obj, f.name)
+        if f.type == "bool" and not isinstance(value, bool):
+            raise ValueError(f"{name}.{f.name} must be true or false, got {value!r}")
+        if f.type == "str" and not isinstance(value, str):
+            raise ValueError(f"{name}.{f.name} must be a string, got {value!r}")
         if f.type in ("float", "int"):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"{name}.{f.name} must be a number, got {value!r}")
@@ -422,32 +424,16 @@ def translate_flat(data: dict) -> tuple[dict, list[str]]:
     return out, notes
 
 
-def _read_bounded(path: Path) -> bytes:
-    """The bytes of a regular file of at most MAX_PRESET_BYTES; a FIFO, device or folder is
-    refused at once (the open does not wait for a writer)."""
-    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
-    try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode):
-            raise ValueError(f"preset {path}: not a regular file; not read")
-        data = os.read(fd, MAX_PRESET_BYTES + 1)
-    finally:
-        os.close(fd)
-    if max(len(data), info.st_size) > MAX_PRESET_BYTES:
-        raise ValueError(f"preset {path}: more than the {MAX_PRESET_BYTES} bytes a preset may have")
-    return data
-
-
 def read_preset(path) -> PresetReport:
-    """Read a preset file; an old flat preset is translated and the report says how."""
+    """Read a preset file (`safe_load`: bounded, UTF-8, nesting checked, numbers finite); an
+    old flat preset is translated and the report says how."""
+    from tacdexgrasp.safe_load import read_document
+
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"preset file not found: {path}")
-    text = _read_bounded(path).decode("utf-8", errors="replace")
-    try:
-        data = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
-    except (ValueError, tomllib.TOMLDecodeError) as exc:
-        raise ValueError(f"preset {path} is not valid {path.suffix[1:]}: {exc}") from exc
+    kind = "toml" if path.suffix == ".toml" else "json"
+    data = read_document(path, "preset", kind, MAX_PRESET_BYTES)
     if not isinstance(data, dict):
         raise ValueError(f"preset {path} must hold a table of parameters")
     flat = {k: v for k, v in data.items() if not isinstance(v, dict)}

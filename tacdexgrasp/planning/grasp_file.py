@@ -50,6 +50,11 @@ FIELDS: tuple[str, ...] = ("format", "q_pregrasp", "dq_grasp", "joint_names", "o
 WRIST_SIZE = 7
 """Numbers of a wrist pose in a vector: position (3) and quaternion wxyz (4)."""
 
+NUMBER_BOUND = 10.0
+"""Largest magnitude of any number in q_pregrasp and dq_grasp: a wrist within 10 m, a
+quaternion's parts (normalised when used) and joint angles [rad] all lie far inside it, and
+nothing overflows (a norm of 1e308 parts is inf)."""
+
 LIMIT_TOLERANCE = 0.01
 """How far outside the joint limits [rad] a file's pregrasp and grasp may reach."""
 
@@ -168,6 +173,13 @@ def _vector(data: dict, key: str, where: str) -> np.ndarray:
         )
     if not np.all(np.isfinite(vec)):
         raise GraspFileError(f"{where}: field {key!r} holds non-finite numbers")
+    big = np.flatnonzero(np.abs(vec) > NUMBER_BOUND)
+    if big.size:
+        raise GraspFileError(
+            f"{where}: field {key!r} number {int(big[0]) + 1} is {vec[big[0]]:g}; every number "
+            f"must lie in [-{NUMBER_BOUND:g}, {NUMBER_BOUND:g}] (metres, quaternion parts, "
+            "radians)"
+        )
     return vec
 
 
@@ -198,7 +210,9 @@ def grasp_from_dict(data: Any, where: str = "grasp") -> GraspTarget:
         )
     if "format" in data and data["format"] != FORMAT:
         raise GraspFileError(f"{where}: field 'format' is {data['format']!r}; expected {FORMAT!r}")
-    if "joint_names" in data and list(data["joint_names"]) != list(JOINT_NAMES):
+    if "joint_names" in data and (
+        not isinstance(data["joint_names"], list) or data["joint_names"] != list(JOINT_NAMES)
+    ):
         raise GraspFileError(
             f"{where}: field 'joint_names' must list the LEAP order {', '.join(JOINT_NAMES)}"
         )
@@ -256,14 +270,14 @@ def grasp_to_dict(grasp: GraspTarget) -> dict:
 
 def load_grasp(path: str | Path) -> GraspTarget:
     """Read and validate a grasp file; GraspFileError says what is wrong."""
+    from tacdexgrasp.safe_load import read_document
+
     path = Path(path).expanduser()
+    where = f"grasp file {str(path)!r}"
     if not path.is_file():
-        raise GraspFileError(f"grasp file {str(path)!r} does not exist")
-    try:
-        data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise GraspFileError(f"grasp file {str(path)!r} is not valid JSON: {exc}") from None
-    return grasp_from_dict(data, f"grasp file {str(path)!r}")
+        raise GraspFileError(f"{where} does not exist")
+    data = read_document(path, "grasp file", "json", error=GraspFileError, where=where)
+    return grasp_from_dict(data, where)
 
 
 def save_grasp(path: str | Path, grasp, object_name: str | None = None) -> Path:

@@ -10,10 +10,8 @@ Object frame: origin at the centre of the shape's bounding box, x along the obje
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from tacdexgrasp.safe_load import read_document
 from tacdexgrasp.sim import physics
 from tacdexgrasp.sim.mesh_file import mesh_props, mesh_scale
 
@@ -115,6 +114,10 @@ class ObjectSpec:
             raise ValueError(
                 f"object field 'name' must be a snake_case key (a-z, 0-9, _), got {self.name!r}"
             )
+        if not isinstance(self.display_name, str):
+            raise ValueError(
+                f"object field 'display_name' must be a string, got {self.display_name!r}"
+            )
         if not self.display_name:
             _set(self, "display_name", self.name.replace("_", " ").title())
         _check_choice("category", self.category, CATEGORIES)
@@ -128,6 +131,10 @@ class ObjectSpec:
         if not isinstance(self.deformable, bool):
             raise ValueError(
                 f"object field 'deformable' must be true or false, got {self.deformable!r}"
+            )
+        if self.mesh_path is not None and not isinstance(self.mesh_path, str | Path):
+            raise ValueError(
+                f"object field 'mesh_path' must be a file path, got {self.mesh_path!r}"
             )
         if self.shape == "mesh":
             if not self.mesh_path:
@@ -256,6 +263,10 @@ def _float(field: str, value: Any, bounds: tuple[float, float], unit: str) -> fl
 def _float_tuple(field: str, value: Any, n: int | None = None) -> tuple[float, ...]:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         value = (value,)
+    if not isinstance(value, (list, tuple, np.ndarray)) or any(
+        isinstance(v, (bool, str)) for v in value
+    ):
+        raise ValueError(f"object field {field!r} must be a list of numbers, got {value!r}")
     try:
         out = tuple(float(v) for v in value)
     except (TypeError, ValueError):
@@ -368,16 +379,9 @@ def load_object_file(path: str | Path) -> ObjectSpec:
     if not path.is_file():
         raise ValueError(f"object file {str(path)!r} does not exist")
     suffix = path.suffix.lower()
-    try:
-        if suffix == ".toml":
-            with path.open("rb") as f:
-                data = tomllib.load(f)
-        elif suffix == ".json":
-            data = json.loads(path.read_text())
-        else:
-            raise ValueError(f"object file {str(path)!r} must end in .toml or .json")
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"object file {str(path)!r} is not valid {suffix[1:]}: {exc}") from None
+    if suffix not in (".toml", ".json"):
+        raise ValueError(f"object file {str(path)!r} must end in .toml or .json")
+    data = read_document(path, "object file", suffix[1:], where=f"object file {str(path)!r}")
     if not isinstance(data, dict):
         raise ValueError(f"object file {str(path)!r} must hold a table/object of fields")
     if set(data) == {"object"} and isinstance(data["object"], dict):
@@ -397,8 +401,13 @@ def load_object_file(path: str | Path) -> ObjectSpec:
     fields = dict(data)
     if fields.get("category") == "deformable":
         fields.setdefault("deformable", True)
+    if fields.get("mesh_path") is not None and not isinstance(fields["mesh_path"], str):
+        raise ValueError(
+            f"object file {str(path)!r}: field 'mesh_path' must be a file path (a string), "
+            f"got {fields['mesh_path']!r}"
+        )
     if fields.get("mesh_path"):
-        mesh = Path(str(fields["mesh_path"])).expanduser()
+        mesh = Path(fields["mesh_path"]).expanduser()
         if not mesh.is_absolute():
             mesh = path.parent / mesh
         if not mesh.is_file():

@@ -33,7 +33,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -42,6 +41,7 @@ import numpy as np
 from tacdexgrasp.bench import DEFAULT_RIG, Job, check_choice, resolve_objects, rig_kinds
 from tacdexgrasp.control.params import BLOCKS, OWNER, ControllerParams
 from tacdexgrasp.control.registry import DEFAULT_METHOD, METHODS
+from tacdexgrasp.safe_load import read_document
 from tacdexgrasp.scenarios import DISTURB_SCENARIOS, SCENARIOS
 from tacdexgrasp.sim.objects import BUILTIN_OBJECTS
 
@@ -209,10 +209,7 @@ def load_sweep(path) -> SweepSpec:
     if not path.is_file():
         raise SweepFileError(f"{where}: sweep file not found" if not path.exists()
                              else f"{where}: not a file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise SweepFileError(f"{where}: not valid TOML: {_one_line(exc)}") from None
+    data = read_document(path, "sweep file", "toml", error=SweepFileError, where=where)
     return parse_sweep(data, where, path.resolve().parent)
 
 

@@ -12,10 +12,10 @@ Every failure is a WhatIfError that names the preset and what is wrong with it.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from tacdexgrasp.control.params import ControllerParams, read_preset
+from tacdexgrasp.safe_load import parse_text
 from tacdexgrasp.whatif.replay import WhatIfError
 
 RECORDED = "recorded"
@@ -46,7 +46,7 @@ def _preset_file(spec: str, presets: Path | None) -> Path:
 def _value(text: str):
     """A --set value: a JSON number, true / false, or else the text itself."""
     try:
-        return json.loads(text)
+        return parse_text(text, "json", "--set")  # nesting scanned first, numbers finite
     except ValueError:
         return text
 

@@ -16,7 +16,6 @@ them on the rig), joint states, the wrist's pose. World frame, SI units, fingers
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -29,6 +28,7 @@ from tacdexgrasp.control.params import ControllerParams, recorded_params
 from tacdexgrasp.control.tactile_contacts import ContactSet
 from tacdexgrasp.recording import layout as L
 from tacdexgrasp.recording.reader import RecordingError, read_recording
+from tacdexgrasp.safe_load import parse_text
 from tacdexgrasp.types import FINGERS, JointState, TactileFrame, WristState
 
 OBSERVED: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -223,7 +223,9 @@ def _parse_params(texts: list[str], fallback: dict) -> tuple[ControllerParams, .
     out = []
     for text in texts:
         if text not in cache:
-            cache[text] = recorded_params(json.loads(text)) if text else start
+            data = parse_text(text, "json", "the recording's controller parameters",
+                              RecordingError) if text else None
+            cache[text] = recorded_params(data) if text else start
         out.append(cache[text])
     return tuple(out)
 

@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import signal
 import sys
 from dataclasses import replace
+
+from tacdexgrasp import strict_json
 
 
 class Terminated(KeyboardInterrupt):
@@ -34,7 +35,7 @@ EXIT_INTERRUPTED = {"SIGINT": 130, "SIGTERM": 143}
 
 def _print(result: dict, as_json: bool) -> None:
     if as_json:
-        print(json.dumps(result, indent=2, default=float))
+        print(strict_json.dumps(result, indent=2))
         return
     for key, value in result.items():
         if isinstance(value, float):
@@ -76,7 +77,7 @@ def cmd_perf(args: argparse.Namespace) -> int:
             args.pushes, verbose=not args.json,
         )
         if args.json:
-            print(json.dumps(result))
+            print(strict_json.dumps(result))
         return 0
     _print(result, args.json)
     return 0
@@ -281,7 +282,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="tacdexgrasp", description=__doc__.splitlines()[0])
+    from app.arg_types import SEED_MAX, OneLineParser, integer, number, port
+
+    parser = OneLineParser(prog="tacdexgrasp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     from app.console import add_arguments
     from tacdexgrasp.bench import DEFAULT_RIG, PAPER_SCENARIOS
@@ -303,7 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay = sub.add_parser("replay", help="replay a recording (.rrd) in the console")
     replay.add_argument("file", help="a recording written by --record or the console")
     replay.add_argument("--host", default="127.0.0.1", help="address to serve on (127.0.0.1)")
-    replay.add_argument("--port", type=int, default=8080, help="port (0 picks a free one)")
+    replay.add_argument("--port", type=port(), default=8080,
+                        help="port: 1-65535, or 0 for any free one; a busy port is an error")
     replay.add_argument(
         "--presets",
         default="presets",
@@ -319,12 +323,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force-direction", default="+x", choices=list(DISTURB_DIRECTIONS),
                      help="direction of the disturbance force (--scenario disturb); write "
                      "negative ones as --force-direction=-x")
-    run.add_argument("--force-scale", type=float, default=1.0,
+    run.add_argument("--force-scale", type=number(0.0, 5.0, low_open=True), default=1.0,
                      help="the disturbance force in object weights (0 < scale <= 5)")
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--seed", type=integer(0, SEED_MAX), default=0,
+                     help=f"0-{SEED_MAX}: varies the object pose; > 0 also mass and friction")
     run.add_argument("--params", help="controller preset file (.json or .toml)")
     run.add_argument("--rig", default=DEFAULT_RIG, help=rig_help)
-    run.add_argument("--goal-current", type=float, metavar="MA", help=current_help)
+    run.add_argument("--goal-current", type=number(), metavar="MA", help=current_help)
     run.add_argument("--grasp", help="grasp from an external planner (JSON, see README)")
     run.add_argument(
         "--rig-config", metavar="TOML",
@@ -335,7 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="inject a fault (repeatable): " + ", ".join(FAULTS) + " (see tacdexgrasp.faults)",
     )
     run.add_argument(
-        "--fault-onset", type=float, metavar="S",
+        "--fault-onset", type=number(0.0, 3600.0), metavar="S",
         help="faults start S s after the transport starts (default 5; solver_failure 0)",
     )
     run.add_argument("--json", action="store_true", help="print one JSON object")
@@ -365,10 +370,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--params", metavar="PRESET", help="controller preset (.json or .toml)")
     bench.add_argument("--rig", default=DEFAULT_RIG, help=rig_help)
-    bench.add_argument("--goal-current", type=float, metavar="MA", help=current_help)
+    bench.add_argument("--goal-current", type=number(), metavar="MA", help=current_help)
     bench.add_argument(
-        "--seeds", type=int, default=None,
-        help="seeds per method and object (default 5; with --faults 1)",
+        "--seeds", type=integer(1, 10_000), default=None,
+        help="seeds per method and object, 1-10000 (default 5; with --faults 1)",
     )
     bench.add_argument(
         "--faults", nargs="*", metavar="NAME[:finger]",
@@ -376,11 +381,12 @@ def build_parser() -> argparse.ArgumentParser:
         "on every finger) on rigid objects with the default method; see tacdexgrasp.faults",
     )
     bench.add_argument(
-        "--fault-onset", type=float, metavar="S",
+        "--fault-onset", type=number(0.0, 3600.0), metavar="S",
         help="with --faults: faults start S s after the transport starts (default 5; "
         "solver_failure 0)",
     )
-    bench.add_argument("--workers", type=int, default=2, help="parallel worker processes")
+    bench.add_argument("--workers", type=integer(1, 1024), default=2,
+                       help="parallel worker processes (1-1024)")
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--record", action="store_true", help="record every episode (.rrd)")
     bench.add_argument("--recordings", default="recordings", help="folder for recordings")
@@ -389,13 +395,16 @@ def build_parser() -> argparse.ArgumentParser:
     perf = sub.add_parser("perf", help="benchmarks that print their figures")
     perf.add_argument("what", choices=["sim", "socp", "console", "record", "plan", "capacity"])
     perf.add_argument("--json", action="store_true", help="print one JSON object")
-    perf.add_argument("--n", type=int, default=10_000, help="solves for `perf socp`")
-    perf.add_argument("--seconds", type=float, default=5.0, help="time for `perf sim|console`")
+    perf.add_argument("--n", type=integer(1, 10_000_000), default=10_000,
+                      help="solves for `perf socp`")
+    perf.add_argument("--seconds", type=number(0.0, 3600.0, low_open=True), default=5.0,
+                      help="time for `perf sim|console` [s]")
     perf.add_argument("--objects", nargs="+", help="`perf capacity`: objects (default: all, "
                       "built-in and tests/unseen_objects)")
-    perf.add_argument("--seeds", type=int, default=1, help="`perf capacity`: seeds per object")
+    perf.add_argument("--seeds", type=integer(1, 10_000), default=1,
+                      help="`perf capacity`: seeds per object")
     perf.add_argument("--rig", default="realistic", help="`perf capacity`: simulated rig")
-    perf.add_argument("--goal-current", type=float, metavar="MA",
+    perf.add_argument("--goal-current", type=number(), metavar="MA",
                       help="`perf capacity`: the servos' goal current [mA] (default the rig's)")
     perf.add_argument("--pushes", action="store_true",
                       help="`perf capacity`: also the six-direction test's loads")

@@ -12,10 +12,11 @@ tacdexgrasp hardware tac3d-listen --port 9988 --frames 10 [--json] [--rig-config
 from __future__ import annotations
 
 import argparse
-import json
 import queue
 import sys
 
+from app.arg_types import integer, number, port
+from tacdexgrasp import strict_json
 from tacdexgrasp.backends.rig_config import (
     TAC3D_PORTS,
     RigConfigError,
@@ -31,12 +32,16 @@ def add_parsers(subparsers) -> None:
     sub = hardware.add_subparsers(dest="hardware_command", required=True)
     check = sub.add_parser("check", help="what answers, the rates measured, what is missing")
     check.add_argument("--rig-config", required=True, help="the rig's TOML file")
-    check.add_argument("--seconds", type=float, default=2.0, help="time to measure the rates")
+    check.add_argument("--seconds", type=number(0.2, 600.0), default=2.0,
+                       help="time to measure the rates, 0.2-600 s")
     check.add_argument("--json", action="store_true", help="print one JSON object")
     listen = sub.add_parser("tac3d-listen", help="decode and print a Tac3D sensor's frames")
-    listen.add_argument("--port", type=int, default=9988, help="UDP port the sensor sends to")
-    listen.add_argument("--frames", type=int, default=10, help="frames to print")
-    listen.add_argument("--timeout", type=float, default=5.0, help="seconds to wait per frame")
+    listen.add_argument("--port", type=port(allow_any=False), default=9988,
+                        help="UDP port the sensor sends to (1-65535)")
+    listen.add_argument("--frames", type=integer(1, 1_000_000), default=10,
+                        help="frames to print")
+    listen.add_argument("--timeout", type=number(0.0, 3600.0, low_open=True), default=5.0,
+                        help="seconds to wait per frame (0-3600, above 0)")
     listen.add_argument("--rig-config", help="take the sensor's mount and signs from this file")
     listen.add_argument("--bind", default=None, help="local address (default 0.0.0.0)")
     listen.add_argument("--calibrate", action="store_true", help="send $C after the 1st frame")
@@ -63,7 +68,7 @@ def _check(args: argparse.Namespace) -> int:
                 {"part": i.part, "ok": i.ok, "text": i.text, "details": i.details} for i in items
             ],
         }
-        print(json.dumps(out, indent=2, default=_jsonable))
+        print(strict_json.dumps(out, indent=2))
     else:
         for item in items:
             print(f"{'ok     ' if item.ok else 'MISSING'}  {item.text}")
@@ -134,7 +139,7 @@ def _listen(args: argparse.Namespace) -> int:
                 return 1
             summary = frame_summary(frame, reading)
             if args.json:
-                print(json.dumps(summary, default=_jsonable), flush=True)
+                print(strict_json.dumps(summary), flush=True)
             else:
                 print(_line(summary), flush=True)
             printed += 1
@@ -168,9 +173,3 @@ def _line(s: dict) -> str:
         f" N | pad force {fmt(pad['contact_force'])} N, normal {fmt(pad['normal'])}, "
         f"CoP {fmt(pad['center_of_pressure'])} m"
     )
-
-
-def _jsonable(value):
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    return float(value) if isinstance(value, int | float) else str(value)

@@ -14,14 +14,15 @@ extra: pip install -e ".[sweep]". The file format: docs/sweep.md.
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
+
+from tacdexgrasp import strict_json
 
 
 def add_parser(sub) -> None:
     """Register the `sweep` subcommand on the CLI's subparsers."""
-    from tacdexgrasp.sweep.spec import OBJECTIVES
+    from app.arg_types import integer
+    from tacdexgrasp.sweep.spec import HARD_MAX_EPISODES, MAX_EPISODES, OBJECTIVES
 
     p = sub.add_parser(
         "sweep",
@@ -39,13 +40,14 @@ def add_parser(sub) -> None:
     p.add_argument("--out", metavar="DIR",
                    help="sweep: folder of results.parquet (default sweep_out); report: folder "
                    "for the report (default: report/ beside the results file)")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=integer(1, 4096), default=None,
                    help="episodes at once (default: this machine's cores; on a cluster, its CPUs)")
     p.add_argument("--address", metavar="ADDR",
                    help="an existing Ray cluster (e.g. auto, or ray://HOST:10001); default: a "
                    "local Ray instance")
-    p.add_argument("--max-episodes", type=int, metavar="K",
-                   help="stop after K episodes (a rerun goes on with the rest)")
+    p.add_argument("--max-episodes", type=integer(0, HARD_MAX_EPISODES), metavar="K",
+                   help=f"stop after K episodes (a rerun goes on with the rest); a sweep of more "
+                   f"than {MAX_EPISODES} episodes runs only with K >= its size")
     p.add_argument("--retry-errors", action="store_true",
                    help="rerun the episodes whose rows hold an error")
     p.add_argument("--objective", choices=list(OBJECTIVES),
@@ -55,17 +57,9 @@ def add_parser(sub) -> None:
     p.set_defaults(func=cmd_sweep)
 
 
-def _clean(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    return value
-
-
 def _print(summary: dict, as_json: bool) -> None:
     if as_json:
-        print(json.dumps(_clean(summary), indent=2, default=str))
+        print(strict_json.dumps(summary, indent=2))
         return
     for key, value in summary.items():
         if isinstance(value, float):
@@ -84,7 +78,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                          "`sweep SWEEP.toml`, or report with `sweep report RESULTS.parquet`")
     from tacdexgrasp.sweep.spec import load_sweep
 
-    spec = load_sweep(args.file)  # every field checked before Ray starts
+    spec = load_sweep(args.file, args.max_episodes)  # checked, and sized, before Ray starts
     for name in ("workers", "max_episodes"):
         value = getattr(args, name)
         lowest = 1 if name == "workers" else 0

@@ -13,8 +13,9 @@ per tick and summary.json in that folder.
 from __future__ import annotations
 
 import argparse
-import json
 import math
+
+from tacdexgrasp import strict_json
 
 
 def add_parser(sub) -> None:
@@ -78,7 +79,7 @@ def cmd_whatif(args: argparse.Namespace) -> int:
         out["read_s"] = result.load_s
         out["faithfulness_n"] = _clean(result.faithfulness_n)
         out["files"] = [str(p) for p in written]
-        print(json.dumps(out, indent=2, default=float))
+        print(strict_json.dumps(out, indent=2))
     else:
         print(summary_text(result))
         if written:

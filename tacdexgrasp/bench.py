@@ -14,7 +14,6 @@ protocol's thresholds (5 cm, 15 deg).
 from __future__ import annotations
 
 import csv
-import json
 import multiprocessing as mp
 import sys
 import time
@@ -24,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tacdexgrasp import strict_json
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import BENCH_ORDER, DEFAULT_METHOD, METHODS, PAPER_ORDER
 from tacdexgrasp.metrics import EpisodeResult
@@ -547,7 +547,7 @@ def run_bench(
     with (out / "episodes.jsonl").open("w") as fh:
         for r, j in zip(results, jobs + extra, strict=True):
             row = {"scenario": j.scenario, "seed": j.seed, **r.summary()}
-            fh.write(json.dumps(row, default=float) + "\n")
+            fh.write(strict_json.dumps(row) + "\n")
     force_runs = {}
     transport = [r for r, j in zip(main, jobs, strict=True) if j.scenario == "transport"]
     for name in FORCE_PLOT_OBJECTS:

@@ -11,7 +11,6 @@ fault_episodes.jsonl to the output folder (fault_episodes.partial.jsonl while it
 from __future__ import annotations
 
 import csv
-import json
 import multiprocessing as mp
 import sys
 import time
@@ -19,6 +18,7 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from tacdexgrasp import strict_json
 from tacdexgrasp.faults import FAULTS, PAD_FAULTS, FaultSpec
 from tacdexgrasp.types import FINGERS
 
@@ -112,7 +112,7 @@ def _run_all(jobs: list[FaultJob], workers: int, progress: bool, log=None) -> li
         if log is not None:
             row = rows[order[done - 1]]
             with open(log, "a") as fh:
-                fh.write(json.dumps(row, default=float) + "\n")
+                fh.write(strict_json.dumps(row) + "\n")
         if progress:
             elapsed = time.perf_counter() - t0
             sys.stderr.write(f"\r{done}/{len(jobs)} fault episodes  {elapsed:5.0f} s")
@@ -210,7 +210,7 @@ def run_fault_bench(out, faults=None, objects=RIGID_OBJECTS, seeds: int = 1, wor
         csv.writer(fh).writerows(rows_table)
     with (out / "fault_episodes.jsonl").open("w") as fh:
         for row in rows:
-            fh.write(json.dumps(row, default=float) + "\n")
+            fh.write(strict_json.dumps(row) + "\n")
     print(text)
     return {
         "episodes": len(rows),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from app.arg_types import PORT_HELP, SEED_MAX, integer, number, port
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import DEFAULT_METHOD, METHODS
 from tacdexgrasp.episode import EpisodeConfig
@@ -14,15 +15,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the console's options to `parser` (the lead's `tacdexgrasp console`)."""
     add = parser.add_argument
     add("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
-    add("--port", type=int, default=8080, help="port (0 picks a free one; a busy one: the next)")
+    add("--port", type=port(), default=8080, help=f"port: {PORT_HELP} (default 8080)")
     add("--object", default="white_box", help="built-in name or object file")
     add("--method", default=DEFAULT_METHOD, choices=list(METHODS), help="default: %(default)s")
     add("--scenario", default="transport", choices=list(SCENARIOS))
-    add("--seed", type=int, default=0, help="varies the object pose; > 0 also mass and friction")
+    add("--seed", type=integer(0, SEED_MAX), default=0,
+        help=f"0-{SEED_MAX}: varies the object pose; > 0 also mass and friction")
     add("--params", help="controller preset file (.json or .toml) to start with")
     add(
-        "--speed", type=float, default=1.0,
-        help="simulated seconds per wall second (0 = as fast as possible)",
+        "--speed", type=number(0.0, 100.0), default=1.0,
+        help="simulated seconds per wall second, 0-100 (0 = as fast as possible)",
     )
     add(
         "--presets", default="presets", metavar="DIR",

@@ -132,6 +132,6 @@ def run_console_bench(
 
 
 if __name__ == "__main__":
-    import json
+    from tacdexgrasp import strict_json
 
-    print(json.dumps(run_console_bench(), indent=2))
+    print(strict_json.dumps(run_console_bench(), indent=2))

@@ -128,8 +128,8 @@ def format_row(row: dict) -> str:
 
 def main(argv=None) -> int:
     import argparse
-    import json
 
+    from tacdexgrasp import strict_json
     from tacdexgrasp.perf.plan_bench import bench_objects
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -145,7 +145,7 @@ def main(argv=None) -> int:
         objects, args.seeds, args.rig, args.goal_current, args.pushes, not args.json
     )
     if args.json:
-        print(json.dumps(result))
+        print(strict_json.dumps(result))
     return 0
 
 

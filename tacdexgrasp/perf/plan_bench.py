@@ -13,11 +13,12 @@ wall time also counts the other processes' turns).
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
+
+from tacdexgrasp import strict_json
 
 UNSEEN_DIR = Path(__file__).resolve().parents[2] / "tests" / "unseen_objects"
 """The unseen-object set (object files), when the source tree is at hand."""
@@ -86,7 +87,7 @@ def main() -> None:
     args = parser.parse_args()
     result = run_plan_bench(args.seeds, verbose=not args.json)
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(strict_json.dumps(result, indent=2))
     else:
         print(
             f"planning time over {result['plans']} plans: p50 {result['p50_ms']:.0f} ms, "

@@ -33,13 +33,14 @@ machine).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from tacdexgrasp import strict_json
 
 
 def _loadavg() -> list[float]:
@@ -199,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
         out["efficiency_per_round"] = [
             (runs[i + 1]["episodes_per_s"] / b) / (runs[i]["episodes_per_s"] / a)
             for i in range(0, len(runs), n)]
-    text = json.dumps(out, indent=2)
+    text = strict_json.dumps(out, indent=2)
     if args.out:
         Path(args.out).write_text(text + "\n")
     if args.json:

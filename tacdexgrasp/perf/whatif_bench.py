@@ -21,10 +21,11 @@ forked estimator pass runs in another process).
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
+
+from tacdexgrasp import strict_json
 
 TICKS = 1800
 """Ticks of the benchmark recording (60 s at 30 Hz)."""
@@ -132,7 +133,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     result = run_whatif_bench(args.recording, args.keep, args.repeat)
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(strict_json.dumps(result, indent=2))
     else:
         for key, value in result.items():
             print(f"{key:>28}: {value:.4g}" if isinstance(value, float) else f"{key:>28}: {value}")

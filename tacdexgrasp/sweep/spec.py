@@ -53,7 +53,16 @@ SEARCH_KINDS = ("grid", "random")
 OBJECTIVES = ("success", "f_max", "pareto")
 RANGE_KEYS = ("low", "high", "num", "log")
 MAX_PARAM_SETS = 100_000
-"""Most parameter sets a sweep may expand to (a guard against a typo in a grid)."""
+"""Most parameter sets a sweep may expand to (a guard against a typo in a grid); a grid's
+size and a random search's `samples` are checked against it before any set is built."""
+
+MAX_EPISODES = 20_000
+"""Most episodes a sweep may have unless `max_episodes` (`sweep --max-episodes K`) allows
+more: its size (parameter sets x rigs x scenarios x methods x objects x seeds) is computed
+from the file before anything is built (a day of episodes on 8 cores is about 20,000)."""
+
+HARD_MAX_EPISODES = 10_000_000
+"""Most episodes `max_episodes` may allow."""
 
 
 class SweepFileError(ValueError):
@@ -202,20 +211,23 @@ class SweepSpec:
         }
 
 
-def load_sweep(path) -> SweepSpec:
-    """Read and check a sweep file (TOML); SweepFileError names the field and what is valid."""
+def load_sweep(path, max_episodes: int | None = None) -> SweepSpec:
+    """Read and check a sweep file (TOML); SweepFileError names the field and what is valid.
+    max_episodes: the episodes the run may do (allows a sweep larger than MAX_EPISODES)."""
     path = Path(path)
     where = str(path)
     if not path.is_file():
         raise SweepFileError(f"{where}: sweep file not found" if not path.exists()
                              else f"{where}: not a file")
     data = read_document(path, "sweep file", "toml", error=SweepFileError, where=where)
-    return parse_sweep(data, where, path.resolve().parent)
+    return parse_sweep(data, where, path.resolve().parent, max_episodes)
 
 
-def parse_sweep(data: dict, source: str = "<sweep>", folder=None) -> SweepSpec:
+def parse_sweep(data: dict, source: str = "<sweep>", folder=None,
+                max_episodes: int | None = None) -> SweepSpec:
     """Check sweep data (a TOML table); `folder`: where relative object and base files are
-    looked for first (default: the working directory)."""
+    looked for first (default: the working directory). Its size is checked against
+    MAX_EPISODES (or `max_episodes`, when larger) before a parameter set is built."""
     folder = Path(folder) if folder is not None else Path.cwd()
 
     def fail(fld: str, msg) -> SweepFileError:
@@ -266,6 +278,10 @@ def parse_sweep(data: dict, source: str = "<sweep>", folder=None) -> SweepSpec:
     search = _search(data.get("search", {}), fail)
     objective = _objective(data.get("objective", {}), fail)
     domains = _domains(data.get("params", {}), base, search, fail)
+    sizes = dict(params=_n_param_sets(domains, search, fail), rigs=len(rigs),
+                 scenarios=len(scenarios), methods=len(methods), objects=len(objects),
+                 seeds=len(seeds))
+    _check_size(sizes, max_episodes, fail)
     param_sets = _param_sets(domains, base, search, fail)
     return SweepSpec(source, objects, methods, scenarios, rigs, seeds, tuple(param_sets),
                      search, objective, base_label, tuple(domains))
@@ -308,9 +324,9 @@ def _seeds(data, fail) -> tuple[int, ...]:
                    "[0, 1, 2], or a count N for seeds 0 .. N-1")
     value = data["seeds"]
     if isinstance(value, int) and not isinstance(value, bool):
-        if value < 1:
-            raise fail("seeds", f"a count must be >= 1, got {value}")
-        return tuple(range(value))
+        if not 1 <= value <= HARD_MAX_EPISODES:
+            raise fail("seeds", f"a count must be in [1, {HARD_MAX_EPISODES}], got {value}")
+        return range(value)  # sized before any episode is listed
     if (not isinstance(value, list) or not value
             or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)):
         raise fail("seeds", f"must be a non-empty list of integers >= 0 or a count N, "
@@ -330,9 +346,10 @@ def _search(value, fail) -> Search:
     samples = value.get("samples")
     seed = value.get("seed", 0)
     if kind == "random":
-        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        if (isinstance(samples, bool) or not isinstance(samples, int)
+                or not 1 <= samples <= MAX_PARAM_SETS):
             raise fail("search.samples", f"a random search needs samples = N (an integer "
-                       f">= 1), got {samples!r}")
+                       f"in [1, {MAX_PARAM_SETS}]), got {samples!r}")
     elif samples is not None:
         raise fail("search.samples", "only a random search draws samples (kind = \"random\")")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -450,9 +467,10 @@ def _range(name, table, base, search: Search, fail) -> Range:
         raise fail(where, f"a log range needs low > 0, got {lo}")
     num = table.get("num")
     if search.kind == "grid":
-        if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-            raise fail(where, f"a grid range needs num = N (an integer >= 1), got {num!r}; "
-                       "or set [search] kind = \"random\"")
+        if (isinstance(num, bool) or not isinstance(num, int)
+                or not 1 <= num <= MAX_PARAM_SETS):
+            raise fail(where, f"a grid range needs num = N (an integer in [1, "
+                       f"{MAX_PARAM_SETS}]), got {num!r}; or set [search] kind = \"random\"")
     elif num is not None:
         raise fail(where, "num is for a grid; a random search draws `samples` values")
     return Range(float(lo), float(hi), log, num)
@@ -481,6 +499,29 @@ def _draw(name: str, dom, rng: np.random.Generator):
     else:
         x = rng.uniform(dom.low, dom.high)
     return _round(name, min(max(x, dom.low), dom.high))
+
+
+def _n_param_sets(domains, search: Search, fail) -> int:
+    """The most parameter sets the domains expand to (repeats after rounding are fewer),
+    computed without building them; more than MAX_PARAM_SETS is refused."""
+    if search.kind == "random":
+        return int(search.samples)
+    total = math.prod(len(d) if isinstance(d, list) else int(d.num) for d in domains.values())
+    if total > MAX_PARAM_SETS:
+        raise fail("params", f"the grid has {total} parameter sets, more than "
+                   f"{MAX_PARAM_SETS}; use [search] kind = \"random\"")
+    return total
+
+
+def _check_size(sizes: dict[str, int], max_episodes: int | None, fail) -> None:
+    """Refuse a sweep of more than MAX_EPISODES episodes unless `max_episodes` allows it."""
+    total = math.prod(sizes.values())
+    limit = max(MAX_EPISODES, max_episodes or 0)
+    if total > limit:
+        parts = " x ".join(f"{n} {k}" for k, n in sizes.items())
+        raise fail("size", f"the sweep has {total} episodes ({parts}), more than the "
+                   f"{limit} allowed; shrink it, or allow them with --max-episodes {total} "
+                   f"(at most {HARD_MAX_EPISODES})")
 
 
 def _param_sets(domains, base: ControllerParams, search: Search, fail) -> list[ParamSet]:

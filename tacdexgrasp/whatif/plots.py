@@ -12,11 +12,11 @@ Ticks where the blocks did not step are left blank (NaN).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from tacdexgrasp import strict_json
 from tacdexgrasp.types import FINGERS
 from tacdexgrasp.whatif.comparison import Comparison, cone_margin, summed_force
 from tacdexgrasp.whatif.replay import ReplayTrace
@@ -135,6 +135,6 @@ def write_plots(
 
     written.append(write_csv(cols, out / "whatif.csv"))
     summary = out / "summary.json"
-    summary.write_text(json.dumps(comparison.to_dict(), indent=2, default=float) + "\n")
+    summary.write_text(strict_json.dumps(comparison.to_dict(), indent=2) + "\n")
     written.append(summary)
     return written

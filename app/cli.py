@@ -14,14 +14,38 @@ tacdexgrasp replay recordings/FILE.rrd
 
 from __future__ import annotations
 
-import argparse
-import contextlib
 import os
 import signal
 import sys
-from dataclasses import replace
 
-from tacdexgrasp import strict_json
+
+def _exit_at_once(signum, frame) -> None:
+    """A signal while the command starts (imports, parsing): one line and the shell's exit
+    status (130 SIGINT, 143 SIGTERM), at once: nothing has started that needs cleaning up,
+    and an exception raised inside an import would become an ImportError traceback."""
+    name = "SIGTERM" if signum == signal.SIGTERM else "SIGINT"
+    os.write(2, f"tacdexgrasp: interrupted ({name}) while starting\n".encode())
+    os._exit(128 + signum)
+
+
+def _exit_at_once_on_signals() -> list:
+    """Install `_exit_at_once` for SIGINT and SIGTERM (an ignored SIGINT stays ignored, as in
+    a background job); the previous handlers, to restore."""
+    previous = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            previous.append((sig, signal.signal(sig, _exit_at_once)))
+    return previous
+
+
+if __name__ == "__main__" or os.path.basename(sys.argv[0]) == "tacdexgrasp":
+    _exit_at_once_on_signals()  # before the imports below, which take seconds
+
+import argparse  # noqa: E402
+import contextlib  # noqa: E402
+from dataclasses import replace  # noqa: E402
+
+from tacdexgrasp import strict_json  # noqa: E402
 
 
 class Terminated(KeyboardInterrupt):
@@ -454,8 +478,15 @@ def _sigterm_as_interrupt():
 
 def main(argv: list[str] | None = None) -> int:
     """Run one command; errors end in one line on stderr and exit status 2, Ctrl-C in 130
-    and SIGTERM in 143 (after the same cleanup: recordings are closed with their footer)."""
-    args = build_parser().parse_args(argv)
+    and SIGTERM in 143 (after the same cleanup: recordings are closed with their footer).
+    While the parser is built (it imports numpy, MuJoCo, ...) a signal ends the process at
+    once with the same line and status."""
+    previous = _exit_at_once_on_signals()  # building the parser imports numpy, MuJoCo, ...
+    try:
+        args = build_parser().parse_args(argv)
+    finally:
+        for sig, handler in previous:
+            signal.signal(sig, handler)
     where = f"tacdexgrasp {args.command}"
     try:
         with _sigterm_as_interrupt():
@@ -468,8 +499,25 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt as exc:
         name = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
-        print(f"{where}: interrupted ({name})", file=sys.stderr)
+        with _signals_ignored():  # a second Ctrl-C while the line is written: no traceback
+            print(f"{where}: interrupted ({name})", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED[name]
+
+
+@contextlib.contextmanager
+def _signals_ignored():
+    """SIGINT and SIGTERM ignored while inside (restored after; main thread only)."""
+    try:
+        previous = [(s, signal.signal(s, signal.SIG_IGN)) for s in (signal.SIGINT,
+                                                                   signal.SIGTERM)]
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        for sig, handler in previous:
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

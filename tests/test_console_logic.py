@@ -475,21 +475,20 @@ def test_legends_and_plot_ranges(console, viewers):
     assert mon.plot_mu.visible and mon.plot_solve.visible
 
 
-def test_a_busy_port_is_reported():
+def test_a_busy_port_is_an_error_and_port_zero_picks_a_free_one():
     import socket
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         s.listen()
         busy = s.getsockname()[1]
-        con = Console(EpisodeConfig(), port=busy, verbose=False)
-        try:
-            assert con.port != busy
-            assert con.port_warning == (
-                f"warning: port {busy} is busy; the console is on port {con.port}"
-            )
-        finally:
-            con.stop()
+        with pytest.raises(ValueError, match=f"--port {busy}: cannot serve on 127.0.0.1:{busy}"):
+            Console(EpisodeConfig(), port=busy, verbose=False)
+    con = Console(EpisodeConfig(), port=0, verbose=False)
+    try:
+        assert 0 < con.port <= 65535
+    finally:
+        con.stop()
 
 
 def test_options_are_checked_before_anything_starts(capsys, monkeypatch):

@@ -13,7 +13,6 @@ show as ghost arrows beside the recorded ones, its traces in the panel's own plo
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from pathlib import Path
@@ -269,11 +268,14 @@ def open_replay(
 ):
     """A server replaying the recording at `path`: (server, Replay), not yet started;
     `presets`: the folder the What-if panel looks preset names up in."""
+    from app.console.ports import check_port, check_served
     from tacdexgrasp.recording import read_recording
 
+    check_port(host, port)  # busy: an error before the file is read (0: any free port)
     recording = read_recording(Path(path))
     records = recording.frames()
     server = viser.ViserServer(host=host, port=port, verbose=verbose)
+    check_served(server, host, port)
     server.gui.configure_theme(show_share_button=False, brand_color=(230, 120, 20))
     cam = server.initial_camera
     cam.position, cam.look_at, cam.up = CAMERA_POSITION, CAMERA_LOOK_AT, (0.0, 0.0, 1.0)
@@ -293,14 +295,13 @@ def run_replay(path, args) -> int:
     port = int(getattr(args, "port", 8080))
     presets = getattr(args, "presets", "presets")
     server, replay = open_replay(path, host=host, port=port, presets=presets)
-    if port and server.get_port() != port:
-        print(f"warning: port {port} is busy; the replay is on port {server.get_port()}",
-              file=sys.stderr, flush=True)
     print(
         f"TacDexGrasp replay of {path} ({len(replay.records)} ticks) on "
         f"http://{host}:{server.get_port()}; Ctrl-C to stop",
         flush=True,
     )
+    if replay.problem:  # the reader read what it could: say so, with how much
+        print(f"notice: the recording is incomplete: {replay.problem}", flush=True)
     try:
         replay.run()
     except KeyboardInterrupt:

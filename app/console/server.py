@@ -25,6 +25,7 @@ from app.console.frame import ViewFrame
 from app.console.lock import ControlLock
 from app.console.loop import ConsoleLoop, Notice
 from app.console.panels import MonitorPanel
+from app.console.ports import check_port, check_served
 from app.console.scene import SceneView
 from app.console.teleop import TeleopGizmo
 from tacdexgrasp.episode import EpisodeConfig
@@ -98,7 +99,7 @@ class Console:
     anything listens. hold_for_viewer: the simulation waits for the first browser. presets:
     the presets folder; recorder: a `recording.ConsoleRecorder` (None: no recording); record:
     start recording at once. `start()` runs the loop on a thread (tests, benchmarks);
-    `serve_forever()` blocks. `port_warning` says when the requested port was busy.
+    `serve_forever()` blocks. A busy port is a ValueError (port 0: any free one).
     """
 
     def __init__(
@@ -115,6 +116,7 @@ class Console:
         recorder=None,
         record: bool = False,
     ):
+        check_port(host, port)  # busy: an error before anything starts (0: any free port)
         self.loop = ConsoleLoop(
             config,
             speed,
@@ -127,11 +129,11 @@ class Console:
             recorder=recorder,
         )
         self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
-        self.port_warning = ""
-        if port and self.server.get_port() != port:
-            self.port_warning = (
-                f"warning: port {port} is busy; the console is on port {self.server.get_port()}"
-            )
+        try:
+            check_served(self.server, host, port)
+        except ValueError:
+            self.loop.stop()
+            raise
         self.server.gui.configure_theme(
             titlebar_content=None,
             control_width="medium",
@@ -336,8 +338,6 @@ def run_console(args) -> int:
         record=bool(getattr(args, "record", False)),
     )
     host = getattr(args, "host", "127.0.0.1")
-    if console.port_warning:
-        print(console.port_warning, file=sys.stderr, flush=True)
     print(
         f"TacDexGrasp console on http://{host}:{console.port}  "
         f"({config.object} / {config.method} / {config.scenario}); presets in "

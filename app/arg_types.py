@@ -1,8 +1,8 @@
 """Numeric command-line options: finite and bounded, checked as argparse parses them, and a
 parser whose errors are one line.
 
-A bad value ends as `tacdexgrasp run: error: argument --seed: must be an integer in
-[0, 4294967295], got '-1'` and exit status 2, before anything starts.
+A bad value ends as `tacdexgrasp run: error: --seed: must be an integer >= 0 and
+<= 4294967295, got '-1'` and exit status 2, before anything starts.
 """
 
 from __future__ import annotations
@@ -21,7 +21,10 @@ class OneLineParser(argparse.ArgumentParser):
     without the usage block (`--help` still shows it)."""
 
     def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
+        message = " ".join(message.split())
+        if message.startswith("argument "):  # "argument --seed: ..." -> "--seed: ..."
+            message = message[len("argument "):]
+        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def integer(low: int, high: int):
@@ -34,7 +37,7 @@ def integer(low: int, high: int):
             value = None
         if value is None or not low <= value <= high:
             raise argparse.ArgumentTypeError(
-                f"must be an integer in [{low}, {high}], got {text!r}"
+                f"must be an integer >= {low} and <= {high}, got {text!r}"
             )
         return value
 

@@ -262,6 +262,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             rig=args.rig,
             params=args.params,
             goal_current_ma=args.goal_current,
+            fresh=args.fresh,
         )
     _print(summary, args.json)
     return 0
@@ -286,6 +287,7 @@ def cmd_fault_bench(args: argparse.Namespace) -> int:
             rig=args.rig,
             method=methods[0] if methods != list(BENCH_ORDER) else DEFAULT_METHOD,
             onset=args.fault_onset,
+            fresh=args.fresh,
         )
     _print(summary, args.json)
     return 0 if summary["nonfinite_commands"] == 0 else 1
@@ -411,6 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--workers", type=integer(1, 1024), default=2,
                        help="parallel worker processes (1-1024)")
+    bench.add_argument("--fresh", action="store_true",
+                       help="run every episode again (default: the rows already in --out "
+                       "count, so an interrupted bench goes on where it stopped)")
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--record", action="store_true", help="record every episode (.rrd)")
     bench.add_argument("--recordings", default="recordings", help="folder for recordings")
@@ -484,6 +489,8 @@ def main(argv: list[str] | None = None) -> int:
     previous = _exit_at_once_on_signals()  # building the parser imports numpy, MuJoCo, ...
     try:
         args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help, or a bad option (one line already written)
+        return exc.code if isinstance(exc.code, int) else 2
     finally:
         for sig, handler in previous:
             signal.signal(sig, handler)

@@ -14,6 +14,9 @@ protocol's thresholds (5 cm, 15 deg).
 from __future__ import annotations
 
 import csv
+import dataclasses
+import hashlib
+import json
 import multiprocessing as mp
 import sys
 import time
@@ -227,38 +230,52 @@ def _progress(done: int, total: int, t0: float, stream=sys.stderr) -> None:
 
 
 def run_jobs(jobs: list[Job], workers: int, progress: bool = True,
-             cost: Sequence[float] | None = None) -> list[EpisodeResult]:
+             cost: Sequence[float] | None = None, on_done=None) -> list[EpisodeResult]:
     """Run jobs in up to `workers` processes (1, or a single job: in this process), keeping
     the job order in the results. Jobs that differ only in method and scenario run as one
     group in one worker (`run_group`: their approach once), a group split in two where there
     are fewer groups than workers. cost: relative run times; costly groups start first so
-    that the last worker does not finish long after the others."""
+    that the last worker does not finish long after the others. on_done(i, result) is
+    called for each job as its group finishes (the bench streams its rows with it)."""
     from tacdexgrasp.shared_approach import group_jobs, split_groups
 
     t0 = time.perf_counter()
     results: list[EpisodeResult | None] = [None] * len(jobs)
+    if not jobs:
+        return []
     workers = max(1, min(int(workers), len(jobs)))
     groups = split_groups(group_jobs(jobs), workers)
     done = 0
+
+    def finished(group, res) -> None:
+        nonlocal done
+        for i, r in zip(group, res, strict=True):
+            results[i] = r
+            if on_done is not None:
+                on_done(i, r)
+        done += len(group)
+        if progress:
+            _progress(done, len(jobs), t0)
+
     if workers == 1:
         for group in groups:
-            for i, res in zip(group, run_group([jobs[i] for i in group]), strict=True):
-                results[i] = res
-            done += len(group)
-            if progress:
-                _progress(done, len(jobs), t0)
+            finished(group, run_group([jobs[i] for i in group]))
         return results  # type: ignore[return-value]
     if cost is not None:
         groups.sort(key=lambda g: -sum(cost[i] for i in g))
-    with mp.get_context("spawn").Pool(workers) as pool:
+    with mp.get_context("spawn").Pool(workers, initializer=ignore_sigint) as pool:
         items = [(group, [jobs[i] for i in group]) for group in groups]
         for group, res in pool.imap_unordered(_indexed, items):
-            for i, r in zip(group, res, strict=True):
-                results[i] = r
-            done += len(group)
-            if progress:
-                _progress(done, len(jobs), t0)
+            finished(group, res)
     return results  # type: ignore[return-value]
+
+
+def ignore_sigint() -> None:
+    """Worker processes leave Ctrl-C to the main process (it stops the pool), so that a
+    Ctrl-C in a terminal prints no traceback per worker."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _indexed(item):
@@ -463,6 +480,70 @@ def plot_results(
 
 
 
+EPISODES_FILE = "episodes.jsonl"
+"""The bench's rows, one JSON object per episode: appended as episodes finish (a group of
+jobs sharing their approach at a time), rewritten in table order at the end. A bench on a
+folder that holds some reruns only the episodes missing there (`episode_key`)."""
+
+
+def params_digest(params: ControllerParams | None) -> str:
+    """A short digest of the controller parameters (None: the defaults)."""
+    text = json.dumps((params or ControllerParams()).to_dict(), sort_keys=True)
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
+
+
+def episode_key(row: dict) -> tuple:
+    """What identifies a bench episode in its row: scenario, seed, object, method, rig,
+    controller parameters (digest) and goal current."""
+    return (row.get("scenario"), row.get("seed"), row.get("object"), row.get("method"),
+            row.get("rig"), row.get("params_key"), row.get("goal_current_ma"))
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The complete rows of a JSONL file (a line cut by a kill, or not JSON, is left out)."""
+    rows = []
+    try:
+        text = Path(path).read_text(encoding="utf-8", errors="replace")
+    except FileNotFoundError:
+        return rows
+    for line in text.splitlines():
+        try:
+            row = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(row, dict):
+            rows.append(row)
+    return rows
+
+
+def write_rows(path: Path, rows: Iterable[dict]) -> None:
+    """Write JSONL rows (strict JSON) atomically: a kill leaves the old file or the new one."""
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w") as fh:
+        for row in rows:
+            fh.write(strict_json.dumps(row) + "\n")
+    tmp.replace(path)
+
+
+def append_row(path: Path, row: dict) -> None:
+    """Append one row and flush it to the file at once (a SIGKILL keeps it)."""
+    with path.open("a") as fh:
+        fh.write(strict_json.dumps(row) + "\n")
+
+
+_FLOAT_FIELDS = tuple(f.name for f in dataclasses.fields(EpisodeResult) if f.type == "float")
+
+
+def result_from_row(row: dict) -> EpisodeResult:
+    """An EpisodeResult (without traces) from its row; null numbers are NaN again."""
+    names = {f.name for f in dataclasses.fields(EpisodeResult)} - {"traces"}
+    data = {k: row[k] for k in names if k in row}
+    for k in _FLOAT_FIELDS:
+        if k in data and data[k] is None:
+            data[k] = float("nan")
+    return EpisodeResult(**data)
+
+
 def run_bench(
     out: Path,
     seeds: int = 5,
@@ -476,6 +557,7 @@ def run_bench(
     params: ControllerParams | str | Path | None = None,
     extras: bool | None = None,
     goal_current_ma: float | None = None,
+    fresh: bool = False,
 ) -> dict:
     """Run the evaluation, print and write the tables, save the plots; return a summary.
 
@@ -486,6 +568,11 @@ def run_bench(
     robustness plots; None runs them only for the paper's full table. Bad choices raise
     ValueError before any episode runs. Writes tables.md, table1.csv, table2.csv,
     episodes.csv, episodes.jsonl and the plots to `out`.
+
+    Rows stream to out/episodes.jsonl as episodes finish; the episodes already there (the
+    same scenario, seed, object, method, rig, parameters and goal current) are not run again
+    unless `fresh`. An interruption (Ctrl-C, SIGTERM) writes the tables of what ran, then
+    raises. Plots need the traces: only episodes run now are plotted.
     """
     sel = select(objects, methods, scenarios, seeds, rig, params, goal_current_ma)
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
@@ -501,7 +588,6 @@ def run_bench(
         for s in range(sel.seeds)
     ]
     categories = {src: get_object(src).category for src in sel.objects.values()}
-    cost = [_COST.get(categories[j.object], 1.0) for j in jobs]
     if extras is None:
         extras = sel.is_paper
     extra = []
@@ -510,13 +596,71 @@ def run_bench(
             Job("cup", sel.methods[0], 0, "mass_steps", rec, sel.rig, sel.params, sel.servo),
             Job("bottle", sel.methods[0], 0, "shake", rec, sel.rig, sel.params, sel.servo),
         ]
+    everything = jobs + extra
+    names_of = {src: name for name, src in sel.objects.items()} | {"cup": "cup", "bottle": "bottle"}
+    digest = params_digest(sel.params)
+
+    def key(job: Job) -> tuple:
+        return (job.scenario, job.seed, names_of[job.object], job.method, sel.rig, digest,
+                sel.goal_current_ma)
+
+    path = out / EPISODES_FILE
+    saved = {} if fresh else {episode_key(r): r for r in read_rows(path)}
+    results: list[EpisodeResult | None] = [None] * len(everything)
+    rows: list[dict | None] = [None] * len(everything)
+    for i, job in enumerate(everything):
+        if key(job) in saved:
+            rows[i] = saved[key(job)]
+            results[i] = result_from_row(rows[i])
+    resumed = sum(r is not None for r in results)
+    write_rows(path, [r for r in rows if r is not None])  # drops a line cut by a kill
+    if resumed and progress:
+        print(f"bench: {resumed} of {len(everything)} episodes are in {path} already; running "
+              f"the other {len(everything) - resumed} (--fresh runs all)", file=sys.stderr)
+    todo = [i for i, r in enumerate(results) if r is None]
+
+    def done(k: int, result: EpisodeResult) -> None:
+        i = todo[k]
+        job = everything[i]
+        results[i] = result
+        rows[i] = {"scenario": job.scenario, "seed": job.seed, **result.summary(),
+                   "params_key": digest, "goal_current_ma": sel.goal_current_ma}
+        append_row(path, rows[i])
+
+    cost = [_COST.get(categories.get(everything[i].object, ""), 1.0) if i < len(jobs)
+            else _COST["deformable"] for i in todo]
     t0 = time.perf_counter()
-    results = run_jobs(jobs + extra, workers, progress, cost + [_COST["deformable"]] * len(extra))
+    try:
+        run_jobs([everything[i] for i in todo], workers, progress, cost, on_done=done)
+    except BaseException:  # Ctrl-C, SIGTERM, a worker's error: the tables of what ran
+        if any(r is not None for r in results):
+            _write_outputs(out, sel, everything, len(jobs), results, rows,
+                           time.perf_counter() - t0, resumed, workers, interrupted=True)
+        raise
     wall = time.perf_counter() - t0
-    main = results[: len(jobs)]
-    mass_run, shake_run = results[len(jobs) :] if extra else (None, None)
+    write_rows(path, rows)  # type: ignore[arg-type]  # in table order
+    return _write_outputs(out, sel, everything, len(jobs), results, rows, wall, resumed,
+                          max(1, min(workers, len(todo) or 1)))
+
+
+def _write_outputs(out: Path, sel: Selection, everything: list[Job], n_main: int,
+                   results: list, rows: list, wall: float, resumed: int, workers: int,
+                   interrupted: bool = False) -> dict:
+    """Tables, CSVs and plots of the episodes that have a result; print the tables; the
+    summary. interrupted: some episodes did not run (the header says how many)."""
+    have = [i for i, r in enumerate(results) if r is not None]
+    jobs = [everything[i] for i in have if i < n_main]
+    main = [results[i] for i in have if i < n_main]
+    extra_runs = {everything[i].scenario: results[i] for i in have if i >= n_main}
+    mass_run, shake_run = extra_runs.get("mass_steps"), extra_runs.get("shake")
+    ran = [results[i] for i in have]
     names = list(sel.objects)
-    tables = [_header(sel, results, wall)]
+    tables = [_header(sel, ran, wall)]
+    if interrupted:
+        tables.append(f"**Interrupted: {len(ran)} of {len(everything)} episodes ran; the "
+                      "tables hold those. Run the same bench with the same --out to finish.**")
+    if resumed:
+        tables.append(f"{resumed} episodes were read from {EPISODES_FILE} (an earlier run).")
     t1_csv, t2_csv = [TABLE_ONE_CSV_HEAD], [TABLE_TWO_CSV_HEAD]
     # Table II for the paper's method and the improved (default) one, where they ran
     table2_methods = [m for m in (DEFAULT_METHOD, "tacdexgrasp") if m in sel.methods]
@@ -534,26 +678,29 @@ def run_bench(
                 f"{markdown(table_two(res, m, names))}"
             )
             t2_csv += table_two_csv(res, m, sc, names)
-    tables.append(_note(main[0]))
+    if ran:
+        tables.append(_note(ran[0]))
     text = "\n\n".join(tables) + "\n"
     (out / "tables.md").write_text(text)
     write_csv(out / "table1.csv", t1_csv)
     write_csv(out / "table2.csv", t2_csv)
     episode_rows = [list(EPISODE_CSV_FIELDS)]
-    for r, j in zip(results, jobs + extra, strict=True):
-        row = {**r.summary(), "scenario": j.scenario, "seed": j.seed}
+    for i in have:
+        row = {**results[i].summary(), "scenario": everything[i].scenario,
+               "seed": everything[i].seed}
         episode_rows.append([row.get(k, "") for k in EPISODE_CSV_FIELDS])
     write_csv(out / "episodes.csv", episode_rows)
-    with (out / "episodes.jsonl").open("w") as fh:
-        for r, j in zip(results, jobs + extra, strict=True):
-            row = {"scenario": j.scenario, "seed": j.seed, **r.summary()}
-            fh.write(strict_json.dumps(row) + "\n")
     force_runs = {}
     transport = [r for r, j in zip(main, jobs, strict=True) if j.scenario == "transport"]
     for name in FORCE_PLOT_OBJECTS:
-        picked = [r for r in transport if r.method == "tacdexgrasp" and r.object == name]
+        picked = [r for r in transport if r.method == "tacdexgrasp" and r.object == name
+                  and r.traces]
         if picked:
             force_runs[name] = picked[0]
+    if mass_run is not None and not mass_run.traces:
+        mass_run = None
+    if shake_run is not None and not shake_run.traces:
+        shake_run = None
     plots = plot_results(out, force_runs, mass_run, shake_run) if force_runs else []
     print(text)
     failures: dict[str, int] = {}
@@ -564,9 +711,10 @@ def run_bench(
             key = f"{cell}: {key}"
             failures[key] = failures.get(key, 0) + 1
     return {
-        "episodes": len(results),
+        "episodes": len(ran),
+        "resumed": resumed,
         "wall_time_s": wall,
-        "workers": max(1, min(workers, len(results))),
+        "workers": workers,
         "rig": sel.rig,
         "params": sel.params_label,
         "goal_current_ma": sel.goal_current_ma,

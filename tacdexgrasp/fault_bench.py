@@ -5,7 +5,8 @@ whether any non-finite command ever reached the servos (it must be never).
 
 Each fault runs on every object and seed; a pad fault given without a finger runs once per
 finger. `none` (no fault) is the baseline. Writes faults.md, faults.csv and
-fault_episodes.jsonl to the output folder (fault_episodes.partial.jsonl while it runs).
+fault_episodes.jsonl to the output folder (fault_episodes.partial.jsonl while it runs, one
+row appended per finished episode; a rerun on the same folder runs only what is missing).
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-from tacdexgrasp import strict_json
 from tacdexgrasp.faults import FAULTS, PAD_FAULTS, FaultSpec
 from tacdexgrasp.types import FINGERS
 
@@ -84,6 +84,9 @@ def run_fault_job(job: FaultJob) -> dict:
     return {
         "fault": job.fault,
         "object": job.object,
+        "source": job.object,
+        "scenario": job.scenario,
+        "onset": job.onset,
         "seed": job.seed,
         "rig": job.rig,
         "method": job.method,
@@ -101,39 +104,44 @@ def run_fault_job(job: FaultJob) -> dict:
     }
 
 
-def _run_all(jobs: list[FaultJob], workers: int, progress: bool, log=None) -> list[dict]:
-    """Rows of `jobs` in order; each is also appended to `log` (a path) as it finishes, so
-    that an interrupted bench keeps what it ran."""
-    rows: list[dict | None] = [None] * len(jobs)
+def _run_all(jobs: list[FaultJob], workers: int, progress: bool, on_done=None) -> None:
+    """Run `jobs`; on_done(i, row) for each as it finishes (in finishing order)."""
+    if not jobs:
+        return
+    from tacdexgrasp.bench import ignore_sigint
+
     t0 = time.perf_counter()
     workers = max(1, min(int(workers), len(jobs)))
 
     def show(done: int) -> None:
-        if log is not None:
-            row = rows[order[done - 1]]
-            with open(log, "a") as fh:
-                fh.write(strict_json.dumps(row) + "\n")
         if progress:
             elapsed = time.perf_counter() - t0
             sys.stderr.write(f"\r{done}/{len(jobs)} fault episodes  {elapsed:5.0f} s")
             sys.stderr.flush()
 
-    order: list[int] = []
     if workers == 1:
         for i, job in enumerate(jobs):
-            rows[i] = run_fault_job(job)
-            order.append(i)
+            on_done(i, run_fault_job(job))
             show(i + 1)
     else:
-        with mp.get_context("spawn").Pool(workers) as pool:
+        with mp.get_context("spawn").Pool(workers, initializer=ignore_sigint) as pool:
             items = list(enumerate(jobs))
             for done, (i, row) in enumerate(pool.imap_unordered(_indexed, items), 1):
-                rows[i] = row
-                order.append(i)
+                on_done(i, row)
                 show(done)
     if progress:
         sys.stderr.write("\n")
-    return rows  # type: ignore[return-value]
+
+
+def job_key(job: FaultJob) -> tuple:
+    """What identifies a fault-bench episode (its row holds the same, `row_key`)."""
+    return (job.fault, job.object, job.seed, job.rig, job.method, job.scenario, job.onset)
+
+
+def row_key(row: dict) -> tuple:
+    return (row.get("fault"), row.get("source", row.get("object")), row.get("seed"),
+            row.get("rig"), row.get("method"), row.get("scenario", "transport"),
+            row.get("onset"))
 
 
 def _indexed(item):
@@ -142,10 +150,13 @@ def _indexed(item):
 
 
 def table(rows: list[dict], faults: list[str]) -> list[list[str]]:
-    """Per fault: episodes, success (ours / public), held, set down, dropped, reported, what
-    was reported (kind x episodes), non-finite commands that reached the servos."""
+    """Per fault: episodes, success (ours / public), held, set down, dropped, failed (not
+    dropped: not grasped, slipped too far, ...; held + set down + dropped + failed = the
+    episodes), reported, what was reported (kind x episodes), non-finite commands that
+    reached the servos."""
     head = ["Fault", "Episodes", "Success", "Public", "Held", "Set down", "Dropped",
-            "Reported", "What the controller reported", "Non-finite commands"]
+            "Failed (not dropped)", "Reported", "What the controller reported",
+            "Non-finite commands"]
     out = [head]
     for fault in faults:
         sel = [r for r in rows if r["fault"] == fault]
@@ -161,19 +172,59 @@ def table(rows: list[dict], faults: list[str]) -> list[list[str]]:
             f"{sum(r['success'] for r in sel)}/{n}",
             f"{sum(r['success_public'] for r in sel)}/{n}",
             f"{outcomes['held']}/{n}", f"{outcomes['set down']}/{n}", f"{outcomes['dropped']}/{n}",
-            reported, said, str(sum(r["nonfinite_commands"] for r in sel)),
+            f"{outcomes['failed']}/{n}", reported, said,
+            str(sum(r["nonfinite_commands"] for r in sel)),
         ])
     return out
+
+
+PARTIAL_FILE = "fault_episodes.partial.jsonl"
+"""Rows appended as episodes finish; kept when the bench is interrupted, read on a rerun."""
+
+ROWS_FILE = "fault_episodes.jsonl"
+
+
+def _write_table(out: Path, rows: list[dict], labels, total: int, names, rig, method,
+                 scenario, seeds, onset, wall: float, resumed: int) -> str:
+    """Write faults.md and faults.csv for `rows` (of `total` episodes); the markdown."""
+    from tacdexgrasp.bench import markdown
+
+    rows_table = table(rows, labels)
+    cut = "" if len(rows) == total else (
+        f"**Interrupted: {len(rows)} of {total} episodes ran; the table holds those. Run the "
+        "same bench with the same --out to finish.**\n\n"
+    )
+    again = f" ({resumed} read from an earlier run)" if resumed else ""
+    text = (
+        f"# Fault bench on the {rig} rig\n\n{cut}Method: {method}; scenario: {scenario}; "
+        f"objects: {', '.join(names)}; seeds: {seeds}; faults from "
+        f"{'their default onset' if onset is None else f'{onset:g} s'} after the transport "
+        f"starts; {len(rows)} episodes{again} in {wall:.0f} s.\n\n{markdown(rows_table)}\n\n"
+        "Success: ours (1 cm, 10 deg); Public: the public protocol's (5 cm, 15 deg). Held: "
+        "carried to the end under the public thresholds; Set down: lowered to the table and "
+        "released after losing its sensing; Failed (not dropped): neither held, set down nor "
+        "dropped (not grasped, or slid or turned too far in the hand); the four add up to "
+        "the episodes. Reported: the injected fault is in the "
+        "episode's faults; Non-finite commands: joint commands with NaN or Inf that reached "
+        "the hand (must be 0).\n"
+    )
+    (out / "faults.md").write_text(text)
+    with (out / "faults.csv").open("w", newline="") as fh:
+        csv.writer(fh).writerows(rows_table)
+    return text
 
 
 def run_fault_bench(out, faults=None, objects=RIGID_OBJECTS, seeds: int = 1, workers: int = 2,
                     rig: str = "realistic", method: str | None = None,
                     scenario: str = "transport", onset: float | None = None,
-                    progress: bool = True) -> dict:
+                    progress: bool = True, fresh: bool = False) -> dict:
     """Run the fault bench (see module doc); print and write its table; return a summary.
     faults: labels (None: every fault, pad faults on every finger); objects: names; seeds:
-    per object and fault; onset: [s] after the transport starts (None: each fault's own)."""
-    from tacdexgrasp.bench import markdown, resolve_objects
+    per object and fault; onset: [s] after the transport starts (None: each fault's own).
+    Rows stream to fault_episodes.partial.jsonl; the episodes already in the folder (that
+    file, or fault_episodes.jsonl) are not run again unless `fresh`; an interruption writes
+    the table of what ran and leaves the partial file for the rerun."""
+    from tacdexgrasp.bench import append_row, read_rows, resolve_objects, write_rows
     from tacdexgrasp.control.registry import DEFAULT_METHOD, METHODS
 
     method = method or DEFAULT_METHOD
@@ -187,33 +238,40 @@ def run_fault_bench(out, faults=None, objects=RIGID_OBJECTS, seeds: int = 1, wor
             for f in labels for src in names.values() for s in range(seeds)]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    partial = out / "fault_episodes.partial.jsonl"
-    partial.unlink(missing_ok=True)
+    partial, final = out / PARTIAL_FILE, out / ROWS_FILE
+    saved = {}
+    if not fresh:  # an earlier run's rows (finished, or cut short) count
+        saved = {row_key(r): r for f in (final, partial) for r in read_rows(f)}
+    rows: list[dict | None] = [saved.get(job_key(j)) for j in jobs]
+    resumed = sum(r is not None for r in rows)
+    write_rows(partial, [r for r in rows if r is not None])  # drops a line cut by a kill
+    if resumed and progress:
+        print(f"fault bench: {resumed} of {len(jobs)} episodes are in {out} already; running "
+              f"the other {len(jobs) - resumed} (--fresh runs all)", file=sys.stderr)
+    todo = [i for i, r in enumerate(rows) if r is None]
+
+    def done(k: int, row: dict) -> None:
+        rows[todo[k]] = row
+        append_row(partial, row)
+
     t0 = time.perf_counter()
-    rows = _run_all(jobs, workers, progress, partial)
+    try:
+        _run_all([jobs[i] for i in todo], workers, progress, done)
+    except BaseException:  # Ctrl-C, SIGTERM: the table of what ran; the partial file stays
+        _write_table(out, [r for r in rows if r is not None], labels, len(jobs), names, rig,
+                     method, scenario, seeds, onset, time.perf_counter() - t0, resumed)
+        raise
     wall = time.perf_counter() - t0
+    rows_done = [r for r in rows if r is not None]
+    text = _write_table(out, rows_done, labels, len(jobs), names, rig, method, scenario,
+                        seeds, onset, wall, resumed)
+    write_rows(final, rows_done)
     partial.unlink(missing_ok=True)
-    rows_table = table(rows, labels)
-    text = (
-        f"# Fault bench on the {rig} rig\n\nMethod: {method}; scenario: {scenario}; objects: "
-        f"{', '.join(names)}; seeds: {seeds}; faults from "
-        f"{'their default onset' if onset is None else f'{onset:g} s'} after the transport "
-        f"starts; {len(rows)} episodes in {wall:.0f} s.\n\n{markdown(rows_table)}\n\n"
-        "Success: ours (1 cm, 10 deg); Public: the public protocol's (5 cm, 15 deg). Held: "
-        "carried to the end under the public thresholds; Set down: lowered to the table and "
-        "released after losing its sensing; Reported: the injected fault is in the "
-        "episode's faults; Non-finite commands: joint commands with NaN or Inf that reached "
-        "the hand (must be 0).\n"
-    )
-    (out / "faults.md").write_text(text)
-    with (out / "faults.csv").open("w", newline="") as fh:
-        csv.writer(fh).writerows(rows_table)
-    with (out / "fault_episodes.jsonl").open("w") as fh:
-        for row in rows:
-            fh.write(strict_json.dumps(row) + "\n")
+    rows = rows_done
     print(text)
     return {
         "episodes": len(rows),
+        "resumed": resumed,
         "wall_time_s": wall,
         "rig": rig,
         "method": method,

@@ -8,6 +8,8 @@ degenerate) is a ValueError naming the file.
 
 from __future__ import annotations
 
+import contextlib
+import warnings
 from functools import lru_cache
 from pathlib import Path
 from typing import NamedTuple
@@ -47,7 +49,8 @@ def mesh_props(path: str | None, scale: tuple[float, float, float]) -> MeshProps
     import trimesh
 
     try:
-        mesh = trimesh.load(path, force="mesh")
+        with _quiet():
+            mesh = trimesh.load(path, force="mesh")
     except Exception as exc:  # trimesh raises many kinds (format, parse, missing loader)
         raise ValueError(
             f"object field 'mesh_path': trimesh cannot read {path!r} ({_one_line(exc)})"
@@ -55,17 +58,44 @@ def mesh_props(path: str | None, scale: tuple[float, float, float]) -> MeshProps
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"object field 'mesh_path': {path!r} holds no triangle mesh")
     try:
-        verts = np.asarray(mesh.vertices, dtype=float) * np.asarray(scale)
-        lo, hi = verts.min(axis=0), verts.max(axis=0)
-        verts = verts - 0.5 * (lo + hi)
-        mesh = trimesh.Trimesh(verts, mesh.faces, process=True)
-        solid = mesh if mesh.is_watertight and mesh.volume > 0 else mesh.convex_hull
-        inertia = np.asarray(solid.moment_inertia) / solid.mass
-        centroid = np.asarray(solid.center_mass)
+        with _quiet():
+            return _props(mesh, scale, path)
+    except ValueError:
+        raise
     except Exception as exc:  # e.g. Qhull on a flat or degenerate mesh
         raise ValueError(
             f"object field 'mesh_path': {path!r} is not a usable solid ({_one_line(exc)})"
         ) from None
+
+
+@contextlib.contextmanager
+def _quiet():
+    """numpy's and trimesh's warnings off (a flat mesh divides by its zero volume): the error
+    that follows says what is wrong, in one line."""
+    import logging
+
+    log = logging.getLogger("trimesh")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        log.setLevel(level)
+
+
+def _props(mesh, scale, path) -> MeshProps:
+    """MeshProps of a loaded trimesh (see `mesh_props`)."""
+    import trimesh
+
+    verts = np.asarray(mesh.vertices, dtype=float) * np.asarray(scale)
+    lo, hi = verts.min(axis=0), verts.max(axis=0)
+    verts = verts - 0.5 * (lo + hi)
+    mesh = trimesh.Trimesh(verts, mesh.faces, process=True)
+    solid = mesh if mesh.is_watertight and mesh.volume > 0 else mesh.convex_hull
+    inertia = np.asarray(solid.moment_inertia) / solid.mass
+    centroid = np.asarray(solid.center_mass)
     if not (np.all(np.isfinite(inertia)) and np.all(np.isfinite(centroid)) and solid.mass > 0):
         raise ValueError(f"object field 'mesh_path': {path!r} encloses no volume")
     return MeshProps(np.asarray(mesh.vertices), hi - lo, centroid, inertia, np.asarray(mesh.faces))

@@ -78,7 +78,9 @@ class Comparison:
     first_outside_whatif: time the what-if first leaves a cone (NaN: never); cone_mu: "true"
     or "mu~"; max_target_change: largest |f_whatif - f_recorded| of a finger; held_whatif:
     ticks the what-if allocator failed on; changed: {field: [recorded, what-if]} of the
-    parameters at the first compared tick; notes; limits.
+    parameters at the first compared tick; notes; limits. recording_complete: the writer
+    closed the file; incomplete: "" or the notice that it did not, with the ticks read (the
+    what-if covers only those).
     """
 
     recording: str
@@ -105,6 +107,8 @@ class Comparison:
     changed: dict = field(default_factory=dict)
     notes: tuple[str, ...] = ()
     limits: tuple[str, ...] = LIMITS
+    recording_complete: bool = True
+    incomplete: str = ""
 
     @property
     def peak_change_n(self) -> float:
@@ -177,6 +181,11 @@ def compare(
         replay_s=whatif.wall_s,
         changed=changed,
         notes=tuple(notes),
+        recording_complete=stream.complete,
+        incomplete="" if stream.complete else (
+            f"the recording is incomplete ({stream.problem}); the what-if covers the "
+            f"{len(stream)} ticks read"
+        ),
     )
 
 

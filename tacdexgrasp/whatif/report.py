@@ -18,6 +18,7 @@ def summary_text(result) -> str:
     lines = [
         f"what-if on {c.recording}: {c.ticks} ticks, {c.duration_s:.1f} s, "
         f"{c.compared} transport ticks compared",
+        *([f"  notice: {c.incomplete}"] if c.incomplete else []),
         f"  method: {c.method_recorded}" + (
             f" (what-if: {c.method_whatif})" if c.method_whatif != c.method_recorded else ""
         ),

@@ -128,7 +128,8 @@ class ObservationStream:
     mu_est, mass_est [kg] (n,), gravity_est (n, 3) [N]; mu_true, mass_true (n,) (NaN on
     the real rig); q (n, 16) [rad] measured joints, wrist_position (n, 3) [m] and
     wrist_rotation (n, 3, 3), for the contacts' Jacobians; episode: the recording's episode
-    property.
+    property; complete: the writer closed the file (False: a cut or killed recording, read
+    up to its last whole message), problem: why not ("" when complete).
     """
 
     path: Path
@@ -154,6 +155,8 @@ class ObservationStream:
     wrist_position: np.ndarray
     wrist_rotation: np.ndarray
     episode: dict
+    complete: bool = True
+    problem: str = ""
     _observations: dict = field(default_factory=dict, compare=False, repr=False)
     """Observations built so far, by row (a second what-if on the stream reuses them)."""
 
@@ -277,4 +280,6 @@ def load_stream(path) -> ObservationStream:
         wrist_position=col["wrist_position"],
         wrist_rotation=col["wrist_rotation"],
         episode=dict(rec.episode),
+        complete=bool(rec.complete) and not rec.problem,
+        problem=str(rec.problem),
     )

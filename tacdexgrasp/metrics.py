@@ -68,6 +68,11 @@ class EpisodeResult:
     fingers' force caps at the true friction, with the moment about the true centre of mass
     (rigid objects), over the true weight (`planning.grip_capacity`; below 1 no controller
     holds the object with this grasp); NaN without the simulation's truth or a plan.
+
+    A NaN is a missing value: in the JSON the tool writes (`run --json`, episodes.jsonl;
+    `strict_json`) it is null. g_est_over_g and mu_est_over_mu are null when the controller
+    made no estimate (no tactile frame arrived: `--fault no_frames`), grip_capacity_over_g
+    as above.
     """
 
     object: str

@@ -257,16 +257,21 @@ def run_jobs(jobs: list[Job], workers: int, progress: bool = True,
         if progress:
             _progress(done, len(jobs), t0)
 
-    if workers == 1:
-        for group in groups:
-            finished(group, run_group([jobs[i] for i in group]))
-        return results  # type: ignore[return-value]
-    if cost is not None:
-        groups.sort(key=lambda g: -sum(cost[i] for i in g))
-    with mp.get_context("spawn").Pool(workers, initializer=ignore_sigint) as pool:
-        items = [(group, [jobs[i] for i in group]) for group in groups]
-        for group, res in pool.imap_unordered(_indexed, items):
-            finished(group, res)
+    try:
+        if workers == 1:
+            for group in groups:
+                finished(group, run_group([jobs[i] for i in group]))
+            return results  # type: ignore[return-value]
+        if cost is not None:
+            groups.sort(key=lambda g: -sum(cost[i] for i in g))
+        with mp.get_context("spawn").Pool(workers, initializer=ignore_sigint) as pool:
+            items = [(group, [jobs[i] for i in group]) for group in groups]
+            for group, res in pool.imap_unordered(_indexed, items):
+                finished(group, res)
+    except BaseException:
+        if progress and 0 < done < len(jobs):
+            sys.stderr.write("\n")  # the error or "interrupted" line starts on its own line
+        raise
     return results  # type: ignore[return-value]
 
 

@@ -119,18 +119,20 @@ def _run_all(jobs: list[FaultJob], workers: int, progress: bool, on_done=None) -
             sys.stderr.write(f"\r{done}/{len(jobs)} fault episodes  {elapsed:5.0f} s")
             sys.stderr.flush()
 
-    if workers == 1:
-        for i, job in enumerate(jobs):
-            on_done(i, run_fault_job(job))
-            show(i + 1)
-    else:
-        with mp.get_context("spawn").Pool(workers, initializer=ignore_sigint) as pool:
-            items = list(enumerate(jobs))
-            for done, (i, row) in enumerate(pool.imap_unordered(_indexed, items), 1):
-                on_done(i, row)
-                show(done)
-    if progress:
-        sys.stderr.write("\n")
+    try:
+        if workers == 1:
+            for i, job in enumerate(jobs):
+                on_done(i, run_fault_job(job))
+                show(i + 1)
+        else:
+            with mp.get_context("spawn").Pool(workers, initializer=ignore_sigint) as pool:
+                items = list(enumerate(jobs))
+                for done, (i, row) in enumerate(pool.imap_unordered(_indexed, items), 1):
+                    on_done(i, row)
+                    show(done)
+    finally:
+        if progress:
+            sys.stderr.write("\n")
 
 
 def job_key(job: FaultJob) -> tuple:

@@ -325,6 +325,7 @@ def run_console(args) -> int:
     checked (and the episode built) before the server starts."""
     from app.console.options import config_from_args, recorder_from_args
 
+    check_port(getattr(args, "host", "127.0.0.1"), int(getattr(args, "port", 8080)))
     config = config_from_args(args)
     tune_interpreter()
     recorder = recorder_from_args(args)

@@ -282,6 +282,7 @@ def parse_sweep(data: dict, source: str = "<sweep>", folder=None,
                  scenarios=len(scenarios), methods=len(methods), objects=len(objects),
                  seeds=len(seeds))
     _check_size(sizes, max_episodes, fail)
+    seeds = tuple(seeds)  # a count was a range until the size was known
     param_sets = _param_sets(domains, base, search, fail)
     return SweepSpec(source, objects, methods, scenarios, rigs, seeds, tuple(param_sets),
                      search, objective, base_label, tuple(domains))

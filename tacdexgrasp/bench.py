@@ -514,7 +514,7 @@ def read_rows(path: Path) -> list[dict]:
     for line in text.splitlines():
         try:
             row = json.loads(line)
-        except ValueError:
+        except (ValueError, RecursionError):  # a torn or foreign line: left out
             continue
         if isinstance(row, dict):
             rows.append(row)

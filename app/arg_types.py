@@ -44,9 +44,11 @@ def integer(low: int, high: int):
     return parse
 
 
-def number(low: float = -math.inf, high: float = math.inf, low_open: bool = False):
-    """An argparse type: a finite number in [low, high] ((low, high] with `low_open`)."""
-    bounds = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+def number(low: float = -math.inf, high: float = math.inf, low_open: bool = False,
+           unit: str = ""):
+    """An argparse type: a finite number in [low, high] ((low, high] with `low_open`), in
+    `unit` (for the message)."""
+    bounds = f"{'(' if low_open else '['}{low:g}, {high:g}]" + (f" {unit}" if unit else "")
     what = "a finite number" if math.isinf(low) and math.isinf(high) else f"a number in {bounds}"
 
     def parse(text: str) -> float:

@@ -33,12 +33,16 @@ def _exit_at_once_on_signals() -> list:
     a background job); the previous handlers, to restore."""
     previous = []
     for sig in (signal.SIGINT, signal.SIGTERM):
-        if signal.getsignal(sig) is not signal.SIG_IGN:
-            previous.append((sig, signal.signal(sig, _exit_at_once)))
+        try:
+            if signal.getsignal(sig) is not signal.SIG_IGN:
+                previous.append((sig, signal.signal(sig, _exit_at_once)))
+        except ValueError:  # not the main thread: signals are the main thread's
+            break
     return previous
 
 
-if __name__ == "__main__" or os.path.basename(sys.argv[0]) == "tacdexgrasp":
+_COMMAND = __name__ == "__main__" or os.path.basename(sys.argv[0]) == "tacdexgrasp"
+if _COMMAND and "multiprocessing" not in sys.modules:  # not in a bench's worker process
     _exit_at_once_on_signals()  # before the imports below, which take seconds
 
 import argparse  # noqa: E402
@@ -321,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     rig_help = "rig kind: realistic (the real hand's and sensors' imperfections, varied per "
     rig_help += "seed) or ideal (the nominal models, for debugging)"
 
+    current_ma = number(0.0, 550.0, low_open=True, unit="mA")  # the LEAP hand's XC330 limit
     current_help = "the servos' goal current [mA] for every method, up to 550 (default: the rig's "
     current_help += "own, 350 on the realistic rig); the improved method's force caps follow it"
     console = sub.add_parser("console", help="serve the operator console on the simulated hand")
@@ -355,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"0-{SEED_MAX}: varies the object pose; > 0 also mass and friction")
     run.add_argument("--params", help="controller preset file (.json or .toml)")
     run.add_argument("--rig", default=DEFAULT_RIG, help=rig_help)
-    run.add_argument("--goal-current", type=number(), metavar="MA", help=current_help)
+    run.add_argument("--goal-current", type=current_ma, metavar="MA", help=current_help)
     run.add_argument("--grasp", help="grasp from an external planner (JSON, see README)")
     run.add_argument(
         "--rig-config", metavar="TOML",
@@ -396,7 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--params", metavar="PRESET", help="controller preset (.json or .toml)")
     bench.add_argument("--rig", default=DEFAULT_RIG, help=rig_help)
-    bench.add_argument("--goal-current", type=number(), metavar="MA", help=current_help)
+    bench.add_argument("--goal-current", type=current_ma, metavar="MA", help=current_help)
     bench.add_argument(
         "--seeds", type=integer(1, 10_000), default=None,
         help="seeds per method and object, 1-10000 (default 5; with --faults 1)",
@@ -433,7 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
     perf.add_argument("--seeds", type=integer(1, 10_000), default=1,
                       help="`perf capacity`: seeds per object")
     perf.add_argument("--rig", default="realistic", help="`perf capacity`: simulated rig")
-    perf.add_argument("--goal-current", type=number(), metavar="MA",
+    perf.add_argument("--goal-current", type=current_ma, metavar="MA",
                       help="`perf capacity`: the servos' goal current [mA] (default the rig's)")
     perf.add_argument("--pushes", action="store_true",
                       help="`perf capacity`: also the six-direction test's loads")

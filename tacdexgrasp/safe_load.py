@@ -102,14 +102,16 @@ def _one_line(exc: Exception) -> str:
 
 def parse_text(text: str, kind: str, where: str, error=ValueError,
                max_depth: int = MAX_DEPTH) -> Any:
-    """Parse JSON or TOML `text` after the nesting scan, then check its numbers (see
-    `check_numbers`); `where` names the source in errors."""
+    """Parse JSON or TOML `text` (kind "json" or "toml", in either case: the message uses it
+    as given) after the nesting scan, then check its numbers (see `check_numbers`); `where`
+    names the source in errors."""
+    label, kind = kind, kind.lower()  # messages name the format as the caller wrote it
     if nesting_depth(text, kind, max_depth) > max_depth:
         raise error(f"{where}: nested more than {max_depth} levels deep; not read")
     try:
         data = tomllib.loads(text) if kind == "toml" else json.loads(text)
     except (ValueError, RecursionError) as exc:  # JSONDecodeError, TOMLDecodeError, big ints
-        raise error(f"{where} is not valid {kind.upper()}: {_one_line(exc)}") from None
+        raise error(f"{where} is not valid {label}: {_one_line(exc)}") from None
     check_numbers(data, where, error, max_depth)
     return data
 

@@ -445,7 +445,7 @@ def load_rig_config(path: str | Path) -> RigConfig:
         raise RigConfigError(f"{where} does not exist")
     from tacdexgrasp.safe_load import read_document
 
-    data = read_document(path, "rig config", "toml", error=RigConfigError, where=where)
+    data = read_document(path, "rig config", "TOML", error=RigConfigError, where=where)
     return rig_config_from_dict(data, where, path.resolve())
 
 

@@ -276,7 +276,7 @@ def load_grasp(path: str | Path) -> GraspTarget:
     where = f"grasp file {str(path)!r}"
     if not path.is_file():
         raise GraspFileError(f"{where} does not exist")
-    data = read_document(path, "grasp file", "json", error=GraspFileError, where=where)
+    data = read_document(path, "grasp file", "JSON", error=GraspFileError, where=where)
     return grasp_from_dict(data, where)
 
 

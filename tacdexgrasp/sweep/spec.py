@@ -219,7 +219,7 @@ def load_sweep(path, max_episodes: int | None = None) -> SweepSpec:
     if not path.is_file():
         raise SweepFileError(f"{where}: sweep file not found" if not path.exists()
                              else f"{where}: not a file")
-    data = read_document(path, "sweep file", "toml", error=SweepFileError, where=where)
+    data = read_document(path, "sweep file", "TOML", error=SweepFileError, where=where)
     return parse_sweep(data, where, path.resolve().parent, max_episodes)
 
 

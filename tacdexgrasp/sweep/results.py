@@ -25,6 +25,7 @@ import time
 from dataclasses import fields
 from pathlib import Path
 
+from tacdexgrasp import strict_json
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.metrics import EpisodeResult
 from tacdexgrasp.sweep.spec import Task, field_kind, param_names
@@ -108,7 +109,7 @@ def episode_row(task: Task, result: EpisodeResult | None, error: str | None, wal
         summary = result.summary()
         for name, kind in kinds.items():
             value = summary.get(name)
-            row[name] = json.dumps(value, default=float) if kind == "json" else _clean(value)
+            row[name] = strict_json.dumps(value) if kind == "json" else _clean(value)
         row["n_faults"] = len(result.faults)
     row.update({"error": error, "wall_s": float(wall_s), "cpu_s": float(cpu_s),
                 "worker_pid": int(pid), "worker_host": str(host), "finished_at": time.time()})

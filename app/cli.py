@@ -24,8 +24,24 @@ def _exit_at_once(signum, frame) -> None:
     status (130 SIGINT, 143 SIGTERM), at once: nothing has started that needs cleaning up,
     and an exception raised inside an import would become an ImportError traceback."""
     name = "SIGTERM" if signum == signal.SIGTERM else "SIGINT"
+    _end_children()
     os.write(2, f"tacdexgrasp: interrupted ({name}) while starting\n".encode())
     os._exit(128 + signum)
+
+
+def _end_children() -> None:
+    """Kill the helper processes an import started (glfw's version check, under MuJoCo): left
+    behind, one would print a BrokenPipeError traceback (Linux; elsewhere nothing)."""
+    try:
+        with open(f"/proc/self/task/{os.getpid()}/children") as fh:
+            pids = [int(p) for p in fh.read().split()]
+    except (OSError, ValueError):
+        return
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
 
 
 def _exit_at_once_on_signals() -> list:

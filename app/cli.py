@@ -44,14 +44,21 @@ def _end_children() -> None:
             pass
 
 
+_BEFORE: dict = {}
+"""The handlers before this module installed `_exit_at_once` (when it runs as the command)."""
+
+
 def _exit_at_once_on_signals() -> list:
     """Install `_exit_at_once` for SIGINT and SIGTERM (an ignored SIGINT stays ignored, as in
-    a background job); the previous handlers, to restore."""
+    a background job); the previous handlers, to restore (those from before this module's
+    own start-up handlers, where it installed them)."""
     previous = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         try:
             if signal.getsignal(sig) is not signal.SIG_IGN:
-                previous.append((sig, signal.signal(sig, _exit_at_once)))
+                before = signal.signal(sig, _exit_at_once)
+                previous.append((sig, _BEFORE.get(sig, before) if before is _exit_at_once
+                                 else before))
         except ValueError:  # not the main thread: signals are the main thread's
             break
     return previous
@@ -59,7 +66,7 @@ def _exit_at_once_on_signals() -> list:
 
 _COMMAND = __name__ == "__main__" or os.path.basename(sys.argv[0]) == "tacdexgrasp"
 if _COMMAND and "multiprocessing" not in sys.modules:  # not in a bench's worker process
-    _exit_at_once_on_signals()  # before the imports below, which take seconds
+    _BEFORE = dict(_exit_at_once_on_signals())  # before the imports below (seconds)
 
 import argparse  # noqa: E402
 import contextlib  # noqa: E402

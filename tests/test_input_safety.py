@@ -418,6 +418,31 @@ def test_a_signal_during_start_up_is_one_line(sig, after, status):
                            f"tacdexgrasp run: interrupted ({sig.name})"), err
 
 
+def test_after_start_up_ctrl_c_cleans_up_as_before(tmp_path):
+    """The start-up handlers hand over: a Ctrl-C during the episode closes its recording."""
+    folder = tmp_path / "rec"
+    proc = subprocess.Popen([sys.executable, "-c", CHILD_CLI, "run", "--rig", "ideal",
+                             "--scenario", "lift_hold", "--record", "--recordings", str(folder)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    try:
+        deadline = time.monotonic() + 120
+        while not list(folder.glob("*.rrd")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "tacdexgrasp run: interrupted (SIGINT)", err
+    from tacdexgrasp.recording import read_recording
+
+    (path,) = folder.glob("*.rrd")
+    assert read_recording(path).complete  # its end marker and footer are there
+
+
 def test_a_flat_mesh_is_one_line_without_warnings(tmp_path):
     import trimesh
 

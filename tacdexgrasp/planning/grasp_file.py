@@ -275,7 +275,8 @@ def load_grasp(path: str | Path) -> GraspTarget:
     path = Path(path).expanduser()
     where = f"grasp file {str(path)!r}"
     if not path.is_file():
-        raise GraspFileError(f"{where} does not exist")
+        raise GraspFileError(f"{where} is not a file" if path.exists() else
+                             f"{where} does not exist")
     data = read_document(path, "grasp file", "JSON", error=GraspFileError, where=where)
     return grasp_from_dict(data, where)
 

@@ -377,7 +377,8 @@ def load_object_file(path: str | Path) -> ObjectSpec:
     """
     path = Path(path).expanduser()
     if not path.is_file():
-        raise ValueError(f"object file {str(path)!r} does not exist")
+        why = "is not a file" if path.exists() else "does not exist"
+        raise ValueError(f"object file {str(path)!r} {why}")
     suffix = path.suffix.lower()
     if suffix not in (".toml", ".json"):
         raise ValueError(f"object file {str(path)!r} must end in .toml or .json")

@@ -314,7 +314,8 @@ CHILD_BENCH = textwrap.dedent("""
 """)
 
 
-def test_sigterm_leaves_the_bench_rows_and_tables(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_sigterm_or_sigkill_leave_the_bench_rows(tmp_path, sig):
     out = tmp_path / "out"
     argv = ["bench", "--out", str(out), "--objects", "apple", "bottle", "tissue", "--methods",
             "tacdexgrasp", "--seeds", "2", "--rig", "ideal", "--workers", "1"]
@@ -329,16 +330,19 @@ def test_sigterm_leaves_the_bench_rows_and_tables(tmp_path):
             if rows.exists() and len(rows.read_text().splitlines()) >= 2:
                 break
             time.sleep(0.05)
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
+    kept = [strict_loads(line) for line in rows.read_text().splitlines()]  # none torn
+    assert 2 <= len(kept) < 6
+    if sig == signal.SIGKILL:  # nothing runs after a SIGKILL: the rows are what is left
+        assert proc.returncode == -signal.SIGKILL
+        return
     assert proc.returncode == 143, err
     assert err.strip().splitlines()[-1] == "tacdexgrasp bench: interrupted (SIGTERM)", err
     assert "Traceback" not in err
-    kept = [strict_loads(line) for line in rows.read_text().splitlines()]
-    assert 2 <= len(kept) < 6
     assert f"Interrupted: {len(kept)} of 6 episodes ran" in (out / "tables.md").read_text()
 
 

@@ -376,9 +376,10 @@ def test_whatif_and_replay_say_a_recording_is_incomplete(tmp_path, capsys, monke
         raise KeyboardInterrupt
 
     monkeypatch.setattr(replay_module.Replay, "run", stop)
-    assert main(["replay", str(cut), "--port", "0"]) == 0
-    printed = capsys.readouterr().out
-    assert "notice: the recording is incomplete" in printed and "read " in printed
+    assert main(["replay", str(cut), "--port", "0"]) == 130  # stopped as by Ctrl-C
+    captured = capsys.readouterr()
+    assert "notice: the recording is incomplete" in captured.out and "read " in captured.out
+    assert captured.err.strip() == "tacdexgrasp replay: interrupted (SIGINT)"
 
 
 # -- 6. strict JSON --------------------------------------------------------------------------

@@ -290,7 +290,8 @@ def open_replay(
 
 
 def run_replay(path, args) -> int:
-    """Serve a replay of the recording at `path` (blocking); Ctrl-C exits with status 0."""
+    """Serve a replay of the recording at `path` (blocking); Ctrl-C or SIGTERM stop it
+    cleanly (the CLI then exits with 130 / 143 and one line)."""
     host = getattr(args, "host", "127.0.0.1")
     port = int(getattr(args, "port", 8080))
     presets = getattr(args, "presets", "presets")
@@ -303,9 +304,7 @@ def run_replay(path, args) -> int:
     if replay.problem:  # the reader read what it could: say so, with how much
         print(f"notice: the recording is incomplete: {replay.problem}", flush=True)
     try:
-        replay.run()
-    except KeyboardInterrupt:
-        print("replay stopped", flush=True)
+        replay.run()  # Ctrl-C / SIGTERM: stopped below, then `main`'s line, 130 / 143
     finally:
         replay.stop()
         server.stop()

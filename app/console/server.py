@@ -321,7 +321,8 @@ def send_javascript(client: viser.ClientHandle, source: str) -> None:
 
 
 def run_console(args) -> int:
-    """Serve the console (blocking); Ctrl-C exits cleanly with status 0. Every option is
+    """Serve the console (blocking); Ctrl-C or SIGTERM stop it cleanly (the CLI then exits
+    with 130 / 143 and one line, as every command does). Every option is
     checked (and the episode built) before the server starts."""
     from app.console.options import config_from_args, recorder_from_args
 
@@ -345,8 +346,5 @@ def run_console(args) -> int:
         f"{console.loop.presets.folder}/, recordings in {recorder.folder}/; Ctrl-C to stop",
         flush=True,
     )
-    try:
-        console.serve_forever()
-    except KeyboardInterrupt:
-        print("console stopped", flush=True)
+    console.serve_forever()  # Ctrl-C / SIGTERM: stopped, then `main`'s line, 130 / 143
     return 0

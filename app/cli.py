@@ -14,13 +14,65 @@ tacdexgrasp replay recordings/FILE.rrd
 
 from __future__ import annotations
 
-import argparse
-import contextlib
-import json
 import os
 import signal
 import sys
-from dataclasses import replace
+
+
+def _exit_at_once(signum, frame) -> None:
+    """A signal while the command starts (imports, parsing): one line and the shell's exit
+    status (130 SIGINT, 143 SIGTERM), at once: nothing has started that needs cleaning up,
+    and an exception raised inside an import would become an ImportError traceback."""
+    name = "SIGTERM" if signum == signal.SIGTERM else "SIGINT"
+    _end_children()
+    os.write(2, f"tacdexgrasp: interrupted ({name}) while starting\n".encode())
+    os._exit(128 + signum)
+
+
+def _end_children() -> None:
+    """Kill the helper processes an import started (glfw's version check, under MuJoCo): left
+    behind, one would print a BrokenPipeError traceback (Linux; elsewhere nothing)."""
+    try:
+        with open(f"/proc/self/task/{os.getpid()}/children") as fh:
+            pids = [int(p) for p in fh.read().split()]
+    except (OSError, ValueError):
+        return
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+
+
+_BEFORE: dict = {}
+"""The handlers before this module installed `_exit_at_once` (when it runs as the command)."""
+
+
+def _exit_at_once_on_signals() -> list:
+    """Install `_exit_at_once` for SIGINT and SIGTERM (an ignored SIGINT stays ignored, as in
+    a background job); the previous handlers, to restore (those from before this module's
+    own start-up handlers, where it installed them)."""
+    previous = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            if signal.getsignal(sig) is not signal.SIG_IGN:
+                before = signal.signal(sig, _exit_at_once)
+                previous.append((sig, _BEFORE.get(sig, before) if before is _exit_at_once
+                                 else before))
+        except ValueError:  # not the main thread: signals are the main thread's
+            break
+    return previous
+
+
+_COMMAND = __name__ == "__main__" or os.path.basename(sys.argv[0]) == "tacdexgrasp"
+if _COMMAND and "multiprocessing" not in sys.modules:  # not in a bench's worker process
+    _BEFORE = dict(_exit_at_once_on_signals())  # before the imports below (seconds)
+
+import argparse  # noqa: E402
+import contextlib  # noqa: E402
+from dataclasses import replace  # noqa: E402
+
+from tacdexgrasp import strict_json  # noqa: E402
 
 
 class Terminated(KeyboardInterrupt):
@@ -34,7 +86,7 @@ EXIT_INTERRUPTED = {"SIGINT": 130, "SIGTERM": 143}
 
 def _print(result: dict, as_json: bool) -> None:
     if as_json:
-        print(json.dumps(result, indent=2, default=float))
+        print(strict_json.dumps(result, indent=2))
         return
     for key, value in result.items():
         if isinstance(value, float):
@@ -76,7 +128,7 @@ def cmd_perf(args: argparse.Namespace) -> int:
             args.pushes, verbose=not args.json,
         )
         if args.json:
-            print(json.dumps(result))
+            print(strict_json.dumps(result))
         return 0
     _print(result, args.json)
     return 0
@@ -250,6 +302,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             rig=args.rig,
             params=args.params,
             goal_current_ma=args.goal_current,
+            fresh=args.fresh,
         )
     _print(summary, args.json)
     return 0
@@ -274,6 +327,7 @@ def cmd_fault_bench(args: argparse.Namespace) -> int:
             rig=args.rig,
             method=methods[0] if methods != list(BENCH_ORDER) else DEFAULT_METHOD,
             onset=args.fault_onset,
+            fresh=args.fresh,
         )
     _print(summary, args.json)
     return 0 if summary["nonfinite_commands"] == 0 else 1
@@ -294,7 +348,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="tacdexgrasp", description=__doc__.splitlines()[0])
+    from app.arg_types import SEED_MAX, OneLineParser, integer, number, port
+
+    parser = OneLineParser(prog="tacdexgrasp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     from app.console import add_arguments
     from tacdexgrasp.bench import DEFAULT_RIG, PAPER_SCENARIOS
@@ -305,6 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
     rig_help = "rig kind: realistic (the real hand's and sensors' imperfections, varied per "
     rig_help += "seed) or ideal (the nominal models, for debugging)"
 
+    current_ma = number(0.0, 550.0, low_open=True, unit="mA")  # the LEAP hand's XC330 limit
     current_help = "the servos' goal current [mA] for every method, up to 550 (default 550, the "
     current_help += "full LEAP hand; 350 models the LEAP Hand lite); the controller's force caps "
     current_help += "follow the rig's torque at it"
@@ -317,7 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay = sub.add_parser("replay", help="replay a recording (.rrd) in the console")
     replay.add_argument("file", help="a recording written by --record or the console")
     replay.add_argument("--host", default="127.0.0.1", help="address to serve on (127.0.0.1)")
-    replay.add_argument("--port", type=int, default=8080, help="port (0 picks a free one)")
+    replay.add_argument("--port", type=port(), default=8080,
+                        help="port: 1-65535, or 0 for any free one; a busy port is an error")
     replay.add_argument(
         "--presets",
         default="presets",
@@ -333,12 +391,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force-direction", default="+x", choices=list(DISTURB_DIRECTIONS),
                      help="direction of the disturbance force (--scenario disturb); write "
                      "negative ones as --force-direction=-x")
-    run.add_argument("--force-scale", type=float, default=1.0,
+    run.add_argument("--force-scale", type=number(0.0, 5.0, low_open=True), default=1.0,
                      help="the disturbance force in object weights (0 < scale <= 5)")
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--seed", type=integer(0, SEED_MAX), default=0,
+                     help=f"0-{SEED_MAX}: varies the object pose; > 0 also mass and friction")
     run.add_argument("--params", help="controller preset file (.json or .toml)")
     run.add_argument("--rig", default=DEFAULT_RIG, help=rig_help)
-    run.add_argument("--goal-current", type=float, metavar="MA", help=current_help)
+    run.add_argument("--goal-current", type=current_ma, metavar="MA", help=current_help)
     run.add_argument("--grasp", help="grasp from an external planner (JSON, see README)")
     run.add_argument(
         "--rig-config", metavar="TOML",
@@ -349,7 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="inject a fault (repeatable): " + ", ".join(FAULTS) + " (see tacdexgrasp.faults)",
     )
     run.add_argument(
-        "--fault-onset", type=float, metavar="S",
+        "--fault-onset", type=number(0.0, 3600.0), metavar="S",
         help="faults start S s after the transport starts (default 5; solver_failure 0)",
     )
     run.add_argument("--json", action="store_true", help="print one JSON object")
@@ -379,10 +438,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--params", metavar="PRESET", help="controller preset (.json or .toml)")
     bench.add_argument("--rig", default=DEFAULT_RIG, help=rig_help)
-    bench.add_argument("--goal-current", type=float, metavar="MA", help=current_help)
+    bench.add_argument("--goal-current", type=current_ma, metavar="MA", help=current_help)
     bench.add_argument(
-        "--seeds", type=int, default=None,
-        help="seeds per method and object (default 5; with --faults 1)",
+        "--seeds", type=integer(1, 10_000), default=None,
+        help="seeds per method and object, 1-10000 (default 5; with --faults 1)",
     )
     bench.add_argument(
         "--faults", nargs="*", metavar="NAME[:finger]",
@@ -390,11 +449,15 @@ def build_parser() -> argparse.ArgumentParser:
         "on every finger) on rigid objects with the default method; see tacdexgrasp.faults",
     )
     bench.add_argument(
-        "--fault-onset", type=float, metavar="S",
+        "--fault-onset", type=number(0.0, 3600.0), metavar="S",
         help="with --faults: faults start S s after the transport starts (default 5; "
         "solver_failure 0)",
     )
-    bench.add_argument("--workers", type=int, default=2, help="parallel worker processes")
+    bench.add_argument("--workers", type=integer(1, 1024), default=2,
+                       help="parallel worker processes (1-1024)")
+    bench.add_argument("--fresh", action="store_true",
+                       help="run every episode again (default: the rows already in --out "
+                       "count, so an interrupted bench goes on where it stopped)")
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--record", action="store_true", help="record every episode (.rrd)")
     bench.add_argument("--recordings", default="recordings", help="folder for recordings")
@@ -403,13 +466,16 @@ def build_parser() -> argparse.ArgumentParser:
     perf = sub.add_parser("perf", help="benchmarks that print their figures")
     perf.add_argument("what", choices=["sim", "socp", "console", "record", "plan", "capacity"])
     perf.add_argument("--json", action="store_true", help="print one JSON object")
-    perf.add_argument("--n", type=int, default=10_000, help="solves for `perf socp`")
-    perf.add_argument("--seconds", type=float, default=5.0, help="time for `perf sim|console`")
+    perf.add_argument("--n", type=integer(1, 10_000_000), default=10_000,
+                      help="solves for `perf socp`")
+    perf.add_argument("--seconds", type=number(0.0, 3600.0, low_open=True), default=5.0,
+                      help="time for `perf sim|console` [s]")
     perf.add_argument("--objects", nargs="+", help="`perf capacity`: objects (default: all, "
                       "built-in and tests/unseen_objects)")
-    perf.add_argument("--seeds", type=int, default=1, help="`perf capacity`: seeds per object")
+    perf.add_argument("--seeds", type=integer(1, 10_000), default=1,
+                      help="`perf capacity`: seeds per object")
     perf.add_argument("--rig", default="realistic", help="`perf capacity`: simulated rig")
-    perf.add_argument("--goal-current", type=float, metavar="MA",
+    perf.add_argument("--goal-current", type=current_ma, metavar="MA",
                       help="`perf capacity`: the servos' goal current [mA] (default the rig's)")
     perf.add_argument("--pushes", action="store_true",
                       help="`perf capacity`: also the six-direction test's loads")
@@ -459,8 +525,17 @@ def _sigterm_as_interrupt():
 
 def main(argv: list[str] | None = None) -> int:
     """Run one command; errors end in one line on stderr and exit status 2, Ctrl-C in 130
-    and SIGTERM in 143 (after the same cleanup: recordings are closed with their footer)."""
-    args = build_parser().parse_args(argv)
+    and SIGTERM in 143 (after the same cleanup: recordings are closed with their footer).
+    While the parser is built (it imports numpy, MuJoCo, ...) a signal ends the process at
+    once with the same line and status."""
+    previous = _exit_at_once_on_signals()  # building the parser imports numpy, MuJoCo, ...
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help, or a bad option (one line already written)
+        return exc.code if isinstance(exc.code, int) else 2
+    finally:
+        for sig, handler in previous:
+            signal.signal(sig, handler)
     where = f"tacdexgrasp {args.command}"
     try:
         with _sigterm_as_interrupt():
@@ -473,8 +548,25 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt as exc:
         name = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
-        print(f"{where}: interrupted ({name})", file=sys.stderr)
+        with _signals_ignored():  # a second Ctrl-C while the line is written: no traceback
+            print(f"{where}: interrupted ({name})", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED[name]
+
+
+@contextlib.contextmanager
+def _signals_ignored():
+    """SIGINT and SIGTERM ignored while inside (restored after; main thread only)."""
+    try:
+        previous = [(s, signal.signal(s, signal.SIG_IGN)) for s in (signal.SIGINT,
+                                                                   signal.SIGTERM)]
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        for sig, handler in previous:
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

@@ -84,6 +84,11 @@ class EpisodeResult:
         from its centre (`com_regrasp`); com_error: that estimate minus the truth [m], both
         taken from the grip at the probe (analysis only); NaN where no probe concluded.
     regrasps: how many times the probe sent the episode back to grasp.
+
+    A NaN is a missing value: in the JSON the tool writes (`run --json`, episodes.jsonl;
+    `strict_json`) it is null. g_est_over_g and mu_est_over_mu are null when the controller
+    made no estimate (no tactile frame arrived: `--fault no_frames`), grip_capacity_over_g
+    as above.
     """
 
     object: str

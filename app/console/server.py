@@ -26,6 +26,7 @@ from app.console.lock import ControlLock
 from app.console.loop import ConsoleLoop, Notice
 from app.console.origin import OriginPolicy, guarded_viser_server
 from app.console.panels import MonitorPanel
+from app.console.ports import check_port, check_served
 from app.console.scene import SceneView
 from app.console.teleop import TeleopGizmo
 from tacdexgrasp.episode import EpisodeConfig
@@ -101,7 +102,7 @@ class Console:
     waits for the first browser. presets: the presets folder; recorder: a
     `recording.ConsoleRecorder` (None: no recording); record: start recording at once.
     `start()` runs the loop on a thread (tests, benchmarks); `serve_forever()` blocks.
-    `port_warning` says when the requested port was busy.
+    A busy port is a ValueError (port 0: any free one).
     """
 
     def __init__(
@@ -119,6 +120,7 @@ class Console:
         record: bool = False,
         allow_origins: tuple[str, ...] = (),
     ):
+        check_port(host, port)  # busy: an error before anything starts (0: any free port)
         self.loop = ConsoleLoop(
             config,
             speed,
@@ -133,11 +135,11 @@ class Console:
         self.server = guarded_viser_server(  # only its own pages may drive it (origin.py)
             OriginPolicy(host, tuple(allow_origins)), host=host, port=port, verbose=verbose
         )
-        self.port_warning = ""
-        if port and self.server.get_port() != port:
-            self.port_warning = (
-                f"warning: port {port} is busy; the console is on port {self.server.get_port()}"
-            )
+        try:
+            check_served(self.server, host, port)
+        except ValueError:
+            self.loop.stop()
+            raise
         self.server.gui.configure_theme(
             titlebar_content=None,
             control_width="medium",
@@ -325,10 +327,12 @@ def send_javascript(client: viser.ClientHandle, source: str) -> None:
 
 
 def run_console(args) -> int:
-    """Serve the console (blocking); Ctrl-C exits cleanly with status 0. Every option is
+    """Serve the console (blocking); Ctrl-C or SIGTERM stop it cleanly (the CLI then exits
+    with 130 / 143 and one line, as every command does). Every option is
     checked (and the episode built) before the server starts."""
     from app.console.options import config_from_args, recorder_from_args
 
+    check_port(getattr(args, "host", "127.0.0.1"), int(getattr(args, "port", 8080)))
     config = config_from_args(args)
     tune_interpreter()
     recorder = recorder_from_args(args)
@@ -343,16 +347,11 @@ def run_console(args) -> int:
         allow_origins=tuple(getattr(args, "allow_origin", None) or ()),
     )
     host = getattr(args, "host", "127.0.0.1")
-    if console.port_warning:
-        print(console.port_warning, file=sys.stderr, flush=True)
     print(
         f"TacDexGrasp console on http://{host}:{console.port}  "
         f"({config.object} / {config.method} / {config.scenario}); presets in "
         f"{console.loop.presets.folder}/, recordings in {recorder.folder}/; Ctrl-C to stop",
         flush=True,
     )
-    try:
-        console.serve_forever()
-    except KeyboardInterrupt:
-        print("console stopped", flush=True)
+    console.serve_forever()  # Ctrl-C / SIGTERM: stopped, then `main`'s line, 130 / 143
     return 0

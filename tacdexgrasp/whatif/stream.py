@@ -16,7 +16,6 @@ them on the rig), joint states, the wrist's pose. World frame, SI units, fingers
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -29,6 +28,7 @@ from tacdexgrasp.control.params import ControllerParams, recorded_params
 from tacdexgrasp.control.tactile_contacts import ContactSet
 from tacdexgrasp.recording import layout as L
 from tacdexgrasp.recording.reader import RecordingError, read_recording
+from tacdexgrasp.safe_load import parse_text
 from tacdexgrasp.types import FINGERS, JointState, TactileFrame, WristState
 
 OBSERVED: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -128,7 +128,8 @@ class ObservationStream:
     mu_est, mass_est [kg] (n,), gravity_est (n, 3) [N]; mu_true, mass_true (n,) (NaN on
     the real rig); q (n, 16) [rad] measured joints, wrist_position (n, 3) [m] and
     wrist_rotation (n, 3, 3), for the contacts' Jacobians; episode: the recording's episode
-    property.
+    property; complete: the writer closed the file (False: a cut or killed recording, read
+    up to its last whole message), problem: why not ("" when complete).
     """
 
     path: Path
@@ -154,6 +155,8 @@ class ObservationStream:
     wrist_position: np.ndarray
     wrist_rotation: np.ndarray
     episode: dict
+    complete: bool = True
+    problem: str = ""
     _observations: dict = field(default_factory=dict, compare=False, repr=False)
     """Observations built so far, by row (a second what-if on the stream reuses them)."""
 
@@ -223,7 +226,9 @@ def _parse_params(texts: list[str], fallback: dict) -> tuple[ControllerParams, .
     out = []
     for text in texts:
         if text not in cache:
-            cache[text] = recorded_params(json.loads(text)) if text else start
+            data = parse_text(text, "json", "the recording's controller parameters",
+                              RecordingError) if text else None
+            cache[text] = recorded_params(data) if text else start
         out.append(cache[text])
     return tuple(out)
 
@@ -275,4 +280,6 @@ def load_stream(path) -> ObservationStream:
         wrist_position=col["wrist_position"],
         wrist_rotation=col["wrist_rotation"],
         episode=dict(rec.episode),
+        complete=bool(rec.complete) and not rec.problem,
+        problem=str(rec.problem),
     )

@@ -217,10 +217,35 @@ def test_control_lock_two_clients(console, viewers):
     wait_until(lambda: notified(a, "Control taken over"), what="the holder's notice")
     loop.step_once()
     assert sa.sliders["beta1"].disabled and not sb.sliders["beta1"].disabled
-    assert "View only" in sa.lock_text.content and "You hold control" in sb.lock_text.content
+    # A's own panel says who took control (a red box), not only a notification
+    assert f"Viewer #{idb} took control" in sa.lock_text.content, sa.lock_text.content
+    assert "view-only" in sa.lock_text.content and "You hold control" in sb.lock_text.content
     b.click(sb.stage_buttons["predict"])
     pump(console, lambda: loop.episode.stage.value == "predicted", what="B's predict")
     assert console.submit(ida, c.Grasp()) is None
+
+
+def test_control_goes_to_the_remaining_page_when_the_holder_leaves(console, viewers):
+    (a, ida), (b, idb) = viewers
+    assert console.lock.holder == ida
+    a.close()
+    wait_until(lambda: console.lock.holder == idb, what="the hand-off to B")
+    wait_until(lambda: notified(b, "held control, left"), what="B's notice")
+    console.loop.step_once()
+    assert "You hold control" in console.sessions()[idb].controls.lock_text.content
+    # with several pages left nobody is picked: each is told control is free
+    c2 = HeadlessViewer(console.port)
+    wait_until(lambda: len(console.sessions()) == 2, what="viewer C")
+    idc = max(console.sessions())
+    d = HeadlessViewer(console.port)
+    wait_until(lambda: len(console.sessions()) == 3, what="viewer D")
+    try:
+        b.close()
+        wait_until(lambda: notified(c2, "Control is free"), what="C's notice")
+        assert console.lock.holder is None and idc in console.sessions()
+    finally:
+        c2.close()
+        d.close()
 
 
 def test_callback_errors_are_shown(console, viewers):
@@ -467,7 +492,15 @@ def test_legends_and_plot_ranges(console, viewers):
     assert mon.plot_forces.scales["y"]["range"] == [0.0, 3.0]  # not 0-100 N when empty
     # a short history gets a 2 s x range (no repeated labels), a longer one its own
     assert panels.x_range(np.array([0.334, 0.335])) == (0.334, 0.334 + panels.MIN_SPAN)
-    assert panels.x_range(np.linspace(0.0, 5.0, 10)) is None
+    # a longer one reaches PAGE_AHEAD past its newest sample, and keeps that range while the
+    # data stays inside it; a jump back (a reset, a seek) gets a new one at once
+    shown = panels.x_range(np.linspace(0.0, 5.0, 10))
+    assert shown == (0.0, 5.0 + panels.PAGE_AHEAD)
+    assert panels.x_range(np.linspace(0.5, 5.5, 10), shown) == shown
+    assert panels.x_range(np.linspace(0.5, 6.5, 10), shown) == (0.5, 6.5 + panels.PAGE_AHEAD)
+    later = panels.x_range(np.linspace(3.0, 8.0, 10), shown)
+    assert later == (3.0, 8.0 + panels.PAGE_AHEAD)
+    assert panels.x_range(np.array([0.01, 0.02]), later) == (0.01, 0.01 + panels.MIN_SPAN)
     assert panels.y_top("forces", (np.zeros(3), np.array([0.0, 3.4]))) == 4.0
     # the plots below the forces: one by default (so the panel fits 1400 x 900), or a choice
     assert mon.plot_weight.visible and not mon.plot_mu.visible and not mon.plot_solve.visible

@@ -72,7 +72,8 @@ def test_estop_during_a_5s_preset_read_latches_within_50ms(running, monkeypatch)
 
 def test_estop_during_5s_planning_latches_within_50ms(running, monkeypatch):
     """Grasp planning holds the episode (the loop does not tick meanwhile): the E-stop
-    latches at once and the hand is stopped the moment planning returns."""
+    latches at once and the hand is stopped the moment planning returns; the message then
+    says how the planning ended."""
     loop = running
     started = threading.Event()
     real = Episode.predict
@@ -93,8 +94,13 @@ def test_estop_during_5s_planning_latches_within_50ms(running, monkeypatch):
     assert loop.status().estopped and not any(
         v for k, v in loop.status().legal.items() if k != "rearm"
     )
+    assert "E-STOP latched during predict" in loop.message
     wait_until(lambda: loop.episode.estopped, SLOW + 10.0, "the episode's E-stop")
     assert loop.episode.stage.value == "estop" and not loop.jobs.running
+    # the operator is told whether the Predict ran: the stop's message names its outcome
+    wait_until(lambda: "ended first" in loop.message, 2.0, "the stop's message")
+    assert "The predict that was running ended first (" in loop.message, loop.message
+    assert "grasp predicted" in loop.message or "prediction failed" in loop.message
 
 
 def test_estop_skips_queued_commands():

@@ -8,6 +8,8 @@ console (`console.submit(client_id, command)`); `sync()` runs on the loop thread
 
 from __future__ import annotations
 
+import html
+import time
 from collections.abc import Callable
 from typing import Protocol
 
@@ -76,6 +78,22 @@ class Operator(Protocol):
     def focus_point(self) -> np.ndarray: ...
 
 
+def lock_html(mine: bool, holder: int | None, taken: str = "") -> str:
+    """The control line of one page: it holds control, or who does; `taken`: the notice that
+    control was taken from this page (a red box)."""
+    if mine:
+        return "<b>You hold control.</b>"
+    if taken:
+        return (
+            '<div style="background:#fff0f0;border:2px solid #e03131;border-radius:4px;'
+            'padding:4px 6px;color:#c92a2a"><b>Control taken.</b> '
+            f"{html.escape(taken)} This page is view-only; 'Take control' takes it back.</div>"
+        )
+    if holder is None:
+        return "<b>View only.</b> Nobody holds control: take it to operate."
+    return f"<b>View only.</b> Viewer #{holder} holds control; taking over notifies them."
+
+
 def speed_label(speed: float) -> str:
     return "max" if speed <= 0 else f"{speed:g}"
 
@@ -104,7 +122,8 @@ class ClientControls:
         self._episode_id = -1
         params = status.params
 
-        self.lock_text = gui.add_markdown("", order=0)
+        self.lock_text = gui.add_html("", order=0)
+        self._taken: str = ""  # who took control from this page, and when (until retaken)
         self.take = gui.add_button("Take control", icon=viser.Icon.LOCK, order=1)
         self.take.on_click(
             self._guard("take control", lambda: console.take_control(self.client_id))
@@ -253,6 +272,12 @@ class ClientControls:
                 box.on_update(self._input(key, self._overlay_command(key, box)))
                 self.overlays[key] = box
 
+    def taken_by(self, holder: int) -> None:
+        """Control was taken from this page: say so in its panel at once (and until it takes
+        control again), not only at the next frame's lock line."""
+        self._taken = f"Viewer #{holder} took control at {time.strftime('%H:%M:%S')}."
+        self.lock_text.content = lock_html(False, holder, self._taken)
+
     # -- callbacks ------------------------------------------------------------------------------
     def _guard(self, what: str, fn: Callable[[], object]) -> Callable:
         """A callback that runs fn for real user input and shows any exception to the user.
@@ -336,12 +361,8 @@ class ClientControls:
         st = frame.status
         mine = holder == self.client_id
         if mine:
-            text = "**You hold control.**"
-        elif holder is None:
-            text = "**View only.** Nobody holds control: take it to operate."
-        else:
-            text = f"**View only.** Viewer #{holder} holds control; taking over notifies them."
-        self.lock_text.content = text
+            self._taken = ""
+        self.lock_text.content = lock_html(mine, holder, self._taken)
         self.take.disabled = mine
         for handle in self._gated:
             handle.disabled = not mine

@@ -299,13 +299,16 @@ class ConsoleLoop:
             if bug:
                 log.error("console job %s failed: %r", job.name, exc)
             verb = "failed" if bug else "refused"
-            self._notify(Notice(f"{job.name} {verb}: {exc}", True, job.client_id, job.name))
+            text = f"{job.name} {verb}: {exc}"
+            self._notify(Notice(text, True, job.client_id, job.name))
         else:
             if text:
                 self._notify(Notice(text, False, job.client_id, job.name))
+            text = text or f"{job.name} done"
         if self._estop_pending and self.jobs.exclusive is None:
             self._estop_pending = False
-            self._apply_estop()
+            # the stop's message replaces the job's: it says how the job ended
+            self._apply_estop(f"The {job.name} that was running ended first ({text}).")
 
     def _check_jobs(self) -> None:
         for job in self.jobs.check():
@@ -339,16 +342,22 @@ class ConsoleLoop:
             return True
         if self.jobs.exclusive is not None:
             self._estop_pending = True
-            text = "E-STOP latched: the hand stops as soon as planning returns"
+            busy = self.jobs.exclusive.name
+            text = (
+                f"E-STOP latched during {busy}: the hand stops as soon as it returns "
+                f"(the {busy} is not interrupted; the message says how it ended)"
+            )
             self._notify(Notice(text, False, None, "EStop", alert=True))
             return True
         self._apply_estop()
         return True
 
-    def _apply_estop(self) -> None:
+    def _apply_estop(self, after: str = "") -> None:
+        """Latch the E-stop now; `after`: what became of the job it waited for."""
         clients, self._estop_clients = self._estop_clients, []
         try:
             text = actions.apply(self, c.EStop(), clients[-1] if clients else None)
+            text = f"{text} {after}" if after else text
         except Exception as exc:  # never swallowed: shown in red
             log.error("E-stop failed:\n%s", traceback.format_exc())
             self._notify(Notice(f"E-stop failed: {exc!r}", True, None, "EStop"))

@@ -7,6 +7,7 @@ frame (viser skips unchanged values) and plot data at `plot_hz`.
 from __future__ import annotations
 
 import html
+import threading
 import time
 
 import numpy as np
@@ -67,26 +68,9 @@ Y_STEP = {"forces": 0.5, "weight": 0.25, "mu": 0.25, "solve": 1.0}
 """Steps in which a plot's y range grows (so the plots are not re-scaled every update)."""
 
 
-def _scales(x_range: tuple[float, float] | None, y_top: float) -> dict[str, up.Scale]:
-    x: dict = {"time": False}
-    if x_range is not None:
-        x["range"] = list(x_range)
+def _scales(x_range: tuple[float, float], y_top: float) -> dict[str, up.Scale]:
+    x: dict = {"time": False, "range": list(x_range)}
     return {"x": x, "y": {"range": [0.0, y_top]}}  # type: ignore[dict-item]
-
-
-def _plot(gui, title: str, series: list, y_label: str, height: int, order: float, key: str):
-    empty = tuple(np.zeros(2) for _ in series)
-    return gui.add_uplot(
-        empty,
-        tuple(series),
-        title=title,
-        scales=_scales((0.0, MIN_SPAN), Y_FLOOR[key]),
-        axes=_axes(y_label),
-        legend=LEGEND,
-        padding=PADDING,
-        height=height,
-        order=order,
-    )
 
 
 def y_top(key: str, columns: tuple[np.ndarray, ...]) -> float:
@@ -98,12 +82,25 @@ def y_top(key: str, columns: tuple[np.ndarray, ...]) -> float:
     return max(Y_FLOOR[key], float(np.ceil(peak * 1.1 / step) * step))
 
 
-def x_range(time: np.ndarray) -> tuple[float, float] | None:
-    """A fixed x range while the plotted time span is shorter than MIN_SPAN (None after)."""
+PAGE_AHEAD = 1.0
+"""[s] of simulated time the time axis reaches past the newest sample when it moves on."""
+
+
+def x_range(time: np.ndarray, current: tuple[float, float] | None = None) -> tuple[float, float]:
+    """The time axis [s] of a plot: from the oldest sample to PAGE_AHEAD past the newest (at
+    least MIN_SPAN); `current` is kept while the newest sample lies inside it.
+
+    Always a fixed range: viser's chart keeps an automatic x range relative to its data
+    across updates (to keep a user's zoom), and a jump of the data (a reset, a replay seek)
+    left that window trailing the data by seconds, for good. A fixed range is re-sent (and
+    the chart re-created) about once per PAGE_AHEAD of simulated time.
+    """
     if len(time) == 0:
         return (0.0, MIN_SPAN)
     t0, t1 = float(time[0]), float(time[-1])
-    return (t0, t0 + MIN_SPAN) if t1 - t0 < MIN_SPAN else None
+    if current is not None and current[0] <= t0 <= t1 <= current[1]:
+        return current
+    return (t0, max(t1 + PAGE_AHEAD, t0 + MIN_SPAN))
 
 
 ARROW_LEGEND = (
@@ -122,6 +119,35 @@ ARROW_LEGEND = (
 )
 """The legend of the arrows and the cone colours (filled with the arrow colours)."""
 
+
+_TRUTH = "#495057"
+_FORCE_SERIES = [_series("t [s]", "#000")] + [
+    s
+    for f in FINGERS
+    for s in (_series(f"{f} f~", FINGER_RGB[f], dash=True), _series(f"{f} f", FINGER_RGB[f]))
+]
+PLOTS = {
+    "forces": ("Normal force: target f~ (dashed) vs measured f", _FORCE_SERIES, "f_n [N]", 150, 5),
+    "weight": (
+        "Support G~ vs the true weight",
+        [_series("t", "#000"), _series("|G~|", "#f08c00"),
+         _series("true m g", _TRUTH, dash=True)],
+        "[N]", 110, 7,
+    ),
+    "mu": (
+        "Friction mu~ vs the truth",
+        [_series("t", "#000"), _series("mu~", "#1c7ed6"), _series("true mu", _TRUTH, dash=True)],
+        "mu", 110, 8,
+    ),
+    "solve": (
+        "SOCP solve time", [_series("t", "#000"), _series("solve", "#c2255c")], "[ms]", 110, 9,
+    ),
+}
+"""Each plot: (title, series, y label, height [px], order in the panel)."""
+
+PLOT_COLUMNS = {"weight": ("G_est", "G_true"), "mu": ("mu_est", "mu_true"), "solve": ("solve_ms",)}
+"""The History columns of the plots below the forces (the forces: target and measured per
+finger)."""
 
 PLOT_CHOICES = {
     "weight G~": ("weight",),
@@ -149,8 +175,11 @@ class MonitorPanel:
         self._last_plot = -np.inf
         self._plotted_version = -1
         self._scaled: dict[str, tuple] = {}
+        self._gui = gui
+        self._mutex = threading.RLock()  # the loop thread plots; a GUI callback picks plots
         self.panel = gui.add_panel()
-        with self.panel.add_tab("Monitor", icon=viser.Icon.ACTIVITY):
+        self.tab = self.panel.add_tab("Monitor", icon=viser.Icon.ACTIVITY)
+        with self.tab:
             self.banner = gui.add_html("", order=0)
             self.status = gui.add_markdown("starting...", order=1)
             self.recording = gui.add_html("", order=1.5)
@@ -161,35 +190,16 @@ class MonitorPanel:
                 ARROW_LEGEND.format(target=_hex(TARGET_RGB), measured=_hex(MEASURED_RGB)),
                 order=4.5,
             )
-            fn_series = [_series("t [s]", "#000")]
-            for f in FINGERS:
-                fn_series.append(_series(f"{f} f~", FINGER_RGB[f], dash=True))
-                fn_series.append(_series(f"{f} f", FINGER_RGB[f]))
-            truth = "#495057"
-            self.plot_forces = _plot(
-                gui, "Normal force: target f~ (dashed) vs measured f", fn_series, "f_n [N]",
-                150, 5, "forces",
-            )
-            self.plot_weight = _plot(
-                gui, "Support G~ vs the true weight",
-                [_series("t", "#000"), _series("|G~|", "#f08c00"),
-                 _series("true m g", truth, dash=True)], "[N]", 110, 7, "weight",
-            )
-            self.plot_mu = _plot(
-                gui, "Friction mu~ vs the truth",
-                [_series("t", "#000"), _series("mu~", "#1c7ed6"),
-                 _series("true mu", truth, dash=True)], "mu", 110, 8, "mu",
-            )
-            self.plot_solve = _plot(
-                gui, "SOCP solve time", [_series("t", "#000"), _series("solve", "#c2255c")],
-                "[ms]", 110, 9, "solve",
-            )
             self.plot_choice = gui.add_dropdown(
                 "More plots", tuple(PLOT_CHOICES), initial_value=DEFAULT_PLOTS, order=6,
                 hint="which plots to show below the forces (for everyone watching)",
             )
-            self.plot_choice.on_update(lambda _: self.show_plots(self.plot_choice.value))
-            self.show_plots(DEFAULT_PLOTS)
+        self.plot_forces = self._make("forces")
+        self.plot_weight = self._make("weight")
+        self.plot_mu = self._make("mu", False)
+        self.plot_solve = self._make("solve", False)
+        self.plot_choice.on_update(lambda _: self.show_plots(self.plot_choice.value))
+        self.show_plots(DEFAULT_PLOTS)
         self.panel.dock_left()
         self.panel.set_width(360)
 
@@ -215,38 +225,71 @@ class MonitorPanel:
             self._last_plot = now
             self._plotted_version = self.history.version
 
+    def _handles(self) -> dict[str, viser.GuiUplotHandle]:
+        return {
+            "forces": self.plot_forces,
+            "weight": self.plot_weight,
+            "mu": self.plot_mu,
+            "solve": self.plot_solve,
+        }
+
+    def _make(self, key: str, visible: bool = True) -> viser.GuiUplotHandle:
+        """A new chart for plot `key` (a new element in every browser), with the data and
+        scales of now."""
+        title, series, y_label, height, order = PLOTS[key]
+        data = self._data(key)
+        scale = (x_range(data[0]), y_top(key, data))
+        self._scaled[key] = scale
+        with self.tab:
+            return self._gui.add_uplot(
+                data,
+                tuple(series),
+                title=title,
+                scales=_scales(*scale),
+                axes=_axes(y_label),
+                legend=LEGEND,
+                padding=PADDING,
+                height=height,
+                order=order,
+                visible=visible,
+            )
+
     def show_plots(self, choice: str) -> None:
         """Show the plots of a PLOT_CHOICES entry below the forces, hide the others."""
         shown = PLOT_CHOICES[choice]
-        handles = {"weight": self.plot_weight, "mu": self.plot_mu, "solve": self.plot_solve}
-        for key, handle in handles.items():
-            if key in shown and not handle.visible:
-                # a chart shown again is re-created in the browser: send its scales anew, or
-                # it keeps the x range it had when it was hidden and shows no data
-                self._scaled.pop(key, None)
-            handle.visible = key in shown
-        self._plotted_version = -1  # refill the shown plots at the next update
+        with self._mutex:
+            for key, handle in self._handles().items():
+                if key == "forces":
+                    continue
+                if key in shown and not handle.visible:
+                    # a chart shown again is re-created in the browser with the props it had
+                    # when hidden: send its scales anew with the data
+                    self._scaled.pop(key, None)
+                handle.visible = key in shown
+            self._plotted_version = -1  # refill the shown plots at the next update
+
+    def _data(self, key: str) -> tuple[np.ndarray, ...]:
+        h = self.history
+        if key == "forces":
+            cols = []
+            for f in FINGERS:
+                cols += [f"ft_{f}", f"fn_{f}"]
+            return h.columns(*cols)
+        return h.columns(*PLOT_COLUMNS[key])
 
     def _plot(self) -> None:
-        h = self.history
-        cols = []
-        for f in FINGERS:
-            cols += [f"ft_{f}", f"fn_{f}"]
-        plots = (
-            ("forces", self.plot_forces, h.columns(*cols)),
-            ("weight", self.plot_weight, h.columns("G_est", "G_true")),
-            ("mu", self.plot_mu, h.columns("mu_est", "mu_true")),
-            ("solve", self.plot_solve, h.columns("solve_ms")),
-        )
-        times = h.column("time")
-        for key, handle, data in plots:
-            if not handle.visible:
-                continue
-            scale = (x_range(times), y_top(key, data))
-            if self._scaled.get(key) != scale:  # a new range re-creates the chart: rarely
-                self._scaled[key] = scale
-                handle.scales = _scales(*scale)
-            handle.data = data
+        with self._mutex:
+            times = self.history.column("time")
+            for key, handle in self._handles().items():
+                if not handle.visible:
+                    continue
+                data = self._data(key)
+                shown = self._scaled.get(key)
+                scale = (x_range(times, shown and shown[0]), y_top(key, data))
+                if self._scaled.get(key) != scale:  # a new range re-creates the chart
+                    self._scaled[key] = scale
+                    handle.scales = _scales(*scale)
+                handle.data = data
 
 
 def _hex(rgb) -> str:

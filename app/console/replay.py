@@ -141,11 +141,13 @@ class Replay:
         if event.client is not None:
             self.playing = bool(self.play.value)
             self._t_anchor = None
+            self._dirty = True  # the banner says PAUSED again when Play is switched off
 
     def _on_speed(self, event) -> None:
         if event.client is not None:
             self.speed = float(self.speed_box.value)
             self._t_anchor = None
+            self._dirty = True
 
     def _look_at_hand(self, event) -> None:
         if event.client is None:
@@ -210,12 +212,16 @@ class Replay:
 
     def draw(self) -> None:
         index = self.index
-        if index != self._shown + 1 or self._shown < 0:
-            # a jump: refill the plots' window up to here
-            self.monitor.history.clear()
-            for r in self.records[max(0, index - self.monitor.history.capacity) : index]:
-                est = self.params.estimator
-                self.monitor.history.append(r, est.mu_init, est.mass_init)
+        est = self.params.estimator
+        history = self.monitor.history
+        if self._shown < 0 or not (self._shown < index <= self._shown + history.capacity):
+            # a jump (a seek, a step back): refill the plots' window up to here
+            history.clear()
+            for r in self.records[max(0, index - history.capacity) : index]:
+                history.append(r, est.mu_init, est.mass_init)
+        else:  # playing on: add the ticks passed over since the last frame
+            for r in self.records[self._shown + 1 : index]:
+                history.append(r, est.mu_init, est.mass_init)
         frame = self.frame(index)
         with self.server.atomic():
             self.scene.update(frame)

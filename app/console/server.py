@@ -4,9 +4,10 @@ Open the printed address in a browser to see the simulated LEAP hand over the ta
 the object, the wrist path, friction cones at the contacts, taxel and finger-force arrows; a
 monitor panel on the left (status line, stage, per-finger state, estimates and live plots)
 and the controls on the right (stage buttons, time, tuning, disturbances, view toggles).
-Several browsers may watch; one holds control, the others may take it over. Esc is the E-stop,
-whatever has focus (a script sent to each browser catches it in text and number boxes, where
-viser's own hotkeys do not fire).
+Several browsers may watch; one holds control, the others may take it over (the page that
+loses it is told at once); when the holder leaves, a single remaining page is given control,
+several are told it is free. Esc is the E-stop, whatever has focus; the page draws its own
+banner at the key press and the server confirms it (`page_script.py`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from app.console.controls import ClientControls
 from app.console.frame import ViewFrame
 from app.console.lock import ControlLock
 from app.console.loop import ConsoleLoop, Notice
+from app.console.page_script import PAGE_SCRIPT
 from app.console.panels import MonitorPanel
 from app.console.scene import SceneView
 from app.console.teleop import TeleopGizmo
@@ -35,27 +37,6 @@ log = logging.getLogger("tacdexgrasp.console")
 CAMERA_POSITION = (0.22, -0.50, 0.30)
 CAMERA_LOOK_AT = (-0.02, 0.02, 0.12)
 """A hand-sized initial view [m]: the table centre, the hand's start and the lift height."""
-
-
-ESC_SCRIPT = """
-if (!window.__tdgEstopKey) {
-  window.__tdgEstopKey = true;
-  document.addEventListener("keydown", function (event) {
-    if (event.key !== "Escape") return;
-    var t = event.target;
-    var tag = t && t.tagName ? t.tagName.toUpperCase() : "";
-    var editing = tag === "INPUT" || tag === "TEXTAREA" || tag === "SELECT" ||
-      (t && t.isContentEditable);
-    if (!editing) return;  // elsewhere viser's Esc hotkey already fires
-    var buttons = document.querySelectorAll("button");
-    for (var i = 0; i < buttons.length; i++) {
-      if (buttons[i].textContent.indexOf("E-STOP") >= 0) { buttons[i].click(); break; }
-    }
-  }, true);
-}
-"""
-"""Sent to every browser: Esc in a text or number box clicks the E-STOP button (viser's
-hotkeys ignore keys typed into inputs)."""
 
 
 SWITCH_INTERVAL = 0.001
@@ -179,7 +160,7 @@ class Console:
 
     def _connect(self, client: viser.ClientHandle) -> None:
         try:
-            send_javascript(client, ESC_SCRIPT)
+            send_javascript(client, PAGE_SCRIPT)
             frame = self.loop.last_frame  # drawn in __init__: never None here
             session = ClientSession(client, self, frame)
             session.sync(frame, self.lock.holder)
@@ -202,7 +183,16 @@ class Console:
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._mutex:
             self._sessions.pop(client.client_id, None)
-        self.lock.release(client.client_id)
+            remaining = sorted(self._sessions)
+        if not self.lock.release(client.client_id) or not remaining:
+            return
+        who = f"Viewer #{client.client_id}, who held control, left."
+        if len(remaining) == 1 and self.lock.claim_if_free(remaining[0]):
+            self.notify(remaining[0], "You hold control", f"{who} This browser operates the rig.")
+            self.loop.wake()
+            return
+        for client_id in remaining:
+            self.notify(client_id, "Control is free", f"{who} Use 'Take control' to operate.")
 
     # -- control --------------------------------------------------------------------------------
     def submit(self, client_id: int | None, command: c.Command) -> c.Queued | None:
@@ -242,6 +232,9 @@ class Console:
 
     def _lock_changed(self, previous: int | None, holder: int | None) -> None:
         if previous is not None and holder is not None:
+            session = self.sessions().get(previous)
+            if session is not None:  # the page's own control panel says so at once
+                session.controls.taken_by(holder)
             self.notify(
                 previous,
                 "Control taken over",

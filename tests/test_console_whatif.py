@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from app.console import whatif_panel
 from app.console.replay import open_replay
 from app.console.whatif_panel import VERTS_PER_ARROW, whatif_changes
 from tacdexgrasp.control.params import ControllerParams
@@ -108,12 +109,39 @@ def test_a_whatif_in_the_replay_draws_ghosts_traces_and_a_summary(replay):
     expected = wi.has_target[k] & record.in_contact
     assert ghosts.handle.visible and ghosts.shown.tolist() == expected.tolist()
     vertices = np.asarray(ghosts.handle.vertices).reshape(4, VERTS_PER_ARROW, 3)
+    # auto scale: the smallest what-if target (of at least TARGET_FLOOR) is drawn at least
+    # MIN_GHOST_LENGTH long, unless the scale is at its cap; every force arrow shares it
+    scale = panel.arrow_scale
+    sizes = np.linalg.norm(wi.targets, axis=-1)[wi.has_target]
+    smallest = sizes[sizes >= whatif_panel.TARGET_FLOOR].min()
+    assert scale >= 0.03
+    assert scale * smallest >= whatif_panel.MIN_GHOST_LENGTH - 1e-9 or (
+        scale == whatif_panel.MAX_ARROW_SCALE
+    )
+    assert replay.scene.force_scale == scale
+    assert f"{scale * 100:.1f} cm/N" in panel.summary.content
+    assert f"Arrows ({scale * 100:.3g} cm/N)" in replay.monitor.legend.content
     for i in np.flatnonzero(expected):
         tip = vertices[i, -1]
         np.testing.assert_allclose(
-            tip, record.contact_points[i] + 0.03 * wi.targets[k, i], atol=1e-5
+            tip, record.contact_points[i] + scale * wi.targets[k, i], atol=1e-5
         )
     assert ghosts.handle.opacity < 1.0
+    # a colour of their own: not the cones' green-yellow-red, nor an arrow colour
+    from app.console.geometry import ratio_colors
+    from app.console.scene import MEASURED_RGB, TARGET_RGB
+
+    palette = ratio_colors(np.linspace(0.0, 1.0, 101)).astype(float)
+    for other in (*palette, TARGET_RGB, MEASURED_RGB):
+        assert np.abs(np.array(whatif_panel.WHATIF_RGB) - np.asarray(other, float)).max() > 80
+    # a chosen scale replaces the auto one
+    panel.arrow_box.value = 10.0
+    replay.draw()
+    vertices = np.asarray(ghosts.handle.vertices).reshape(4, VERTS_PER_ARROW, 3)
+    i = int(np.flatnonzero(expected)[0])
+    np.testing.assert_allclose(
+        vertices[i, -1], record.contact_points[i] + 0.10 * wi.targets[k, i], atol=1e-5
+    )
     # off the targets overlay, the ghosts go too
     replay.overlays["targets"] = False
     replay.draw()
@@ -177,3 +205,23 @@ def test_targets_that_leave_the_cone_are_marked(replay):
     assert len(marks) == int(stepped.sum())
     assert np.isfinite(marks).sum() == int(outside.sum()) > 0
     assert np.allclose(marks[outside], np.asarray(panel.plot_summed.data[2])[outside])
+
+
+def test_the_replay_banner_says_paused_again_after_play_is_switched_off(replay):
+    """Play on, then off: the replay thread redraws (the banner keeps "PAUSED"), although
+    the play head has not moved."""
+
+    class UserEvent:
+        client = object()  # a browser's change, not the replay's own assignment
+
+    replay.draw()
+    assert "PAUSED" in replay.monitor.banner.content
+    replay.play.value = True
+    replay._on_play(UserEvent())
+    replay.draw()
+    assert "PAUSED" not in replay.monitor.banner.content
+    replay.play.value = False
+    replay._on_play(UserEvent())
+    assert replay._dirty, "Play off did not ask for a redraw"
+    replay.draw()
+    assert "PAUSED" in replay.monitor.banner.content

@@ -149,13 +149,6 @@ class ClientControls:
 
         tabs = gui.add_tab_group(order=4)
         with tabs.add_tab("Run", icon=viser.Icon.PLAYER_PLAY):
-            self.record = gui.add_button(
-                "Record", color="red", icon=viser.Icon.PLAYER_RECORD,
-                hint="Record this episode and every later one to the recordings folder",
-            )
-            self.record.on_click(self._input("record", lambda: c.SetRecording(True)))
-            self.stop_record = gui.add_button("Stop recording", icon=viser.Icon.PLAYER_STOP)
-            self.stop_record.on_click(self._input("stop", lambda: c.SetRecording(False)))
             self.stage_buttons = {}
             for action, color, command in STAGE_BUTTONS:
                 button = gui.add_button(command.__name__, color=color)
@@ -178,6 +171,14 @@ class ClientControls:
             self.speed.on_update(
                 self._input("speed", lambda: c.SetSpeed(parse_speed(self.speed.value)))
             )
+            # recording: below the stage buttons, away from the red E-STOP
+            self.record = gui.add_button(
+                "Record", color="red", icon=viser.Icon.PLAYER_RECORD,
+                hint="Record this episode and every later one to the recordings folder",
+            )
+            self.record.on_click(self._input("record", lambda: c.SetRecording(True)))
+            self.stop_record = gui.add_button("Stop recording", icon=viser.Icon.PLAYER_STOP)
+            self.stop_record.on_click(self._input("stop", lambda: c.SetRecording(False)))
             with gui.add_folder("Episode", expand_by_default=False):
                 self.object = self._gate(
                     gui.add_dropdown(

@@ -15,7 +15,7 @@ import viser
 import viser.uplot as up
 
 from app.console.frame import FORCE_STAGES, ViewFrame, normal_forces
-from app.console.geometry import ratio_colors
+from app.console.geometry import FORCE_SCALE, ratio_colors
 from app.console.history import History
 from app.console.scene import MEASURED_RGB, TARGET_RGB
 from tacdexgrasp.types import FINGERS, GRAVITY
@@ -105,7 +105,7 @@ def x_range(time: np.ndarray, current: tuple[float, float] | None = None) -> tup
 
 ARROW_LEGEND = (
     '<div style="font-size:0.75em;line-height:1.3">'
-    "Arrows (3 cm/N): "
+    "Arrows ({scale} cm/N): "
     '<span style="color:{target};font-weight:700">&#9632; SOCP target f~</span> '
     '<span style="color:{measured};font-weight:700">&#9632; measured f</span>; small: taxels. '
     "Cone colour = |f<sub>t</sub>| / (&mu;~ f<sub>n</sub>):"
@@ -118,6 +118,13 @@ ARROW_LEGEND = (
     "<span>1 slides</span></div></div>"
 )
 """The legend of the arrows and the cone colours (filled with the arrow colours)."""
+
+
+def arrow_legend(scale: float = FORCE_SCALE) -> str:
+    """The arrows' legend for force arrows drawn at `scale` [m/N]."""
+    return ARROW_LEGEND.format(
+        scale=f"{scale * 100:.3g}", target=_hex(TARGET_RGB), measured=_hex(MEASURED_RGB)
+    )
 
 
 _TRUTH = "#495057"
@@ -186,10 +193,7 @@ class MonitorPanel:
             self.message = gui.add_html("", order=2)
             self.fingers = gui.add_html("", order=3)
             self.estimates = gui.add_markdown("", order=4)
-            self.legend = gui.add_html(
-                ARROW_LEGEND.format(target=_hex(TARGET_RGB), measured=_hex(MEASURED_RGB)),
-                order=4.5,
-            )
+            self.legend = gui.add_html(arrow_legend(), order=4.5)
             self.plot_choice = gui.add_dropdown(
                 "More plots", tuple(PLOT_CHOICES), initial_value=DEFAULT_PLOTS, order=6,
                 hint="which plots to show below the forces (for everyone watching)",

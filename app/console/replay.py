@@ -23,7 +23,7 @@ import viser
 
 from app.console.controls import CLOSE_VIEW
 from app.console.frame import OVERLAYS, LoopStatus, ObjectGeometry, ViewFrame
-from app.console.panels import MonitorPanel
+from app.console.panels import MonitorPanel, arrow_legend
 from app.console.scene import SceneView
 from app.console.server import CAMERA_LOOK_AT, CAMERA_POSITION
 from app.console.whatif_panel import WhatIfPanel
@@ -223,6 +223,10 @@ class Replay:
             for r in self.records[self._shown + 1 : index]:
                 history.append(r, est.mu_init, est.mass_init)
         frame = self.frame(index)
+        scale = self.whatif.arrow_scale  # the what-if's arrow scale, for every force arrow
+        if scale != self.scene.force_scale:
+            self.scene.force_scale = scale
+            self.monitor.legend.content = arrow_legend(scale)
         with self.server.atomic():
             self.scene.update(frame)
             self.whatif.update(frame.record, self.overlays["targets"] and frame.targets_live)

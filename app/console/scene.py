@@ -14,6 +14,7 @@ from viser.extras import ViserUrdf
 
 from app.console import geometry as geo
 from app.console.frame import ObjectGeometry, ViewFrame
+from app.console.hand_mesh import hand_urdf
 from tacdexgrasp.kinematics import HandKinematics
 from tacdexgrasp.leap_hand import JOINT_NAMES, URDF_PATH
 from tacdexgrasp.rigs import table_top_z, taxel_positions
@@ -52,6 +53,7 @@ class SceneView:
         self.server = server
         scene = server.scene
         self.object_opacity = object_opacity
+        self.force_scale = geo.FORCE_SCALE  # [m/N] of the finger force arrows
         self.kin = HandKinematics()  # pad poses from q, for the taxel arrows
         self.taxel_xy = taxel_positions() if taxel_xy is None else np.asarray(taxel_xy, float)
         table_z = table_top_z() if table_z is None else float(table_z)
@@ -63,7 +65,8 @@ class SceneView:
             position=(0.0, 0.0, table_z - TABLE_SIZE[2] / 2),
         )
         self.hand_frame = scene.add_frame("/hand", show_axes=False)
-        self.urdf = ViserUrdf(server, urdf_path, root_node_name="/hand")
+        # the URDF's link boxes, rounded and coloured by role (`hand_mesh.py`)
+        self.urdf = ViserUrdf(server, hand_urdf(urdf_path), root_node_name="/hand")
         names = self.urdf.get_actuated_joint_names()
         self._urdf_order = np.array([JOINT_NAMES.index(n) for n in names])
         self._last_q: np.ndarray | None = None
@@ -71,7 +74,9 @@ class SceneView:
         for name, rgba in GHOST_RGBA.items():
             root = f"/ghost/{name}"
             ghost_frame = scene.add_frame(root, show_axes=False, visible=False)
-            ghost = ViserUrdf(server, urdf_path, root_node_name=root, mesh_color_override=rgba)
+            ghost = ViserUrdf(
+                server, hand_urdf(urdf_path), root_node_name=root, mesh_color_override=rgba
+            )
             self.ghosts[name] = (ghost_frame, ghost)
         self._ghost_plan = None
         self.object: viser.MeshHandle | None = None
@@ -195,8 +200,11 @@ class SceneView:
         # finger forces: SOCP targets and measured
         origins = np.where(r.in_contact[:, None], r.contact_points, pad_p)
         target_mask = r.has_target & frame.targets_live
-        self._arrows(self.targets, origins, r.target_forces, target_mask, show["targets"])
-        self._arrows(self.measured, origins, r.measured_forces, r.in_contact, show["measured"])
+        scale = self.force_scale
+        self._arrows(self.targets, origins, r.target_forces, target_mask, show["targets"], scale)
+        self._arrows(
+            self.measured, origins, r.measured_forces, r.in_contact, show["measured"], scale
+        )
 
     def _update_ghosts(self, plan, shown: bool) -> None:
         """Pose the ghost hands at a predicted grasp (re-posed only when the plan changes)."""
@@ -213,8 +221,8 @@ class SceneView:
             ghost_frame.visible = visible
 
     @staticmethod
-    def _arrows(handle, origins, forces, mask, shown: bool) -> None:
+    def _arrows(handle, origins, forces, mask, shown: bool, scale: float) -> None:
         mask = np.asarray(mask, bool) & (np.linalg.norm(forces, axis=1) > 1e-4)
         if shown and mask.any():
-            handle.points = geo.force_arrows(origins, forces, mask)
+            handle.points = geo.force_arrows(origins, forces, mask, scale)
         handle.visible = bool(shown and mask.any())

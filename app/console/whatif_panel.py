@@ -24,6 +24,7 @@ shows the library's message in the panel.
 from __future__ import annotations
 
 import html
+import logging
 import math
 import queue
 import time
@@ -39,15 +40,25 @@ from app.console.panels import FINGER_RGB, LEGEND, PADDING, _axes, _series
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.types import FINGERS
 
-WHATIF_RGB = (255, 140, 0)
-"""Colour of the what-if's ghost arrows (the recorded targets are blue)."""
+WHATIF_RGB = (130, 40, 220)
+"""Colour of the what-if's ghost arrows: violet, a colour of their own (the recorded targets
+are blue, the measured forces pink, the cones green-yellow-red)."""
 
-GHOST_OPACITY = 0.55
+GHOST_OPACITY = 0.75
+
+MIN_GHOST_LENGTH = 0.03
+"""[m] the auto arrow scale draws the smallest what-if target at least this long."""
+
+MAX_ARROW_SCALE = 0.25
+"""[m/N] the largest auto arrow scale (a near-zero target does not blow the others up)."""
+
+TARGET_FLOOR = 0.05
+"""[N] a what-if target below this is not a target the auto scale must show."""
 
 WHATIF_FINGER_RGB = {"thumb": "#fdae6b", "index": "#9ecae1", "middle": "#a1d99b", "ring": "#bcbddc"}
 """The what-if traces of each finger: a paler shade of the finger's colour, dashed."""
 
-WHATIF_LINE = "#ff8c00"
+WHATIF_LINE = "#8229dc"
 RECORDED_LINE = "#495057"
 OUTSIDE_MARK = "#e03131"
 
@@ -151,12 +162,24 @@ class GhostArrows:
         )
         self.shown = np.zeros(n, bool)
 
-    def update(self, origins, forces, mask, shown: bool) -> None:
+    def update(self, origins, forces, mask, shown: bool, scale: float = geo.FORCE_SCALE) -> None:
+        """Pose the arrows: `forces` [N] drawn at `scale` [m/N] from `origins` [m]."""
         mask = np.asarray(mask, bool) & (np.linalg.norm(forces, axis=1) > 1e-4)
         self.shown = mask if shown else np.zeros_like(mask)
         if shown and mask.any():
-            self.handle.vertices = arrow_mesh(origins, np.asarray(forces) * geo.FORCE_SCALE, mask)
+            self.handle.vertices = arrow_mesh(origins, np.asarray(forces) * scale, mask)
         self.handle.visible = bool(shown and mask.any())
+
+
+def auto_arrow_scale(targets: np.ndarray, has_target: np.ndarray) -> float:
+    """[m/N] the arrow scale that draws the smallest what-if target (of at least
+    TARGET_FLOOR) MIN_GHOST_LENGTH long: never below the console's FORCE_SCALE, at most
+    MAX_ARROW_SCALE. targets: (ticks, 4, 3) [N]; has_target: (ticks, 4)."""
+    size = np.linalg.norm(np.asarray(targets, float), axis=-1)[np.asarray(has_target, bool)]
+    size = size[np.isfinite(size) & (size >= TARGET_FLOOR)]
+    if size.size == 0:
+        return geo.FORCE_SCALE
+    return float(np.clip(MIN_GHOST_LENGTH / size.min(), geo.FORCE_SCALE, MAX_ARROW_SCALE))
 
 
 # -- summary ------------------------------------------------------------------------------------
@@ -168,9 +191,10 @@ def _n(value: float, signed: bool = False) -> str:
     return f"{value:+.3f} N" if signed else f"{value:.3f} N"
 
 
-def summary_html(result) -> str:
+def summary_html(result, arrow_scale: float = geo.FORCE_SCALE) -> str:
     """The panel's summary of a `WhatIfResult`: parameters changed, peak summed force and
-    least cone margin recorded -> what-if, targets outside the cone, notes and the limits."""
+    least cone margin recorded -> what-if, targets outside the cone, the 3D arrows' scale
+    [m/N], notes and the limits."""
     c = result.comparison
     changed = (
         ", ".join(f"{k} {a} &rarr; {b}" for k, (a, b) in c.changed.items())
@@ -194,6 +218,8 @@ def summary_html(result) -> str:
         f"what-if targets outside the recorded contact's cone: {outside}",
         f"largest change of a finger's target: {_n(c.max_target_change_n)}; allocator "
         f"failures: {c.held_whatif}; replay {c.replay_s:.2f} s",
+        f'3D view: <b style="color:{_rgb_hex(WHATIF_RGB)}">&#9632; what-if targets</b> '
+        f"beside the recorded ones, every force arrow at {arrow_scale * 100:.1f} cm/N",
     ]
     notes = "".join(f"<li>{html.escape(n)}</li>" for n in c.notes)
     limits = "".join(f"<li>{html.escape(limit)}</li>" for limit in c.limits)
@@ -206,6 +232,10 @@ def summary_html(result) -> str:
         + limits
         + "</ul></div></div>"
     )
+
+
+def _rgb_hex(rgb) -> str:
+    return "#" + "".join(f"{int(x):02x}" for x in rgb)
 
 
 def _message(text: str, error: bool) -> str:
@@ -297,6 +327,7 @@ class WhatIfPanel:
         self.presets = Path(presets) if presets is not None else None
         self.on_result = on_result
         self.result = None
+        self._auto_scale = geo.FORCE_SCALE
         self.error = ""
         self.job = None
         self._done: queue.SimpleQueue = queue.SimpleQueue()
@@ -313,27 +344,38 @@ class WhatIfPanel:
                 "(the recorded contacts do not respond to the new targets); the tracker (PID) "
                 "is left out.</div>"
             )
-            self.preset = gui.add_text(
-                "Preset", RECORDED,
-                hint="'recorded', a preset name in the presets folder, or a .json/.toml file",
-            )
-            self.method = gui.add_dropdown(
-                "Method", (RECORDED, *REPLAYABLE), initial_value=RECORDED
-            )
-            self.numbers = {}
-            for name, (lo, hi, step) in NUMBER_FIELDS.items():
-                self.numbers[name] = gui.add_number(
-                    name, flat[name], min=lo, max=hi, step=step,
-                )
-            self.solver = gui.add_dropdown("solver", (RECORDED, "socp", "pyramid"),
-                                            initial_value=RECORDED)
-            self.extra = gui.add_text(
-                "Other fields", "", hint="FIELD=VALUE, comma separated (e.g. mu_smoothing=5)"
-            )
+            # the run, its outcome and the summary first, where they are seen without
+            # scrolling; the parameters below them
             self.run_button = gui.add_button("Run what-if", icon=viser.Icon.PLAYER_PLAY)
             self.run_button.on_click(lambda event: self.run())
+            self.arrow_box = gui.add_number(
+                "Arrow scale [cm/N]", 0.0, min=0.0, max=MAX_ARROW_SCALE * 100, step=0.5,
+                hint="length of the 3D force arrows per newton in this view; 0: auto (the "
+                "smallest what-if target drawn 3 cm long)",
+            )
+            self.arrow_box.on_update(lambda event: self._redraw())
             self.status = gui.add_html("")
             self.summary = gui.add_html("")
+            with gui.add_folder("What-if parameters", expand_by_default=True):
+                self.preset = gui.add_text(
+                    "Preset", RECORDED,
+                    hint="'recorded', a preset name in the presets folder, or a .json/.toml file",
+                )
+                self.method = gui.add_dropdown(
+                    "Method", (RECORDED, *REPLAYABLE), initial_value=RECORDED,
+                    hint="the method to rerun: the recorded one, or another replayable one",
+                )
+                self.numbers = {}
+                for name, (lo, hi, step) in NUMBER_FIELDS.items():
+                    self.numbers[name] = gui.add_number(
+                        name, flat[name], min=lo, max=hi, step=step,
+                    )
+                self.solver = gui.add_dropdown("solver", (RECORDED, "socp", "pyramid"),
+                                                initial_value=RECORDED)
+                self.extra = gui.add_text(
+                    "Other fields", "",
+                    hint="FIELD=VALUE, comma separated (e.g. mu_smoothing=5)",
+                )
             fn = [_series("t", "#000")]
             for f in FINGERS:
                 fn.append(_series(f"{f}", FINGER_RGB[f]))
@@ -359,6 +401,23 @@ class WhatIfPanel:
             )
         self.plots = {"normals": self.plot_normals, "summed": self.plot_summed,
                       "mu": self.plot_mu, "weight": self.plot_weight}
+
+    @property
+    def arrow_scale(self) -> float:
+        """[m/N] the 3D arrows' scale: the box's when set, else auto from the what-if's
+        targets (`auto_arrow_scale`), else the console's FORCE_SCALE."""
+        chosen = float(self.arrow_box.value or 0.0)
+        if chosen > 0:
+            return chosen / 100.0
+        if self.result is not None:
+            return self._auto_scale
+        return geo.FORCE_SCALE
+
+    def _redraw(self) -> None:
+        if self.result is not None:
+            self.summary.content = summary_html(self.result, self.arrow_scale)
+        if self.on_result is not None:
+            self.on_result()
 
     # -- running ----------------------------------------------------------------------------------
     def request(self) -> tuple[str, list[str], str | None]:
@@ -441,11 +500,19 @@ class WhatIfPanel:
         self.result, self.error = result, ""
         self._rows = {int(t): k for k, t in enumerate(result.stream.ticks)}
         c = result.comparison
-        self.status.content = _message(
+        done = (
             f"what-if done: peak summed force {_n(c.peak_change_n, True)}; "
-            f"least cone margin {_n(c.margin_change_n, True)}", False
+            f"least cone margin {_n(c.margin_change_n, True)}"
         )
-        self.summary.content = summary_html(result)
+        self.status.content = _message(done, False)
+        for client in self.server.get_clients().values():  # seen wherever the panel scrolled
+            try:
+                client.add_notification("What-if done", done + " (summary below Run what-if)",
+                                        auto_close_seconds=8.0, color="violet")
+            except Exception:  # a browser that just left: logged, the panel says it anyway
+                logging.getLogger("tacdexgrasp.console").exception("what-if notification")
+        self._auto_scale = auto_arrow_scale(result.whatif.targets, result.whatif.has_target)
+        self.summary.content = summary_html(result, self.arrow_scale)
         data = plot_data(result)
         for key, handle in self.plots.items():
             columns, top = data[key]
@@ -464,7 +531,7 @@ class WhatIfPanel:
         w = self.result.whatif
         origins = np.asarray(record.contact_points, float)
         mask = w.has_target[k] & np.asarray(record.in_contact, bool)
-        self.ghosts.update(origins, w.targets[k], mask, shown)
+        self.ghosts.update(origins, w.targets[k], mask, shown, self.arrow_scale)
 
 
 def _error_text(error: BaseException) -> str:

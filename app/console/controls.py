@@ -44,8 +44,9 @@ PARAM_SLIDERS: tuple[tuple[str, str, float, float, float, float], ...] = (
 )
 """(parameter, label, min, max, step, SI per GUI unit; 0 for integer windows)."""
 
-CLOSE_VIEW = np.array([0.15, -0.24, 0.10])
-"""Camera offset from the grasp for "Look at the hand" [m]."""
+CLOSE_VIEW = np.array([0.22, -0.17, 0.09])
+"""Camera offset from the grasp for "Look at the hand" [m] (0.30 m away: the fingers, the
+contacts and their arrows fill the view; the teleop gizmo is small, `teleop.GIZMO_SCALE`)."""
 
 STAGE_BUTTONS = (
     ("predict", "blue", c.Predict),

@@ -34,9 +34,10 @@ from tacdexgrasp.rigs import table_top_z, taxel_positions
 
 log = logging.getLogger("tacdexgrasp.console")
 
-CAMERA_POSITION = (0.22, -0.50, 0.30)
-CAMERA_LOOK_AT = (-0.02, 0.02, 0.12)
-"""A hand-sized initial view [m]: the table centre, the hand's start and the lift height."""
+CAMERA_POSITION = (0.30, -0.23, 0.23)
+CAMERA_LOOK_AT = (-0.01, 0.01, 0.10)
+"""The initial view [m]: the object on the table and the hand above it, close enough (0.42 m)
+that a 0.5 N force arrow (1.5 cm) can be read; the lift stays in view."""
 
 
 SWITCH_INTERVAL = 0.001

@@ -14,10 +14,15 @@ from app.console.frame import ViewFrame
 from app.console.geometry import wxyz_from_matrix
 
 
+GIZMO_SCALE = 0.06
+"""[m] size of the gizmo's handles: drawn over everything (no depth test), so a larger one
+hides the fingers when the camera is close ("Look at the hand")."""
+
+
 class TeleopGizmo:
     """The wrist gizmo of one client."""
 
-    def __init__(self, client: viser.ClientHandle, console, scale: float = 0.12):
+    def __init__(self, client: viser.ClientHandle, console, scale: float = GIZMO_SCALE):
         self.client_id = client.client_id
         self.console = console
         self.dragging = False

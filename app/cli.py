@@ -20,6 +20,7 @@ import json
 import os
 import signal
 import sys
+import textwrap
 from dataclasses import replace
 
 
@@ -41,6 +42,28 @@ def _print(result: dict, as_json: bool) -> None:
             print(f"{key:>32}: {value:.4g}")
         else:
             print(f"{key:>32}: {value}")
+
+
+PERF_BENCHES = {
+    "sim": "simulation speed with the hand holding an object: simulated s per wall s, full "
+    "loop and physics alone (--seconds)",
+    "socp": "force allocation: SOCP solve times [ms] over --n solves, reused vs fresh solver "
+    "and the pyramid QP, then one full controller tick [ms]",
+    "console": "the console without a browser: frame rate [Hz] and command-to-effect "
+    "latency [ms] (--seconds)",
+    "record": "recording overhead: wall and CPU time with and without a recorder, file size "
+    "per simulated minute",
+    "plan": "grasp planning time [ms] (p50 / p95 / max) on the built-in and unseen objects, "
+    "3 seeds each",
+    "capacity": "can the hand hold each object? grip capacity of its planned grasp in object "
+    "weights, a verdict per object (--objects, --seeds, --rig, --goal-current, --pushes)",
+}
+"""`perf WHAT`: what each benchmark measures."""
+
+PERF_HELP = "\n".join(
+    textwrap.fill(text, 90, initial_indent=f"  {name + ':':<10} ", subsequent_indent=" " * 13)
+    for name, text in PERF_BENCHES.items()
+)
 
 
 def cmd_perf(args: argparse.Namespace) -> int:
@@ -175,7 +198,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"tacdexgrasp run: error: rig fault: {episode.rig_fault}", file=sys.stderr)
         return 2
     summary = result.summary()
-    _print(summary, args.json)
+    if args.json:
+        _print(summary, True)
+    else:
+        from app.run_summary import run_summary_lines
+
+        print("\n".join(run_summary_lines(summary, args.show_variation)))
     return 0 if result.success or not args.strict else 1
 
 
@@ -313,7 +341,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run one episode headless and print its metrics")
     run.add_argument("--object", default="white_box", help="built-in name or object file")
-    run.add_argument("--method", default=DEFAULT_METHOD, choices=list(METHODS))
+    run.add_argument("--method", default=DEFAULT_METHOD, choices=list(METHODS),
+                     help=f"the controller (default: {DEFAULT_METHOD})")
     run.add_argument("--scenario", default="transport", choices=[*SCENARIOS, "disturb"],
                      help="'disturb' pushes the object along --force-direction after the lift")
     run.add_argument("--force-direction", default="+x", choices=list(DISTURB_DIRECTIONS),
@@ -321,7 +350,9 @@ def build_parser() -> argparse.ArgumentParser:
                      "negative ones as --force-direction=-x")
     run.add_argument("--force-scale", type=float, default=1.0,
                      help="the disturbance force in object weights (0 < scale <= 5)")
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--seed", type=int, default=0,
+                     help="random seed: above 0 it also varies the object's mass, friction "
+                     "and pose and the rig's imperfections (default 0)")
     run.add_argument("--params", help="controller preset file (.json or .toml)")
     run.add_argument("--rig", default=DEFAULT_RIG, help=rig_help)
     run.add_argument("--goal-current", type=float, metavar="MA", help=current_help)
@@ -339,6 +370,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="faults start S s after the transport starts (default 5; solver_failure 0)",
     )
     run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument(
+        "--show-variation", action="store_true",
+        help="also print what the seed drew for the rig (servo gains, sensor offsets, ...)",
+    )
     run.add_argument("--strict", action="store_true", help="exit 1 when the episode fails")
     run.add_argument("--record", action="store_true", help="record to Rerun (.rrd)")
     run.add_argument("--live", choices=["web", "spawn"], help="also stream to a Rerun viewer")
@@ -381,13 +416,19 @@ def build_parser() -> argparse.ArgumentParser:
         "solver_failure 0)",
     )
     bench.add_argument("--workers", type=int, default=2, help="parallel worker processes")
-    bench.add_argument("--json", action="store_true")
+    bench.add_argument("--json", action="store_true",
+                       help="print the summary as one JSON object (the tables go to stderr)")
     bench.add_argument("--record", action="store_true", help="record every episode (.rrd)")
     bench.add_argument("--recordings", default="recordings", help="folder for recordings")
     bench.set_defaults(func=cmd_bench)
 
-    perf = sub.add_parser("perf", help="benchmarks that print their figures")
-    perf.add_argument("what", choices=["sim", "socp", "console", "record", "plan", "capacity"])
+    perf = sub.add_parser(
+        "perf", help="benchmarks that print their figures",
+        description="Benchmarks that print their figures.\n\n" + PERF_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    perf.add_argument("what", choices=list(PERF_BENCHES), metavar="WHAT",
+                      help="the benchmark: " + ", ".join(PERF_BENCHES) + " (see above)")
     perf.add_argument("--json", action="store_true", help="print one JSON object")
     perf.add_argument("--n", type=int, default=10_000, help="solves for `perf socp`")
     perf.add_argument("--seconds", type=float, default=5.0, help="time for `perf sim|console`")

@@ -405,6 +405,11 @@ def write_csv(path: Path, rows: list[list]) -> None:
         csv.writer(fh).writerows(rows)
 
 
+def force_tracking_title(name: str, res: EpisodeResult) -> str:
+    """A force-tracking panel's title: the object, the method that ran it, the outcome."""
+    return f"{_display_name(name)} with {res.method} ({'ok' if res.success else 'fail'})"
+
+
 def plot_results(
     out: Path, force_runs: dict[str, EpisodeResult], mass_run, shake_run
 ) -> list[Path]:
@@ -424,10 +429,15 @@ def plot_results(
             color = line[0].get_color()
             ax.plot(t, tr["measured_normal"][:, k], "-", lw=1, color=color,
                     label=f"{finger} measured")
-        ax.set_title(f"{_display_name(name)} ({'ok' if res.success else 'fail'})")
+        ax.set_title(force_tracking_title(name, res), fontsize=9)
         ax.set_xlabel("time [s]")
         ax.set_ylabel("normal force [N]")
     axes[0][0].legend(fontsize=6, ncol=2)
+    methods = sorted({res.method for res in force_runs.values()})
+    fig.suptitle(
+        f"Normal force tracking with {', '.join(methods)}: target (dashed) vs measured",
+        fontsize=10,
+    )
     fig.tight_layout()
     paths.append(out / "force_tracking.png")
     fig.savefig(paths[-1], dpi=120)

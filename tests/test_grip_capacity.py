@@ -121,3 +121,19 @@ def test_an_episode_reports_its_plans_capacity():
     measured = episode.metrics.result().grip_capacity_over_g
     assert measured == pytest.approx(capacity_row("bottle", 0)["moment"], rel=1e-6)
     assert "grip_capacity_over_g" in episode.metrics.result().summary()
+
+
+def test_the_report_says_which_objects_cannot_be_held():
+    """`perf capacity` prints a header and, under each row, a verdict a reader can act on."""
+    from tacdexgrasp.perf.capacity_report import HEADER, verdict
+
+    row = {"object": "shampoo", "plan": "pinch thumb+index", "needed": 1.2}
+    shampoo = {**row, "force": 0.92, "moment": 0.51, "plan_view": 0.69}
+    assert verdict(shampoo).startswith("cannot be held: ")
+    assert "0.51 x the weight" in verdict(shampoo)
+    tight = {**row, "force": 2.0, "moment": 1.5, "plan_view": 1.1}
+    assert verdict(tight).startswith("cannot be held by the improved method")
+    bottle = {**row, "force": 3.0, "moment": 2.5, "plan_view": 1.5}
+    assert verdict(bottle).startswith("can be held: 2.50 x the weight")
+    assert verdict({**row, "plan": "planning failed: no points"}).startswith("no grasp planned")
+    assert "object weights" in HEADER and "1.2" in HEADER

@@ -17,7 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     add("--port", type=int, default=8080, help="port (0 picks a free one; a busy one: the next)")
     add("--object", default="white_box", help="built-in name or object file")
     add("--method", default=DEFAULT_METHOD, choices=list(METHODS), help="default: %(default)s")
-    add("--scenario", default="transport", choices=list(SCENARIOS))
+    add("--scenario", default="transport", choices=list(SCENARIOS),
+        help="what Transport does after the grasp (default: transport)")
     add("--seed", type=int, default=0, help="varies the object pose; > 0 also mass and friction")
     add("--params", help="controller preset file (.json or .toml) to start with")
     add(

@@ -13,7 +13,6 @@ from app.console import commands as c
 from app.console.frame import ViewFrame
 from app.console.geometry import wxyz_from_matrix
 
-
 GIZMO_SCALE = 0.06
 """[m] size of the gizmo's handles: drawn over everything (no depth test), so a larger one
 hides the fingers when the camera is close ("Look at the hand")."""

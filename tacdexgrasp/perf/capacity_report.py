@@ -97,15 +97,52 @@ def capacity_row(
 
 def run_capacity_report(objects, seeds: int = 1, rig: str = "realistic", goal_current_ma=None,
                         pushes: bool = False, verbose: bool = True) -> dict:  # fmt: skip
-    """Rows for every object and seed; prints one line each when `verbose`."""
+    """Rows for every object and seed; prints a header, then one line and its verdict each
+    when `verbose`."""
     rows = []
+    if verbose:
+        print(HEADER, flush=True)
     for obj in objects:
         for seed in range(seeds):
             row = capacity_row(obj, seed, rig, goal_current_ma, pushes)
             rows.append(row)
             if verbose:
                 print(format_row(row), flush=True)
+                print(f"{'':>22s}-> {verdict(row)}", flush=True)
     return {"rows": rows}
+
+
+HEADER = (
+    "Grip capacity of each object's planned grasp, in object weights (below 1: no controller\n"
+    "lifts it with this grasp; the improved method plans for 1.2 x the weight):\n"
+    "  force: the weight alone; moment: also the moment about the centre of mass; plan: with\n"
+    "  the improved method's own caps and 0.9 of mu; caps: each finger's normal-force cap [N]\n"
+    f"{'object':>20s} seed mass [g], mu, then force / moment / plan (needed), caps, the plan"
+)
+"""What `perf capacity` prints before its rows."""
+
+
+def verdict(row: dict) -> str:
+    """One line: can this object be held with its planned grasp, and by whom."""
+    if "force" not in row:
+        return f"no grasp planned: {row['plan']}"
+    held = row["force"] if row["moment"] is None else min(row["force"], row["moment"])
+    if held < 1.0:
+        what = "the weight" if row["moment"] is None or row["force"] < 1.0 else "the moment"
+        return (
+            f"cannot be held: the planned contacts carry {held:.2f} x the weight at most "
+            f"({what} is beyond the fingers' caps), whatever the controller"
+        )
+    if row["plan_view"] < row["needed"]:
+        return (
+            f"cannot be held by the improved method as planned: it asks for "
+            f"{row['needed']:.1f} x the weight, its own caps give {row['plan_view']:.2f} "
+            f"(the hardware allows {held:.2f})"
+        )
+    return (
+        f"can be held: {held:.2f} x the weight within the caps, the improved method's own "
+        f"view {row['plan_view']:.2f} >= the {row['needed']:.1f} it needs"
+    )
 
 
 def format_row(row: dict) -> str:

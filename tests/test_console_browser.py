@@ -32,7 +32,6 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import tempfile
 import time
 from pathlib import Path
 
@@ -81,6 +80,50 @@ UI_TIMEOUT = 120.0
 """[s] the longest one browser action may take. A software-rendered page on a loaded 2-core
 machine answers in seconds, sometimes tens of seconds (the timings printed at the end say
 how long each step took); what the test checks does not depend on it."""
+
+
+PLOT_TIMES = """() => {
+  const m = document.body.textContent.match(/t = (-?[0-9]+[.][0-9]+) s/);
+  const reg = (window.__viserTestpoints || {}).uplots || {};
+  const plots = Object.values(reg).map(v => v.chart).filter(ch => ch.root.isConnected)
+    .map(ch => {
+      const x = ch.data[0];
+      const title = ch.root.querySelector(".u-title");
+      return {title: title ? title.textContent : "", last: x[x.length - 1],
+              min: ch.scales.x.min, max: ch.scales.x.max};
+    });
+  return {status: m ? parseFloat(m[1]) : null, plots: plots};
+}"""
+"""Read in the page in one go: the status line's time [s] and, for every chart on it, the
+last time in its data and its time axis' range [s] (viser's uPlot test hook)."""
+
+PLOT_LAG = 0.6
+"""[s] of simulated time the plots' last sample may trail the status line's time (the plots
+update at 10 Hz, the status at every frame; at speed 2: 0.2 s, plus a frame in flight)."""
+
+ESTOP_BANNER_MS = 100.0
+"""[ms] from the Esc key event (its timeStamp) to the page's own E-stop banner in the DOM,
+measured in the page."""
+
+
+def check_plots_current(page, timeout: float, what: str) -> dict:
+    """Wait until every chart's last sample is within PLOT_LAG of the status line's time
+    and inside its time axis (a page left trailing, as after a Reset before, never gets
+    there); returns the last reading."""
+    t0 = time.perf_counter()
+    while True:
+        read = page.evaluate(PLOT_TIMES)
+        plots = read["plots"]
+        ok = read["status"] is not None and len(plots) >= 2 and all(
+            abs(read["status"] - p["last"]) <= PLOT_LAG
+            and p["min"] is not None and p["min"] - 1e-6 <= p["last"] <= p["max"] + 1e-6
+            for p in plots
+        )
+        if ok:
+            return read
+        if time.perf_counter() - t0 > timeout:
+            raise AssertionError(f"{what}: the plots are not current: {read}")
+        time.sleep(0.25)
 
 
 PLOT_BOTTOM = """title => {
@@ -144,9 +187,9 @@ def pour_response(rec, friction_margin: float) -> dict:
     }
 
 
-def test_operator_runs_a_grasp_in_the_browser():
+def test_operator_runs_a_grasp_in_the_browser(tmp_path):
     # the tissue pack holds reliably in the bench, so the pour tests the response, not luck
-    tmp = Path(tempfile.mkdtemp(prefix="tdg-console-"))
+    tmp = tmp_path
     config = EpisodeConfig(object="tissue", scenario="lift_hold", method=DEFAULT_METHOD)
     recorder = ConsoleRecorder(tmp / "recordings")
     console = Console(
@@ -278,6 +321,9 @@ def test_operator_runs_a_grasp_in_the_browser():
             monitor.plot_choice.value = "weight G~"  # the default view for the picture
             monitor.show_plots("weight G~")
             page.wait_for_timeout(1500)
+            # the plots end where the status line's time is (and so hold data for the picture)
+            read = check_plots_current(page, 30, "in transport")
+            timings["plot lag [s]"] = max(read["status"] - p["last"] for p in read["plots"])
             sync_api.expect(page.get_by_text(re.compile(r"REC .* MB"))).to_be_visible()
             shot = tmp / "console_transport.png"
             page.screenshot(path=str(shot))
@@ -298,6 +344,21 @@ def test_operator_runs_a_grasp_in_the_browser():
             page.keyboard.press("Escape")
             timings["estop"] = wait_until(lambda: loop.episode.estopped, 10, "the E-stop")
             page.get_by_text(re.compile("E-STOP LATCHED")).wait_for()
+            # the page drew its own banner at the key press, then the server confirmed it
+            page.wait_for_function("() => window.__tdgEstop && window.__tdgEstop.confirmed")
+            banner = page.evaluate("() => window.__tdgEstop")
+            shown_ms = banner["shown"] - banner["pressed"]
+            timings["estop banner shown [ms]"] = shown_ms
+            timings["estop banner painted [ms]"] = banner["painted"] - banner["pressed"]
+            timings["estop confirmed [ms]"] = banner["confirmed"] - banner["pressed"]
+            assert banner["count"] == 1, banner
+            assert shown_ms < ESTOP_BANNER_MS, banner  # in the DOM, before any server reply
+            # drawn at the next frame (a software-rendered page's frame may take long)
+            assert banner["painted"] - banner["pressed"] < 5 * ESTOP_BANNER_MS, banner
+            assert banner["confirmed"] >= banner["shown"], banner
+            sync_api.expect(page.locator("#tdg-estop-banner")).to_contain_text(
+                "confirmed by the server"
+            )
             assert button("Re-arm").is_enabled()
             assert button("Predict").is_disabled()
             page.wait_for_timeout(500)
@@ -305,9 +366,22 @@ def test_operator_runs_a_grasp_in_the_browser():
             page.screenshot(path=str(shot2))
             print(f"screenshot: {shot2}")
             press("Stop recording")
+            # a Reset in the open page: its plots follow the new episode (they used to trail
+            # it by the plot's window, ~9 s, for good)
+            press("Re-arm")
+            stage("idle", 30)
+            episode = loop.episode
+            press("Reset")
+            wait_until(lambda: loop.episode is not episode, 60, "the new episode")
+            wait_until(lambda: loop.episode.time > 6.0, 60, "6 s of the new episode")
+            read = check_plots_current(page, 30, "after the Reset")
+            timings["plot lag after reset [s]"] = max(
+                read["status"] - p["last"] for p in read["plots"]
+            )
             context.close()
     finally:
         console.stop()
+        shutil.rmtree(tmp / "profile", ignore_errors=True)  # 100-150 MB of browser profile
     print("timings [s]:", {k: round(v, 1) for k, v in timings.items()})
     # the recording: commands, the pour, and the SOCP targets carrying the extra weight
     assert len(recorder.files) == 1
@@ -340,3 +414,4 @@ def test_operator_runs_a_grasp_in_the_browser():
     assert a["net"] - b["net"] > 0.6 * weight, r  # the targets rise with it
     assert r["cone_excess"] < 1e-3, r  # inside the cones the program planned with
     assert a["object_z"] > b["object_z"] - 0.005, r  # and the heavier object stays up
+    shutil.rmtree(tmp / "recordings", ignore_errors=True)  # read: the screenshots stay

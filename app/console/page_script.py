@@ -24,7 +24,7 @@ SERVER_BANNER = "E-STOP LATCHED"
 PAGE_SCRIPT = """
 if (!window.__tdgEstop) {
   var state = window.__tdgEstop = {pressed: null, shown: null, painted: null,
-                                   confirmed: null, count: 0};
+                                   confirmed: null, count: 0, clicking: false};
   var poll = null;
   var banner = function () {
     var el = document.getElementById("tdg-estop-banner");
@@ -45,9 +45,7 @@ if (!window.__tdgEstop) {
   };
   var show = function (eventTime) {
     var now = performance.now();
-    if (state.pressed !== null && state.confirmed === null && now - state.pressed < 300) {
-      return;  // the click the Esc handler itself sent
-    }
+    if (state.clicking) return;  // the click the Esc handler itself sends
     state.pressed = Math.min(eventTime, now);
     state.count += 1;
     state.confirmed = null;
@@ -86,7 +84,11 @@ if (!window.__tdgEstop) {
     if (!editing) return;  // elsewhere viser's Esc hotkey already fires
     var buttons = document.querySelectorAll("button");
     for (var i = 0; i < buttons.length; i++) {
-      if (buttons[i].textContent.indexOf("E-STOP") >= 0) { buttons[i].click(); break; }
+      if (buttons[i].textContent.indexOf("E-STOP") >= 0) {
+        state.clicking = true;
+        try { buttons[i].click(); } finally { state.clicking = false; }
+        break;
+      }
     }
   }, true);
   document.addEventListener("click", function (event) {

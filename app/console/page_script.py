@@ -9,8 +9,10 @@ confirmation came within CONFIRM_WAIT_MS. viser's Esc hotkey does not fire while
 number box has the focus; there the script clicks the E-STOP button itself.
 
 The page keeps its timings in `window.__tdgEstop` (performance.now() [ms]): `pressed` (the
-key or click event), `shown` (banner in the DOM), `painted` (the next animation frame after
-it), `confirmed` (the server's banner seen), `count` (presses). The browser test reads them.
+key or click event's time stamp), `handled` (the handler ran: later than `pressed` by as
+long as the page's main thread was busy, e.g. drawing the 3D view in software), `shown`
+(banner in the DOM), `painted` (the next animation frame after it), `confirmed` (the
+server's banner seen), `count` (presses). The browser test reads them.
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ SERVER_BANNER = "E-STOP LATCHED"
 PAGE_SCRIPT = """
 if (!window.__tdgEstop) {
   var state = window.__tdgEstop = {pressed: null, shown: null, painted: null,
-                                   confirmed: null, count: 0, clicking: false};
+                                   handled: null, confirmed: null, count: 0,
+                                   clicking: false};
   var poll = null;
   var banner = function () {
     var el = document.getElementById("tdg-estop-banner");
@@ -46,6 +49,7 @@ if (!window.__tdgEstop) {
   var show = function (eventTime) {
     var now = performance.now();
     if (state.clicking) return;  // the click the Esc handler itself sends
+    state.handled = now;
     state.pressed = Math.min(eventTime, now);
     state.count += 1;
     state.confirmed = null;

@@ -23,7 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     )
     add("--object", default="white_box", help="built-in name or object file")
     add("--method", default=DEFAULT_METHOD, choices=list(METHODS), help="default: %(default)s")
-    add("--scenario", default="transport", choices=list(SCENARIOS))
+    add("--scenario", default="transport", choices=list(SCENARIOS),
+        help="what Transport does after the grasp (default: transport)")
     add("--seed", type=integer(0, SEED_MAX), default=0,
         help=f"0-{SEED_MAX}: varies the object pose; > 0 also mass and friction")
     add("--params", help="controller preset file (.json or .toml) to start with")

@@ -22,7 +22,7 @@ import viser
 
 from app.console.controls import CLOSE_VIEW
 from app.console.frame import OVERLAYS, LoopStatus, ObjectGeometry, ViewFrame
-from app.console.panels import MonitorPanel
+from app.console.panels import MonitorPanel, arrow_legend
 from app.console.scene import SceneView
 from app.console.server import CAMERA_LOOK_AT, CAMERA_POSITION
 from app.console.whatif_panel import WhatIfPanel
@@ -140,11 +140,13 @@ class Replay:
         if event.client is not None:
             self.playing = bool(self.play.value)
             self._t_anchor = None
+            self._dirty = True  # the banner says PAUSED again when Play is switched off
 
     def _on_speed(self, event) -> None:
         if event.client is not None:
             self.speed = float(self.speed_box.value)
             self._t_anchor = None
+            self._dirty = True
 
     def _look_at_hand(self, event) -> None:
         if event.client is None:
@@ -209,13 +211,21 @@ class Replay:
 
     def draw(self) -> None:
         index = self.index
-        if index != self._shown + 1 or self._shown < 0:
-            # a jump: refill the plots' window up to here
-            self.monitor.history.clear()
-            for r in self.records[max(0, index - self.monitor.history.capacity) : index]:
-                est = self.params.estimator
-                self.monitor.history.append(r, est.mu_init, est.mass_init)
+        est = self.params.estimator
+        history = self.monitor.history
+        if self._shown < 0 or not (self._shown < index <= self._shown + history.capacity):
+            # a jump (a seek, a step back): refill the plots' window up to here
+            history.clear()
+            for r in self.records[max(0, index - history.capacity) : index]:
+                history.append(r, est.mu_init, est.mass_init)
+        else:  # playing on: add the ticks passed over since the last frame
+            for r in self.records[self._shown + 1 : index]:
+                history.append(r, est.mu_init, est.mass_init)
         frame = self.frame(index)
+        scale = self.whatif.arrow_scale  # the what-if's arrow scale, for every force arrow
+        if scale != self.scene.force_scale:
+            self.scene.force_scale = scale
+            self.monitor.legend.content = arrow_legend(scale)
         with self.server.atomic():
             self.scene.update(frame)
             self.whatif.update(frame.record, self.overlays["targets"] and frame.targets_live)

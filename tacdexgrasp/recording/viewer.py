@@ -125,7 +125,8 @@ def serve_web_in_process(grpc_port: int, web_port: int, proxy: str):
         "all interfaces); connect a Rerun viewer to %s",
         proxy,
     )
-    return rr.GrpcServerSink(bind_ip="127.0.0.1", port=grpc_port), proxy
+    sink = getattr(rr, "RelayServerSink", None) or rr.GrpcServerSink  # renamed in rerun 0.47
+    return sink(bind_ip="127.0.0.1", port=grpc_port), proxy
 
 
 def web_viewer_url(web_port: int, proxy: str) -> str:

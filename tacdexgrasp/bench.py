@@ -310,6 +310,13 @@ def _stats(results: list[EpisodeResult]) -> dict[str, float]:
     }
 
 
+def _mean_cell(values, fmt: str = "{:.2f}", none: str = "-") -> str:
+    """The mean of the finite values, formatted; `none` when there is none (a method that
+    makes no such estimate, e.g. COP's mu~)."""
+    mean = _finite_mean(values)
+    return fmt.format(mean) if np.isfinite(mean) else none
+
+
 def _finite_mean(values) -> float:
     """The mean of the finite values (NaN when there is none)."""
     finite = [v for v in values if np.isfinite(v)]
@@ -379,11 +386,11 @@ def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
         rows.append([
             sel[0].category,
             _display_name(name),
-            f"{np.nanmean([r.g_est_over_g for r in sel]):.2f}",
-            f"{np.nanmean([r.mu_est_over_mu for r in sel]):.2f}",
+            _mean_cell([r.g_est_over_g for r in sel]),
+            _mean_cell([r.mu_est_over_mu for r in sel]),
             f"{np.mean([r.f_max_over_g for r in sel]):.2f}",
             f"{np.mean([r.f_peak_contact_over_g for r in sel]):.2f}",
-            f"{_finite_mean([r.f_max_over_floor for r in sel]):.2f}",
+            _mean_cell([r.f_max_over_floor for r in sel]),
             f"{sum(r.success for r in sel)}/{len(sel)}",
             f"{sum(r.success_public for r in sel)}/{len(sel)}",
             _least([r.grip_capacity_over_g for r in sel], "{:.2f}"),
@@ -443,14 +450,14 @@ def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
         sel = [r for r in results if r.method == method and r.object == name]
         rows.append([
             scenario, method, sel[0].category, name,
-            f"{np.nanmean([r.g_est_over_g for r in sel]):.4f}",
-            f"{np.nanmean([r.mu_est_over_mu for r in sel]):.4f}",
+            _mean_cell([r.g_est_over_g for r in sel], "{:.4f}", ""),
+            _mean_cell([r.mu_est_over_mu for r in sel], "{:.4f}", ""),
             f"{np.mean([r.f_max_over_g for r in sel]):.4f}",
             f"{np.mean([r.f_peak_contact_over_g for r in sel]):.4f}",
             sum(r.success for r in sel), sum(r.success_public for r in sel), len(sel),
             _least([r.grip_capacity_over_g for r in sel], "{:.4f}", none=""),
             *_holdable_counts(sel),
-            f"{_finite_mean([r.f_max_over_floor for r in sel]):.4f}",
+            _mean_cell([r.f_max_over_floor for r in sel], "{:.4f}", ""),
             *_com_csv(sel),
         ])
     return rows

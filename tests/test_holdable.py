@@ -5,6 +5,7 @@ many of those were held."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 from tacdexgrasp.bench import TABLE_TWO_CSV_HEAD, table_two, table_two_csv
 from tacdexgrasp.metrics import HOLDABLE_CAPACITY, EpisodeResult
@@ -49,3 +50,14 @@ def test_table_two_counts_holdable_episodes_and_their_successes_per_method():
                                                   "successes_holdable")]
     assert [csv[0][c] for c in cols] == [3, 2, 1]
     assert [csv[1][c] for c in cols] == [1, 0, 0]
+
+
+def test_a_method_without_estimates_shows_a_dash_not_nan():
+    cop = replace(result("apple", "cop", 2.0, True), g_est_over_g=math.nan,
+                  mu_est_over_mu=math.nan)  # COP estimates neither
+    rows = table_two([cop, result("apple", "robust", 2.0, True)], "cop", ["apple"])
+    head = rows[0]
+    assert [rows[1][head.index(c)] for c in ("G~/G", "mu~/mu", "F_max/floor")] == ["-"] * 3
+    assert table_two([cop], "cop", ["apple"])[1][head.index("F_max/G")] == "2.00"
+    csv = table_two_csv([cop], "cop", "transport", ["apple"])[0]
+    assert csv[TABLE_TWO_CSV_HEAD.index("mu_est_over_mu")] == ""

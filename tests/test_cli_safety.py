@@ -166,14 +166,14 @@ def test_a_broken_or_oversized_mesh_object_is_one_line(tmp_path, capsys):
     assert code == 2 and "object field 'size'" in line and "m, as for the other shapes" in line
 
 
-def test_the_readme_custom_object_example_loads(tmp_path):
-    """The README's object file, as written there (its `mesh_path` field included)."""
+def test_the_docs_custom_object_example_loads(tmp_path):
+    """The object file of docs/usage.md, as written there (its `mesh_path` field included)."""
     import trimesh
 
     from tacdexgrasp.sim.objects import load_object_file
 
-    readme = (ROOT / "README.md").read_text()
-    section = readme.split("### Custom objects", 1)[1]
+    usage = (ROOT / "docs" / "usage.md").read_text()
+    section = usage.split("## Custom objects", 1)[1]
     example = re.search(r"```toml\n(.*?)```", section, re.S).group(1)
     assert "mesh_path" in example
     mesh = re.search(r'mesh_path\s*=\s*"([^"]+)"', example).group(1)

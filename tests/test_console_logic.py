@@ -12,6 +12,7 @@ import pytest
 from app.console import commands as c
 from app.console.probe import HeadlessViewer
 from app.console.server import Console
+from tacdexgrasp.control.params import GAMMA_UP_MAX
 from tacdexgrasp.episode import EpisodeConfig
 
 
@@ -146,6 +147,8 @@ def test_gui_input_reaches_the_loop_and_other_viewers(console, viewers):
     assert theirs.sliders["beta1"].value == pytest.approx(0.25)  # the watcher sees it
     a.set_value(mine.sliders["mass_init"], 40.0)  # grams in the GUI, kg in the controller
     pump(console, lambda: loop.params.get("mass_init") == pytest.approx(0.040), what="mass_init")
+    # the sliders' spans are the parameters' own (control.param_fields), within their range
+    assert mine.sliders["gamma_up"].max == GAMMA_UP_MAX and mine.sliders["mass_init"].max == 300.0
 
 
 def test_illegal_stage_action_is_refused_visibly(console, viewers):

@@ -10,7 +10,7 @@ import pytest
 from app.console import whatif_panel
 from app.console.replay import open_replay
 from app.console.whatif_panel import VERTS_PER_ARROW, whatif_changes
-from tacdexgrasp.control.params import ControllerParams
+from tacdexgrasp.control.params import GAMMA_UP_MAX, ControllerParams
 from tacdexgrasp.episode import Episode, EpisodeConfig, Stage
 from tacdexgrasp.recording import Recorder, layout, recorder
 from tacdexgrasp.recording.mapping import DENSE, SPARSE
@@ -69,6 +69,7 @@ def test_the_number_boxes_change_only_what_differs():
 
 def test_a_whatif_in_the_replay_draws_ghosts_traces_and_a_summary(replay):
     panel = replay.whatif
+    assert panel.numbers["gamma_up"].max == GAMMA_UP_MAX  # the parameter's own range (was 10)
     replay.draw()
     assert not panel.ghosts.handle.visible  # nothing before a what-if ran
     assert not any(p.visible for p in panel.plots.values())

@@ -18,6 +18,7 @@ import viser
 
 from app.console import commands as c
 from app.console.frame import OVERLAYS, LoopStatus, ViewFrame
+from tacdexgrasp.control.param_fields import field_info
 from tacdexgrasp.control.registry import METHODS
 from tacdexgrasp.rigs import object_names
 from tacdexgrasp.scenarios import SCENARIOS
@@ -30,17 +31,28 @@ BUILTIN_OBJECTS = object_names()
 SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4", "max")
 """Speed choices (simulated seconds per wall second); "max" = as fast as possible."""
 
-PARAM_SLIDERS: tuple[tuple[str, str, float, float, float, float], ...] = (
-    ("beta1", "beta1 (smoothness)", 0.0, 1.0, 0.005, 1.0),
-    ("beta2", "beta2 (force penalty)", 0.0, 0.2, 0.001, 1.0),
-    ("gamma_up", "gamma_up [N]", 0.5, 5.0, 0.05, 1.0),
-    ("kp", "PID kp", 0.0, 1.0, 0.01, 1.0),
-    ("ki", "PID ki", 0.0, 2.0, 0.01, 1.0),
-    ("kd", "PID kd", 0.0, 0.05, 0.001, 1.0),
-    ("mu_window", "mu~ window [ticks]", 1, 600, 1, 0),
-    ("weight_window", "G~ window [ticks]", 1, 100, 1, 0),
-    ("mu_init", "mu_init", 0.05, 1.5, 0.01, 1.0),
-    ("mass_init", "G_init: mass_init [g]", 1.0, 300.0, 1.0, 1e-3),
+TUNED = ("beta1", "beta2", "gamma_up", "kp", "ki", "kd", "mu_window", "weight_window",
+         "mu_init", "mass_init")
+"""The parameters the Tune tab has a slider for (flat ControllerParams names)."""
+
+SHOWN_IN = {"kg": ("g", 1e-3)}
+"""SI unit -> (the unit a slider shows it in, SI per shown unit): masses in grams."""
+
+
+def slider_spec(name: str) -> tuple[str, float, float, float, float]:
+    """(label, min, max, step, SI per GUI unit; 0 for a whole number) of `name`'s slider,
+    from the parameter's own field metadata (`control.param_fields`)."""
+    info = field_info(name)
+    unit, scale = SHOWN_IN.get(info.unit, (info.unit, 1.0))
+    label = f"{info.label} [{unit}]" if unit else info.label
+    if info.integer:
+        return label, info.slider[0], info.slider[1], 1, 0
+    lo, hi, step = (v / scale for v in (*info.slider, info.step))
+    return label, lo, hi, step, scale
+
+
+PARAM_SLIDERS: tuple[tuple[str, str, float, float, float, float], ...] = tuple(
+    (name, *slider_spec(name)) for name in TUNED
 )
 """(parameter, label, min, max, step, SI per GUI unit; 0 for integer windows)."""
 

@@ -37,6 +37,7 @@ import viser.uplot as up
 from app.console import geometry as geo
 from app.console.jobs import Jobs
 from app.console.panels import FINGER_RGB, LEGEND, PADDING, _axes, _series
+from tacdexgrasp.control.param_fields import field_info
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.types import FINGERS
 
@@ -62,16 +63,10 @@ WHATIF_LINE = "#8229dc"
 RECORDED_LINE = "#495057"
 OUTSIDE_MARK = "#e03131"
 
-NUMBER_FIELDS: dict[str, tuple[float, float, float]] = {
-    "beta1": (0.0, 10.0, 0.001),
-    "beta2": (0.0, 10.0, 0.001),
-    "gamma_up": (0.05, 10.0, 0.05),
-    "friction_margin": (0.05, 1.0, 0.01),
-    "mu_init": (0.05, 2.0, 0.01),
-    "mu_window": (1, 3000, 1),
-    "weight_window": (1, 300, 1),
-}
-"""The number boxes: flat ControllerParams field -> (min, max, step)."""
+NUMBER_FIELDS = ("beta1", "beta2", "gamma_up", "friction_margin", "mu_init", "mu_window",
+                 "weight_window")
+"""The number boxes (flat ControllerParams names); each box's range, step and unit are the
+parameter's own (`control.param_fields.field_info`)."""
 
 RECORDED = "recorded"
 JOB_TIMEOUT = 300.0
@@ -366,9 +361,11 @@ class WhatIfPanel:
                     hint="the method to rerun: the recorded one, or another replayable one",
                 )
                 self.numbers = {}
-                for name, (lo, hi, step) in NUMBER_FIELDS.items():
+                for name in NUMBER_FIELDS:
+                    info = field_info(name)
+                    label = f"{name} [{info.unit}]" if info.unit else name
                     self.numbers[name] = gui.add_number(
-                        name, flat[name], min=lo, max=hi, step=step,
+                        label, flat[name], min=info.range[0], max=info.range[1], step=info.step,
                     )
                 self.solver = gui.add_dropdown("solver", (RECORDED, "socp", "pyramid"),
                                                 initial_value=RECORDED)

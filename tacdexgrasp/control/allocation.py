@@ -25,20 +25,22 @@ from pathlib import Path
 
 import numpy as np
 
+from tacdexgrasp.control.params import AllocatorParams
+
 MAX_CONTACTS = 5
 """Most contacts an allocation problem may have (four fingers plus a spare)."""
 
 ORTHONORMAL_TOL = 1e-6
 """Tolerance on |B^T B - I| and det(B) - 1 when checking a contact basis."""
 
-DEFAULT_GAMMA_UP = 2.5
-"""Paper's upper bound on the normal force [N] (LEAP hand limit)."""
+DEFAULT_GAMMA_UP = AllocatorParams.gamma_up
+"""Paper's upper bound on the normal force [N] (LEAP hand limit; `AllocatorParams`' default)."""
 
-DEFAULT_BETA1 = 0.05
-"""Default smoothness weight beta1 (dimensionless; both terms are in N^2)."""
+DEFAULT_BETA1 = AllocatorParams.beta1
+"""Default smoothness weight beta1 (dimensionless; both terms are in N^2; `AllocatorParams`')."""
 
-DEFAULT_BETA2 = 0.01
-"""Default force-penalty weight beta2 (dimensionless)."""
+DEFAULT_BETA2 = AllocatorParams.beta2
+"""Default force-penalty weight beta2 (dimensionless; `AllocatorParams`')."""
 
 
 def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:

@@ -34,9 +34,20 @@ safe current (550 mA, 0.275 N*m) give 2.2-3.2 N at the fingertip in typical pose
 target cannot be realised and would only saturate the servos."""
 
 
-def bounded(default, lo, hi):
-    """A dataclass field with a default and its valid range [lo, hi] (checked on creation)."""
-    return field(default=default, metadata={"range": (lo, hi)})
+def bounded(default, lo, hi, *, label: str = "", unit: str = "", step=None, slider=None):
+    """A dataclass field with a default and its valid range [lo, hi] (checked on creation).
+
+    The rest describes it to a front end (`control.param_fields`, the one place the
+    console's sliders and the what-if boxes take their ranges from): label, a short name;
+    unit, its SI unit ("" dimensionless); step, a sensible increment; slider, the span
+    (within [lo, hi]) a slider shows, where the valid range is too wide to tune on one.
+    """
+    meta = {"range": (lo, hi), "label": label, "unit": unit}
+    if step is not None:
+        meta["step"] = step
+    if slider is not None:
+        meta["slider"] = tuple(slider)
+    return field(default=default, metadata=meta)
 
 
 def _check_numbers(obj, integers: tuple[str, ...] = ()) -> None:
@@ -82,11 +93,13 @@ class EstimatorParams:
     weight_threshold [N]: normal force above which a contact counts as loaded for G~.
     """
 
-    mu_init: float = bounded(0.4, 0.05, 2.0)
-    mass_init: float = bounded(0.020, 0.0, 2.0)
-    mu_window: int = bounded(300, 1, 3000)
+    mu_init: float = bounded(0.4, 0.05, 2.0, label="mu_init", step=0.01, slider=(0.05, 1.5))
+    mass_init: float = bounded(
+        0.020, 0.0, 2.0, label="G_init: mass_init", unit="kg", step=0.001, slider=(0.001, 0.3)
+    )
+    mu_window: int = bounded(300, 1, 3000, label="mu~ window", unit="ticks", slider=(1, 600))
     mu_smoothing: int = bounded(1, 1, 100)
-    weight_window: int = bounded(10, 1, 300)
+    weight_window: int = bounded(10, 1, 300, label="G~ window", unit="ticks", slider=(1, 100))
     friction_threshold: float = bounded(0.3, 0.0, 2.0)
     weight_threshold: float = bounded(0.1, 0.0, 2.0)
 
@@ -109,11 +122,16 @@ class AllocatorParams:
     heuristic_eta: safety factor of the w/o SOCP ablation's split (the paper's 2).
     """
 
-    beta1: float = bounded(0.05, 0.0, 10.0)
-    beta2: float = bounded(0.01, 0.0, 10.0)
-    gamma_up: float = bounded(2.5, 0.05, GAMMA_UP_MAX)
+    beta1: float = bounded(0.05, 0.0, 10.0, label="beta1 (smoothness)", step=0.001, slider=(0, 1))
+    beta2: float = bounded(
+        0.01, 0.0, 10.0, label="beta2 (force penalty)", step=0.001, slider=(0, 0.2)
+    )
+    gamma_up: float = bounded(
+        2.5, 0.05, GAMMA_UP_MAX, label="gamma_up", unit="N", step=0.05,
+        slider=(0.5, GAMMA_UP_MAX),
+    )
     gamma_low: float = bounded(0.0, 0.0, GAMMA_UP_MAX)
-    friction_margin: float = bounded(0.9, 0.05, 1.0)
+    friction_margin: float = bounded(0.9, 0.05, 1.0, label="friction margin", step=0.01)
     solver: str = "socp"
     heuristic_eta: float = bounded(2.0, 0.5, 5.0)
 
@@ -144,9 +162,11 @@ class TrackerParams:
         inverts, q = q_touch + K^-1 J^T f~ (the hand's datasheet model, never the true one).
     """
 
-    kp: float = bounded(0.2, 0.0, 1.0)
-    ki: float = bounded(0.0, 0.0, 10.0)
-    kd: float = bounded(0.0, 0.0, 0.05)
+    kp: float = bounded(0.2, 0.0, 1.0, label="PID kp", unit="rad/(N*m)", step=0.01)
+    ki: float = bounded(
+        0.0, 0.0, 10.0, label="PID ki", unit="rad/(N*m*s)", step=0.01, slider=(0, 2)
+    )
+    kd: float = bounded(0.0, 0.0, 0.05, label="PID kd", unit="rad*s/(N*m)", step=0.001)
     integral_limit: float = bounded(0.1, 0.0001, 1.0)
     max_step: float = bounded(0.05, 0.0001, 0.2)
     tracking: str = "normal"
@@ -202,7 +222,7 @@ class SlipGripParams:
 @dataclass(frozen=True)
 class RobustParams:
     """The improved method's additions (read only by its blocks; see `robust_estimator`,
-    `robust_allocation` and README "The improved method").
+    `robust_allocation` and docs/controller.md "The improved method").
 
     mu_quantile: mu~ is this quantile of the window of smoothed friction observations instead
         of their maximum (a maximum of noisy ratios errs high; 1 = the maximum).

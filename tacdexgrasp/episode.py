@@ -199,9 +199,9 @@ class Episode:
         self.kin = HandKinematics()
         self.method = make_method(config.method, config.params, rig.hand.lower, rig.hand.upper)
         self.scenario: Scenario = get_scenario(config.scenario)
-        variation = getattr(rig, "variation", None)
+        variation = rig.variation
         self.metrics = MetricsTracker(
-            config.criteria, self.object_spec, rig=getattr(rig, "kind", "hardware"),
+            config.criteria, self.object_spec, rig=rig.kind,
             rig_variation=variation.to_dict() if variation is not None else None,
         )
         self.stage = Stage.IDLE
@@ -241,7 +241,7 @@ class Episode:
         self._solver_since: float | None = None
         self._control_stage = ""  # the stage whose logic ran on this tick's frame
         self._params_json = json.dumps(config.params.to_dict())  # recorded when it changes
-        if getattr(rig, "estopped", False):  # a shared real rig left E-stopped: stay so
+        if rig.estopped:  # a shared real rig left E-stopped: stay so
             self._estop = True
             self.stage = Stage.ESTOP
 
@@ -260,7 +260,7 @@ class Episode:
     def can(self, action: str) -> bool:
         """Whether `action` (a LEGAL key: "predict", "grasp", "transport", "release", "wrist"
         or "calibrate") is legal now."""
-        if action == "calibrate" and not hasattr(self.rig, "calibrate"):
+        if action == "calibrate" and not self.rig.can_calibrate:
             return False
         return not self._estop and self.stage in LEGAL.get(action, frozenset())
 
@@ -293,8 +293,7 @@ class Episode:
         """The plan's grip capacity and force floor from the simulation's truth, for the
         metrics (analysis figures: no controller sees them). Only for a planned grasp (a grasp
         file names no contacts) on a simulated rig."""
-        servo = getattr(self.rig, "servo", None)
-        if not isinstance(plan, GraspPlan) or self.truth is None or servo is None:
+        if not isinstance(plan, GraspPlan) or self.truth is None:
             return
         if plan.wrist is None or not plan.contacts:
             return
@@ -302,10 +301,10 @@ class Episode:
         weight = truth.object_mass() * GRAVITY
         mu, com = truth.object_friction(), truth.object_com()
         self.metrics.grip_capacity = plan_capacity(
-            plan, self.kin, servo.torque_cap, mu, weight, com
+            plan, self.kin, self.rig.hand.torque_limit, mu, weight, com
         )
         self.metrics.force_floor = plan_force_floor(
-            plan, self.kin, servo.torque_cap, mu, weight, com
+            plan, self.kin, self.rig.hand.torque_limit, mu, weight, com
         )
 
     def transport(self) -> None:
@@ -396,8 +395,7 @@ class Episode:
         try:
             self._open_and_hold()
         finally:
-            if hasattr(self.rig, "estop"):
-                self.rig.estop()
+            self.rig.estop()
             self._set_stage(Stage.ESTOP)
 
     def rearm(self) -> None:
@@ -407,11 +405,10 @@ class Episode:
             return
         if self.rig_fault is not None:
             raise StageError(f"re-arm: the rig faulted ({self.rig_fault}); restart the rig")
-        if hasattr(self.rig, "rearm"):
-            try:
-                self.rig.rearm()
-            except RigFault as exc:
-                raise StageError(f"re-arm: {exc}") from None
+        try:
+            self.rig.rearm()
+        except RigFault as exc:
+            raise StageError(f"re-arm: {exc}") from None
         self._estop = False
         self._set_stage(Stage.IDLE)
 
@@ -422,8 +419,7 @@ class Episode:
     def rig_status(self) -> str:
         """The rig's own status line (a real rig's measured rates and fault,
         `rig.status_line()`), "" for a rig without one."""
-        status_line = getattr(self.rig, "status_line", None)
-        return status_line() if callable(status_line) else ""
+        return self.rig.status_line()
 
     @property
     def transport_started(self) -> float | None:
@@ -561,14 +557,13 @@ class Episode:
         reached. Only with no finger touching anything (LEGAL["calibrate"]): a sensor
         re-zeroed under load would read the grip as no force. ValueError in simulation or
         before any frame; StageError in another stage."""
-        calibrate = getattr(self.rig, "calibrate", None)
-        if calibrate is None:
+        if not self.rig.can_calibrate:
             raise ValueError(
                 "the simulated pads have no zero drift; a real rig's Tac3D sensors re-zero "
                 "on this command"
             )
         self._require("calibrate", "calibrate sensors")
-        reached = calibrate()
+        reached = self.rig.calibrate()
         if not reached:
             raise ValueError("no sensor has sent a frame yet, so none can be reached")
         self.note_event(f"operator: calibrate sensors ({', '.join(reached)})")
@@ -576,9 +571,8 @@ class Episode:
 
     @property
     def wrist_trajectory(self) -> Trajectory | None:
-        """The trajectory the wrist follows now (a Hold when idle; None for an arm that does
-        not say)."""
-        return getattr(self.rig.wrist, "trajectory", None)
+        """The trajectory the wrist follows now (a Hold when idle)."""
+        return self.rig.wrist.trajectory
 
     def commanded_wrist_pose(self) -> Pose:
         """Where the wrist is being told to be now: position [m] and rotation (3, 3)."""

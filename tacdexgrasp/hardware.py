@@ -157,3 +157,58 @@ class Rig(Protocol):
     def wait(self, duration: float) -> None:
         """Let `duration` [s] pass."""
         ...
+
+    # -- optional capabilities: a rig without one inherits RigCapabilities' answer ---------
+    kind: str
+    """"ideal" or "realistic" for a simulated rig, "hardware" for a real one."""
+    variation: object | None
+    """The rig's per-episode draw (`sim.variation.RigVariation`, with `to_dict()`), None when
+    nothing was drawn."""
+    can_calibrate: bool
+    """Whether `calibrate` re-zeroes real sensors (a simulated pad has no zero drift)."""
+
+    @property
+    def estopped(self) -> bool:
+        """Whether the rig's own E-stop is latched (a shared real rig may be left so)."""
+        ...
+
+    def estop(self) -> None:
+        """Apply the rig's own E-stop (a real hand's policy, the arm stopped)."""
+        ...
+
+    def rearm(self) -> None:
+        """Leave the rig's E-stop; RigFault when the rig refuses (after a fault)."""
+        ...
+
+    def calibrate(self, fingers=None) -> list[str]:
+        """Re-zero the tactile sensors; the fingers reached (only when `can_calibrate`)."""
+        ...
+
+    def status_line(self) -> str:
+        """The rig's own one-line status (a real rig's measured rates and fault), or ""."""
+        ...
+
+
+class RigCapabilities:
+    """What a rig that lacks an optional capability of `Rig` answers: a rig class inherits
+    this and overrides what it has, so that the Episode asks every rig the same way."""
+
+    kind = "hardware"
+    variation = None
+    can_calibrate = False
+
+    @property
+    def estopped(self) -> bool:
+        return False
+
+    def estop(self) -> None:
+        """No rig-side E-stop: the Episode's own (hand open, wrist held) is all there is."""
+
+    def rearm(self) -> None:
+        """Nothing to re-arm."""
+
+    def calibrate(self, fingers=None) -> list[str]:
+        raise ValueError(f"a {self.kind} rig has no tactile sensors to re-zero")
+
+    def status_line(self) -> str:
+        return ""

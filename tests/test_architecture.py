@@ -1,7 +1,9 @@
 """The import graph of `tacdexgrasp/` and `app/`, read from the source with `ast` (nothing is
 imported or executed): no import circles, the library knows nothing of the console, the
 Episode does not import the simulator, and the console reaches the simulator only through
-the rig factory (`tacdexgrasp.rigs`) and the Episode.
+the rig factory (`tacdexgrasp.rigs`) and the Episode. The transitive rules (at the end) follow
+every chain of imports: the controller and the recorder load no simulator, the library no
+GUI, and the Episode none but through the known exceptions (KNOWN_SIMULATOR_IMPORTS).
 
 Each import is classified by where it stands: "module" (runs at import time), "typing"
 (inside `if TYPE_CHECKING:`, never runs) or "deferred" (inside a function, runs when called).
@@ -270,3 +272,99 @@ def test_the_console_reads_no_rig_past_the_episode():
     assert not found, "\n".join(found)
     replay = _rig_reaches(ROOT / "app/console/replay.py")
     assert all(r.split(" reads ")[1] in ("rig.truth", "rig.object_spec") for r in replay), replay
+
+
+# -- transitive rules: what importing (or running) a module loads, through every module between
+SIMULATOR = ("tacdexgrasp.sim", "mujoco")
+GUI = ("app", "viser")
+
+KNOWN_SIMULATOR_IMPORTS: dict[tuple[str, str], str] = {
+    ("tacdexgrasp.metrics", "tacdexgrasp.sim.objects"): (
+        "ObjectSpec and the object catalogue live in sim/ (their checks use the simulation's "
+        "friction floor and flex step limit), so the Episode loads MuJoCo through its metrics; "
+        "issue 28 item 4 moves them out"
+    ),
+    ("tacdexgrasp.recording.recorder", "tacdexgrasp.sim.objects"): (
+        "deferred, in Recorder.for_episode: the object's name from its ObjectSpec (as above)"
+    ),
+    ("tacdexgrasp.recording.mapping", "tacdexgrasp.sim.tactile"): (
+        "deferred: the default taxel grid of a recording without one is the simulated pad's"
+    ),
+}
+"""(importer, imported) -> why this import into the simulator is tolerated for now; the
+transitive rules below cut these edges and the stale check keeps the list honest."""
+
+
+def _closure(start: str, kinds: frozenset[str], skip=frozenset()) -> dict[str, list[Import]]:
+    """Every module `start` loads through imports of `kinds` (transitively, `skip` edges
+    left out), each with the chain of imports that reaches it."""
+    _, imports = graph()
+    successors: dict[str, list[Import]] = {}
+    for i in imports:
+        if i.kind in kinds and i.importer != i.target and (i.importer, i.target) not in skip:
+            successors.setdefault(i.importer, []).append(i)
+    chains: dict[str, list[Import]] = {start: []}
+    todo = [start]
+    while todo:
+        node = todo.pop(0)
+        for i in successors.get(node, []):
+            if i.target not in chains:
+                chains[i.target] = [*chains[node], i]
+                todo.append(i.target)
+    return chains
+
+
+def _reached(starts, kinds, banned, skip=frozenset()) -> list[str]:
+    found = []
+    for start in starts:
+        for target, chain in _closure(start, frozenset(kinds), skip).items():
+            if any(_within(target, b) for b in banned):
+                steps = (f"{i.target} ({i.kind}, line {i.line})" for i in chain)
+                found.append(" -> ".join([start, *steps]))
+    return found
+
+
+def _package(prefix: str) -> list[str]:
+    modules, _ = graph()
+    return [m for m in modules if _within(m, prefix)]
+
+
+def test_the_controller_loads_no_simulator_even_when_it_runs():
+    """Every control/ module, and everything it imports at any time (deferred included)."""
+    bad = _reached(_package("tacdexgrasp.control"), ("module", "deferred"), SIMULATOR)
+    assert not bad, "\n".join(bad)
+
+
+def test_the_recorder_and_the_reader_load_no_simulator_when_imported():
+    starts = [m for m in _package("tacdexgrasp.recording") if m != "tacdexgrasp.recording.perf"]
+    bad = _reached(starts, ("module",), SIMULATOR)
+    assert not bad, "\n".join(bad)
+    _, imports = graph()
+    direct = {
+        (i.importer, i.target) for i in imports
+        if _within(i.importer, "tacdexgrasp.recording") and i.importer in starts
+        and any(_within(i.target, s) for s in SIMULATOR)
+    }
+    unlisted = direct - set(KNOWN_SIMULATOR_IMPORTS)
+    assert not unlisted, f"the recorder reaches into the simulator: {sorted(unlisted)}"
+
+
+def test_the_episode_loads_no_simulator_but_through_the_known_objectspec_home():
+    known = frozenset(KNOWN_SIMULATOR_IMPORTS)
+    bad = _reached(["tacdexgrasp.episode"], ("module",), SIMULATOR, skip=known)
+    assert not bad, "\n".join(bad)
+
+
+def test_the_known_simulator_imports_still_exist():
+    _, imports = graph()
+    present = {(i.importer, i.target) for i in imports}
+    stale = set(KNOWN_SIMULATOR_IMPORTS) - present
+    assert not stale, f"KNOWN_SIMULATOR_IMPORTS lists imports that are gone: {sorted(stale)}"
+    # and the Episode does load MuJoCo through them today (remove the entry when it stops)
+    assert _reached(["tacdexgrasp.episode"], ("module",), ("mujoco",))
+
+
+def test_the_library_loads_no_gui_even_when_it_runs():
+    """No tacdexgrasp module reaches app/ or viser through any chain of imports."""
+    bad = _reached(_package("tacdexgrasp"), ("module", "deferred"), GUI)
+    assert not bad, "\n".join(bad)

@@ -6,8 +6,23 @@ from tacdexgrasp.episode import Episode, EpisodeConfig, Stage, StageError
 from tacdexgrasp.rigs import build_rig
 
 RIG_MEMBERS = {"hand", "sensors", "wrist", "camera", "truth", "object_spec", "tactile_rate_hz",
-               "taxel_grid", "time", "wait_for_frame", "wait"}
-"""What `tacdexgrasp.hardware.Rig` offers."""
+               "taxel_grid", "time", "wait_for_frame", "wait",
+               "kind", "variation", "can_calibrate", "estopped", "estop", "rearm", "calibrate",
+               "status_line"}
+"""What `tacdexgrasp.hardware.Rig` offers (its core and its optional capabilities)."""
+
+
+def test_the_rig_members_are_the_protocols():
+    from tacdexgrasp.hardware import Rig, RigCapabilities
+
+    declared = set(Rig.__annotations__) | {
+        name for name, value in vars(Rig).items()
+        if not name.startswith("_") and (callable(value) or isinstance(value, property))
+    }
+    assert declared == RIG_MEMBERS
+    offered = {n for n in dir(RigCapabilities) if not n.startswith("_")}
+    assert offered == {"kind", "variation", "can_calibrate", "estopped", "estop", "rearm",
+                       "calibrate", "status_line"}
 
 
 class HardwareLikeRig:

@@ -25,7 +25,7 @@ from tacdexgrasp.backends.leap_dynamixel import LeapDynamixelHand
 from tacdexgrasp.backends.rig_config import RigConfig, load_rig_config
 from tacdexgrasp.backends.tac3d_sensors import SensorError, Tac3DSensors
 from tacdexgrasp.backends.ur_arm import ArmError, URWrist, connect
-from tacdexgrasp.hardware import RigFault
+from tacdexgrasp.hardware import RigCapabilities, RigFault
 from tacdexgrasp.types import TactileFrame
 
 __all__ = ["RIG_ERRORS", "RigFault", "RigStartError", "HardwareRig", "build_hardware_rig"]
@@ -48,10 +48,11 @@ RIG_ERRORS = (RigStartError, RigFault, BusError, SensorError, ArmError)
 config file is a RigConfigError, a ValueError)."""
 
 
-class HardwareRig:
+class HardwareRig(RigCapabilities):
     """The parts of a real rig behind the Rig interface (see the module doc)."""
 
     truth = None
+    can_calibrate = True
 
     def __init__(self, config: RigConfig, hand, sensors, wrist, camera, object_spec, clock):
         self.config = config

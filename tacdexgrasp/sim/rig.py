@@ -12,6 +12,7 @@ import logging
 import mujoco
 import numpy as np
 
+from tacdexgrasp.hardware import RigCapabilities
 from tacdexgrasp.leap_hand import JOINT_NAMES, N_JOINTS
 from tacdexgrasp.sim.camera import SimCamera
 from tacdexgrasp.sim.object_builder import add_object
@@ -214,7 +215,7 @@ def mujoco_rotvec(R: np.ndarray) -> np.ndarray:
     return vel
 
 
-class SimRig:
+class SimRig(RigCapabilities):
     """Physics, hand, sensors, wrist and object of one simulated episode.
 
     obj: an ObjectSpec, a built-in name or an object file, or None for an empty table.

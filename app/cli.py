@@ -173,7 +173,7 @@ def _chain(*callbacks):
 def cmd_run(args: argparse.Namespace) -> int:
     from tacdexgrasp.bench import check_choice, rig_kinds
     from tacdexgrasp.control.params import ControllerParams
-    from tacdexgrasp.episode import Episode, EpisodeConfig
+    from tacdexgrasp.episode import Episode, episode_config
     from tacdexgrasp.faults import faulty_episode, parse_faults
 
     check_choice("--rig", args.rig, rig_kinds())
@@ -203,17 +203,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not 0 < args.force_scale <= 5:
         raise ValueError(f"--force-scale must be in (0, 5] object weights, got {args.force_scale}")
     servo = _goal_current(args.rig_config or args.rig, args.goal_current)
-    config = EpisodeConfig(
-        object=args.object,
-        method=args.method,
-        scenario=scenario,
-        force_scale=args.force_scale,
-        seed=args.seed,
-        vary_object=args.seed > 0,
-        params=params,
-        external_grasp=grasp,
-        rig=args.rig,
-        servo=servo,
+    config = episode_config(
+        args.object, args.method, scenario, args.seed, args.rig,
+        params=params, servo=servo, force_scale=args.force_scale, external_grasp=grasp,
     )
     hardware = contextlib.nullcontext()
     if args.rig_config:

@@ -44,7 +44,7 @@ import numpy as np
 from tacdexgrasp.com_regrasp import ComStage
 from tacdexgrasp.control.method import Observation, TickReport
 from tacdexgrasp.control.params import ControllerParams
-from tacdexgrasp.control.registry import make_method
+from tacdexgrasp.control.registry import DEFAULT_METHOD, make_method
 from tacdexgrasp.control.sensor_health import SensorHealth, SensorHealthParams
 from tacdexgrasp.control.tactile_contacts import contacts_from_frame
 from tacdexgrasp.hardware import Rig, RigFault
@@ -169,6 +169,36 @@ class EpisodeConfig:
     criteria: SuccessCriteria = field(default_factory=SuccessCriteria)
     external_grasp: GraspPlan | GraspTarget | None = None
     health: SensorHealthParams = field(default_factory=SensorHealthParams)
+
+
+def episode_config(
+    object: str | ObjectSpec = "white_box",
+    method: str = DEFAULT_METHOD,
+    scenario: str = "transport",
+    seed: int = 0,
+    rig: str = "realistic",
+    *,
+    params: ControllerParams | None = None,
+    servo: ServoConfig | XC330Config | None = None,
+    force_scale: float = 1.0,
+    external_grasp: GraspPlan | GraspTarget | None = None,
+) -> EpisodeConfig:
+    """The EpisodeConfig of a front end's options, built alike by the CLI's run, the console,
+    the bench (and its shared starts), the fault bench and perf: a seed above 0 also varies
+    the object (`vary_object`); params None: the defaults; servo None: the rig kind's own
+    (`rigs.servo_at_current` gives the one of a goal current)."""
+    return EpisodeConfig(
+        object=object,
+        method=method,
+        scenario=scenario,
+        seed=int(seed),
+        vary_object=int(seed) > 0,
+        rig=rig,
+        force_scale=force_scale,
+        params=params if params is not None else ControllerParams(),
+        servo=servo,
+        external_grasp=external_grasp,
+    )
 
 
 class StageError(RuntimeError):

@@ -71,13 +71,10 @@ def outcome(result) -> str:
 
 def run_fault_job(job: FaultJob) -> dict:
     """Run one episode (in a worker process); its row (JSON-ready)."""
-    from tacdexgrasp.episode import EpisodeConfig
+    from tacdexgrasp.episode import episode_config
     from tacdexgrasp.faults import parse_faults, run_with_faults
 
-    config = EpisodeConfig(
-        object=job.object, method=job.method, scenario=job.scenario, seed=job.seed,
-        vary_object=job.seed > 0, rig=job.rig,
-    )
+    config = episode_config(job.object, job.method, job.scenario, job.seed, job.rig)
     specs = () if job.fault == BASELINE else parse_faults([job.fault], job.onset)
     t0 = time.perf_counter()
     result, report = run_with_faults(config, specs)

@@ -26,21 +26,15 @@ import pickle
 
 from tacdexgrasp.control.registry import COMPOSITIONS
 from tacdexgrasp.episode import Episode, EpisodeConfig
+from tacdexgrasp.episode import episode_config as config_of_options
 from tacdexgrasp.metrics import EpisodeResult
 
 
 def episode_config(job) -> EpisodeConfig:
     """The EpisodeConfig of a bench job (`bench.Job`), as `bench.run_job` builds it."""
-    options = {"params": job.params} if job.params is not None else {}
-    return EpisodeConfig(
-        object=job.object,
-        method=job.method,
-        scenario=job.scenario,
-        seed=job.seed,
-        vary_object=job.seed > 0,
-        rig=job.rig,
+    return config_of_options(
+        job.object, job.method, job.scenario, job.seed, job.rig, params=job.params,
         servo=job.servo,
-        **options,
     )
 
 

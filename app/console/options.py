@@ -7,7 +7,7 @@ import argparse
 from app.arg_types import PORT_HELP, SEED_MAX, integer, number, port
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import DEFAULT_METHOD, METHODS
-from tacdexgrasp.episode import EpisodeConfig
+from tacdexgrasp.episode import EpisodeConfig, episode_config
 from tacdexgrasp.scenarios import SCENARIOS
 
 
@@ -65,13 +65,11 @@ def config_from_args(args: argparse.Namespace) -> EpisodeConfig:
     obj = getattr(args, "object", "white_box")
     resolve_object(obj)  # an unknown name or a bad file fails now, with the valid names
     params = ControllerParams.load(args.params) if getattr(args, "params", None) else None
-    seed = int(getattr(args, "seed", 0))
-    config = EpisodeConfig(
-        object=obj,
-        method=getattr(args, "method", DEFAULT_METHOD),
-        scenario=getattr(args, "scenario", "transport"),
-        seed=seed,
-        vary_object=seed > 0,
+    config = episode_config(
+        obj,
+        getattr(args, "method", DEFAULT_METHOD),
+        getattr(args, "scenario", "transport"),
+        int(getattr(args, "seed", 0)),
         params=params or ControllerParams(),
     )
     rig = getattr(args, "rig_config", None) or getattr(args, "rig", None)

@@ -38,20 +38,11 @@ def capacity_row(
 ) -> dict:
     """One object and seed (module doc): its plan, caps [N], the three capacity ratios and,
     with `pushes`, one ratio per push direction."""
-    from tacdexgrasp.episode import Episode, EpisodeConfig
+    from tacdexgrasp.episode import Episode, episode_config
     from tacdexgrasp.rigs import servo_at_current
 
     servo = servo_at_current(rig, goal_current_ma)
-    episode = Episode(
-        EpisodeConfig(
-            object=obj,
-            method="robust",
-            seed=seed,
-            vary_object=seed > 0,
-            rig=rig,
-            servo=servo,
-        )
-    )
+    episode = Episode(episode_config(obj, "robust", seed=seed, rig=rig, servo=servo))
     params = episode.config.params  # the caps set from the rig's torque limit
     episode.rig.wait(0.3)
     truth = episode.truth

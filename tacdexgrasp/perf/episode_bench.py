@@ -60,18 +60,10 @@ def run_episode(job, repeat: int = 1) -> tuple[dict, float, float]:
     repeat > 1 runs it that many times (the same numbers each time) and takes, segment by
     segment (up to each tick), the least CPU time of the runs: the cost without what other
     processes on a loaded machine add (they only ever add)."""
-    from tacdexgrasp.episode import Episode, EpisodeConfig
+    from tacdexgrasp.episode import Episode
+    from tacdexgrasp.shared_approach import episode_config
 
-    options = {"params": job.params} if job.params is not None else {}
-    config = EpisodeConfig(
-        object=job.object,
-        method=job.method,
-        scenario=job.scenario,
-        seed=job.seed,
-        vary_object=job.seed > 0,
-        rig=job.rig,
-        **options,
-    )
+    config = episode_config(job)  # the bench's own config, its servo included
     best: list[float] | None = None
     fingerprint = None
     for _ in range(max(int(repeat), 1)):

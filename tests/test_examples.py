@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import re
 from pathlib import Path
 
 import pytest
@@ -59,3 +60,11 @@ def test_recording_whatif_records_reads_and_replays(tmp_path, capsys):
     assert text.startswith(f"{recording.name}: ")
     assert "parameters changed: beta2 0.01 -> 0.05" in text
     assert "peak summed target force:" in text
+
+
+def test_the_readme_python_example_runs(capsys):
+    readme = (EXAMPLES.parent / "README.md").read_text()
+    code = re.search(r"```python\n(.*?)```", readme, re.S).group(1)
+    exec(compile(code, "README.md", "exec"), {})
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[-1].startswith("True ") and " done " in lines[-2]

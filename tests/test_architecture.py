@@ -173,8 +173,8 @@ def test_the_walker_sees_the_tree():
     kinds = {i.kind for i in imports if i.importer == "tacdexgrasp.episode"}
     assert kinds >= {"module", "typing"}
     # `from app.console import actions` is an import of the module app.console.actions
-    loop = {(i.target, i.kind) for i in imports if i.importer == "app.console.loop"}
-    assert ("app.console.actions", "module") in loop
+    dispatch = {(i.target, i.kind) for i in imports if i.importer == "app.console.dispatch"}
+    assert ("app.console.actions", "module") in dispatch
     assert ("tacdexgrasp.rigs", "deferred") in {
         (i.target, i.kind) for i in imports if i.importer == "app.console.replay"
     }
@@ -367,4 +367,24 @@ def test_the_known_simulator_imports_still_exist():
 def test_the_library_loads_no_gui_even_when_it_runs():
     """No tacdexgrasp module reaches app/ or viser through any chain of imports."""
     bad = _reached(_package("tacdexgrasp"), ("module", "deferred"), GUI)
+    assert not bad, "\n".join(bad)
+
+
+def test_a_console_command_flows_one_way():
+    """loop -> dispatch -> actions -> session: the command handlers (and the status they read)
+    never import the loop or its queue back, and the session knows neither its handlers nor
+    the loop, so a command never bounces back into the loop (issue 28)."""
+    upstream = {
+        "app.console.actions": ("app.console.loop", "app.console.dispatch"),
+        "app.console.status": ("app.console.loop", "app.console.dispatch", "app.console.actions"),
+        "app.console.session": (
+            "app.console.loop", "app.console.dispatch", "app.console.actions",
+            "app.console.status",
+        ),
+    }
+    bad = [
+        line
+        for start, banned in upstream.items()
+        for line in _reached([start], ("module", "deferred", "typing"), banned)
+    ]
     assert not bad, "\n".join(bad)

@@ -320,7 +320,8 @@ def test_the_console_sends_the_sensors_calibration_only_with_the_hand_open(light
     from types import SimpleNamespace
 
     from app.console import commands as c
-    from app.console.actions import Refused, apply
+    from app.console.actions import apply
+    from app.console.commands import Refused
     from tacdexgrasp.rigs import close_shared_rigs
 
     path, _, stream = light_rig

@@ -222,7 +222,7 @@ def test_operator_runs_a_grasp_in_the_browser(tmp_path):
             page.goto(f"http://127.0.0.1:{console.port}")
             page.get_by_text("You hold control.").wait_for(timeout=UI_TIMEOUT * 1e3)
             timings["page"] = time.perf_counter() - t0
-            assert loop.released_at == t_start  # it started when the viewer connected
+            assert loop.pace.released_at == t_start  # it started when the viewer connected
             webgl = page.locator(".mantine-Notification-root", has_text="Software WebGL")
             if webgl.count():  # viser's hint about software rendering covers the scene
                 webgl.first.locator("button").click(force=True)  # busy page: see press()
@@ -275,9 +275,11 @@ def test_operator_runs_a_grasp_in_the_browser(tmp_path):
             slider.focus()
             for _ in range(4):
                 page.keyboard.press("ArrowRight")
-            wait_until(lambda: loop.params.get("beta1") > 0.05 + 1e-9, 20, "beta1 from the slider")
+            wait_until(
+                lambda: loop.session.params.get("beta1") > 0.05 + 1e-9, 20, "beta1 from the slider"
+            )
             # the method runs with the console's value (or a later key press's: read it first)
-            beta1 = loop.params.get("beta1")
+            beta1 = loop.session.params.get("beta1")
             assert loop.episode.method.params.get("beta1") >= beta1
 
             # disturbance: pour once the lift is over (a gating method may pause it)
@@ -403,7 +405,7 @@ def test_operator_runs_a_grasp_in_the_browser(tmp_path):
     )
     for text in expected:
         assert text in events, (text, events)
-    r = pour_response(rec, loop.params.get("friction_margin"))
+    r = pour_response(rec, loop.session.params.get("friction_margin"))
     b, a = r["before"], r["after"]
     print(
         f"pour of {POUR * 1e3:.0f} g: net target {b['net']:.3f} -> {a['net']:.3f} N, "

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.console import actions
+from app.console import actions, status
 from app.console import commands as c
 from app.console.loop import ConsoleLoop
 from tacdexgrasp.episode import LEGAL, Episode, EpisodeConfig, Stage, StageError
@@ -38,7 +38,7 @@ class _RecordingEpisode:
 
 
 class _State:
-    """The parts of the loop the wrist handlers use (actions.ConsoleState)."""
+    """The parts of the session the wrist handlers use (session.ConsoleSession)."""
 
     def __init__(self, episode):
         self.episode = episode
@@ -75,8 +75,8 @@ def _refused(loop: ConsoleLoop, command: c.Command, why: str) -> None:
     before = ep.wrist_trajectory
     loop.submit(command)
     loop.step_once(tick=False)
-    assert loop.message_is_error and "refused" in loop.message, loop.message
-    assert why in loop.message, loop.message
+    assert loop.board.is_error and "refused" in loop.board.text, loop.board.text
+    assert why in loop.board.text, loop.board.text
     assert ep.wrist_trajectory is before, f"{type(command).__name__} moved the wrist"
 
 
@@ -85,36 +85,36 @@ def test_the_episode_decides_where_wrist_motions_are_legal(loop):
     assert not {Stage.APPROACH, Stage.CLOSING, Stage.ESTOP} & set(LEGAL["wrist"])
     assert {Stage.IDLE, Stage.GRASPED, Stage.TRANSPORT, Stage.DONE} <= set(LEGAL["wrist"])
     # idle: allowed, through the Episode
-    assert ep.can("wrist") and actions.legal_actions(loop)["wrist"]
+    assert ep.can("wrist") and status.legal_actions(loop.session)["wrist"]
     loop.submit(c.Shake(0.01, 2.0, 0.5))
     loop.step_once()
-    assert not loop.message_is_error, loop.message
+    assert not loop.board.is_error, loop.board.text
     assert isinstance(ep.wrist_trajectory, Shake)
     assert "operator: shake" in " ".join(loop.episode.last_record.events)
     loop.submit(c.TraceLetters("A", 0.05))
     loop.step_once(tick=False)
-    assert isinstance(ep.wrist_trajectory, Waypoints) and not loop.message_is_error
+    assert isinstance(ep.wrist_trajectory, Waypoints) and not loop.board.is_error
     start = ep.commanded_wrist_pose().position
     loop.submit(c.TeleopPose(tuple(start + [0.0, 0.0, 0.01]), (1.0, 0.0, 0.0, 0.0)))
     loop.step_once(tick=False)
-    assert loop.teleop_goal is not None and not loop.message_is_error
+    assert loop.session.teleop_goal is not None and not loop.board.is_error
     # approaching the pregrasp: the Episode forbids them, and the console shows why
     loop.submit(c.Predict())  # planned on a job thread; the Grasp waits for it
     loop.submit(c.Grasp())
     loop.drain()
     assert loop.settle(30.0)
     assert ep.stage == Stage.APPROACH
-    assert not ep.can("wrist") and not actions.legal_actions(loop)["wrist"]
-    assert loop.teleop_goal is None
+    assert not ep.can("wrist") and not status.legal_actions(loop.session)["wrist"]
+    assert loop.session.teleop_goal is None
     why = "not allowed in stage 'approach'"
     _refused(loop, c.Shake(0.01, 2.0, 0.5), why)
     _refused(loop, c.TraceLetters("A", 0.05), why)
     _refused(loop, c.TeleopPose(tuple(start), (1.0, 0.0, 0.0, 0.0)), why)
-    assert loop.teleop_goal is None
+    assert loop.session.teleop_goal is None
     # the E-stop forbids them too
     loop.submit(c.EStop())
     loop.step_once(tick=False)
-    assert not actions.legal_actions(loop)["wrist"]
+    assert not status.legal_actions(loop.session)["wrist"]
     _refused(loop, c.Shake(0.01, 2.0, 0.5), "E-stop")
     _refused(loop, c.TeleopPose(tuple(start), (1.0, 0.0, 0.0, 0.0)), "E-stop")
 
@@ -165,14 +165,14 @@ def test_the_stage_line_names_the_stage_the_episode_is_in():
     texts = {}
     for stage in Stage:
         ep.stage = stage
-        texts[stage] = actions.stage_text(state)
+        texts[stage] = status.stage_text(state)
     assert texts[Stage.TRANSPORT] == "transport: lift, then carry"
     assert all("carry" not in t for s, t in texts.items() if s != Stage.TRANSPORT), texts
     ahead = (Stage.PREDICTED, Stage.APPROACH)  # predicted: "Grasp approaches and closes"
     assert all("approach" not in t for s, t in texts.items() if s not in ahead), texts
     assert texts[Stage.DONE].startswith("transport finished")
     ep.stage, ep.failure = Stage.FAILED, "dropped the object"
-    assert actions.stage_text(state) == "failed: dropped the object"
+    assert status.stage_text(state) == "failed: dropped the object"
 
 
 def test_cones_are_drawn_at_a_size_readable_at_the_default_zoom():

@@ -142,11 +142,12 @@ def test_gui_input_reaches_the_loop_and_other_viewers(console, viewers):
     loop = console.loop
     mine, theirs = console.sessions()[ida].controls, console.sessions()[idb].controls
     a.set_value(mine.sliders["beta1"], 0.25)
-    pump(console, lambda: loop.params.get("beta1") == 0.25, what="beta1 from the slider")
+    pump(console, lambda: loop.session.params.get("beta1") == 0.25, what="beta1 from the slider")
     loop.step_once()
     assert theirs.sliders["beta1"].value == pytest.approx(0.25)  # the watcher sees it
     a.set_value(mine.sliders["mass_init"], 40.0)  # grams in the GUI, kg in the controller
-    pump(console, lambda: loop.params.get("mass_init") == pytest.approx(0.040), what="mass_init")
+    session = loop.session
+    pump(console, lambda: session.params.get("mass_init") == pytest.approx(0.040), what="mass_init")
     # the sliders' spans are the parameters' own (control.param_fields), within their range
     assert mine.sliders["gamma_up"].max == GAMMA_UP_MAX and mine.sliders["mass_init"].max == 300.0
 
@@ -161,7 +162,7 @@ def test_illegal_stage_action_is_refused_visibly(console, viewers):
     console.submit(ida, c.Grasp())  # e.g. a click that raced a stage change
     loop.step_once()
     assert loop.episode.stage.value == "idle"
-    assert "Grasp refused" in loop.message and loop.message_is_error
+    assert "Grasp refused" in loop.board.text and loop.board.is_error
     assert "refused" in console.monitor.message.content
     wait_until(lambda: notified(a, "Grasp refused"), what="the refusal notification")
 
@@ -183,7 +184,7 @@ def test_estop_latches_until_rearm(console, viewers):
         console.submit(ida, command)
         loop.step_once()
         assert loop.episode.estopped, type(command).__name__
-        assert "refused" in loop.message
+        assert "refused" in loop.board.text
     for _ in range(10):
         loop.step_once()
     assert loop.episode.stage.value == "estop"
@@ -263,13 +264,13 @@ def test_callback_errors_are_shown(console, viewers):
     # an exception while applying a command (a path where a preset name belongs)
     console.submit(ida, c.LoadPreset("/nonexistent/preset.json"))
     loop.step_once()
-    assert "LoadPreset refused" in loop.message and "preset name" in loop.message
+    assert "LoadPreset refused" in loop.board.text and "preset name" in loop.board.text
     wait_until(lambda: notified(a, "LoadPreset refused"), what="the apply error")
     # an exception in a job (no such preset in the folder)
     console.submit(ida, c.LoadPreset("missing"))
     loop.drain()
     settle(console)
-    assert "load preset refused" in loop.message and "no preset 'missing'" in loop.message
+    assert "load preset refused" in loop.board.text and "no preset 'missing'" in loop.board.text
     wait_until(lambda: notified(a, "load preset refused"), what="the job error")
 
 
@@ -287,7 +288,7 @@ def test_presets_and_rebuild(console, viewers, tmp_path):
     loop.drain()
     settle(console)
     loop.step_once()
-    assert loop.params.get("beta2") == 0.04
+    assert loop.session.params.get("beta2") == 0.04
     assert console.sessions()[ida].controls.sliders["beta2"].value == pytest.approx(0.04)
     assert "p.json" in console.sessions()[ida].controls.preset_list.content
     old = loop.episode
@@ -300,7 +301,7 @@ def test_presets_and_rebuild(console, viewers, tmp_path):
     console.submit(ida, c.Rebuild("no_such_object", "cop", "lift_hold", 0))
     loop.drain()
     settle(console)
-    assert "valid names" in loop.message and loop.episode.object_spec.name == "bottle"
+    assert "valid names" in loop.board.text and loop.episode.object_spec.name == "bottle"
 
 
 def test_time_controls_and_disturbances(console, viewers):
@@ -308,13 +309,13 @@ def test_time_controls_and_disturbances(console, viewers):
     loop = console.loop
     console.submit(ida, c.SetPaused(True))
     loop.drain()
-    assert loop.paused
+    assert loop.pace.paused
     console.submit(ida, c.Step(3))
     loop.drain()
-    assert loop.pending_steps == 3
+    assert loop.pace.pending_steps == 3
     console.submit(ida, c.SetSpeed(2.0))
     loop.drain()
-    assert loop.speed == 2.0
+    assert loop.pace.speed == 2.0
     mass = loop.episode.rig.object_mass()
     console.submit(ida, c.AddMass(0.02))
     console.submit(ida, c.Push((0.0, 0.2, 0.0), 0.1))
@@ -341,7 +342,7 @@ def test_teleop_gizmo_moves_the_wrist(console, viewers):
     a.drag("/teleop", goal, (1.0, 0.0, 0.0, 0.0), owner, phase="start")
     a.drag("/teleop", goal, (1.0, 0.0, 0.0, 0.0), owner)
     a.drag("/teleop", goal, (1.0, 0.0, 0.0, 0.0), owner, phase="end")
-    pump(console, lambda: loop.teleop_goal is not None, what="the teleop command")
+    pump(console, lambda: loop.session.teleop_goal is not None, what="the teleop command")
     for _ in range(20):
         loop.step_once()
     reached = loop.episode.rig.wrist.commanded_pose().position
@@ -435,7 +436,7 @@ def test_the_simulation_waits_for_the_first_viewer():
     try:
         t0 = con.loop.episode.time
         time.sleep(0.5)
-        assert con.loop.episode.time == t0 and con.loop.held_for_viewer
+        assert con.loop.episode.time == t0 and con.loop.pace.held_for_viewer
         assert "waiting for a viewer" in con.loop.status().message
         viewer = HeadlessViewer(con.port)
         wait_until(lambda: con.loop.episode.time > t0 + 0.1, 10.0, "the simulation to start")

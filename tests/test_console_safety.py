@@ -14,6 +14,7 @@ import pytest
 from app.console import commands as c
 from app.console.loop import ConsoleLoop
 from app.console.presets import MAX_PRESET_BYTES, PresetError, PresetStore
+from app.console.session import ConsoleSession
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.episode import Episode, EpisodeConfig
 
@@ -45,7 +46,7 @@ def running(tmp_path):
 
 def test_estop_during_a_5s_preset_read_latches_within_50ms(running, monkeypatch):
     loop = running
-    store = loop.presets
+    store = loop.session.presets
     store.save("slow", ControllerParams())
     gate = threading.Event()
     real = PresetStore.read_bytes
@@ -94,13 +95,13 @@ def test_estop_during_5s_planning_latches_within_50ms(running, monkeypatch):
     assert loop.status().estopped and not any(
         v for k, v in loop.status().legal.items() if k != "rearm"
     )
-    assert "E-STOP latched during predict" in loop.message
+    assert "E-STOP latched during predict" in loop.board.text
     wait_until(lambda: loop.episode.estopped, SLOW + 10.0, "the episode's E-stop")
     assert loop.episode.stage.value == "estop" and not loop.jobs.running
     # the operator is told whether the Predict ran: the stop's message names its outcome
-    wait_until(lambda: "ended first" in loop.message, 2.0, "the stop's message")
-    assert "The predict that was running ended first (" in loop.message, loop.message
-    assert "grasp predicted" in loop.message or "prediction failed" in loop.message
+    wait_until(lambda: "ended first" in loop.board.text, 2.0, "the stop's message")
+    assert "The predict that was running ended first (" in loop.board.text, loop.board.text
+    assert "grasp predicted" in loop.board.text or "prediction failed" in loop.board.text
 
 
 def test_estop_skips_queued_commands():
@@ -112,20 +113,20 @@ def test_estop_skips_queued_commands():
     assert loop.episode.estopped
     loop.submit(c.Predict())
     loop.step_once()
-    assert loop.episode.stage.value == "estop" and "refused" in loop.message
+    assert loop.episode.stage.value == "estop" and "refused" in loop.board.text
 
 
 def test_a_rebuild_that_finishes_after_the_estop_is_discarded(monkeypatch):
     loop = ConsoleLoop(EpisodeConfig(), speed=0.0)
     old = loop.episode
     release = threading.Event()
-    real = ConsoleLoop.build_episode
+    real = ConsoleSession.build_episode
 
     def slow_build(config):
         release.wait(5.0)
         return real(config)
 
-    monkeypatch.setattr(ConsoleLoop, "build_episode", staticmethod(slow_build))
+    monkeypatch.setattr(ConsoleSession, "build_episode", staticmethod(slow_build))
     loop.submit(c.Reset())
     loop.drain()
     loop.request_estop()
@@ -133,7 +134,7 @@ def test_a_rebuild_that_finishes_after_the_estop_is_discarded(monkeypatch):
     assert loop.episode is old and old.estopped
     release.set()
     assert loop.settle(10.0)
-    assert loop.episode is old and "discarded" in loop.message
+    assert loop.episode is old and "discarded" in loop.board.text
 
 
 # -- presets ----------------------------------------------------------------------------------
@@ -188,7 +189,8 @@ def test_an_old_flat_preset_loads_with_notes_shown(tmp_path):
     loop.submit(c.LoadPreset("old"))
     loop.drain()
     assert loop.settle(10.0)
-    assert loop.params.get("beta1") == 0.08 and loop.params.get("solver") == "pyramid"
+    params = loop.session.params
+    assert params.get("beta1") == 0.08 and params.get("solver") == "pyramid"
     text = notices[-1].text
     assert not notices[-1].is_error and "loaded preset old" in text
     assert "flat layout" in text and "'allocator' is now allocator.solver" in text
@@ -318,7 +320,7 @@ def test_an_object_file_that_is_no_regular_file_is_refused(tmp_path):
         loop.drain()
         assert loop.settle(5.0)
         assert time.perf_counter() - t0 < 2.0
-        assert "not a regular file" in loop.message and loop.message_is_error
+        assert "not a regular file" in loop.board.text and loop.board.is_error
 
 
 # -- bounds on the console's wire messages and the wrist ----------------------------------------
@@ -351,17 +353,17 @@ def test_out_of_range_values_over_the_websocket_are_refused(served, name, value,
     console refuses the value, names the field and its range, and keeps the parameters."""
     console, viewer, client = served
     loop = console.loop
-    before = loop.params
+    before = loop.session.params
     slider = console.sessions()[client].controls.sliders[name]
     viewer.set_value(slider, value)
 
     def refused() -> bool:
         loop.step_once()  # the loop runs by hand here: drain, tick, draw
-        return "SetParams refused" in loop.message
+        return "SetParams refused" in loop.board.text
 
     wait_until(refused, 5.0, "the refusal")
-    assert why in loop.message and loop.message_is_error, loop.message
-    assert loop.params == before and loop.episode.config.params == before
+    assert why in loop.board.text and loop.board.is_error, loop.board.text
+    assert loop.session.params == before and loop.episode.config.params == before
 
 
 def test_teleop_keeps_the_wrist_in_the_workspace(tmp_path):
@@ -375,14 +377,14 @@ def test_teleop_keeps_the_wrist_in_the_workspace(tmp_path):
     start = loop.episode.commanded_wrist_pose().position.copy()
     loop.submit(c.TeleopPose((start[0], start[1], -0.30)))
     loop.step_once()
-    assert loop.teleop_goal[0][2] == WORKSPACE_MIN[2]
+    assert loop.session.teleop_goal[0][2] == WORKSPACE_MIN[2]
     assert "workspace's edge" in notices[-1].text and "z in [0.05, 0.6] m" in notices[-1].text
     loop.submit(c.TeleopPose((start[0] + 0.01, start[1], -0.40)))  # dragging along the edge
     loop.step_once()
     assert len([n for n in notices if "workspace" in n.text]) == 1
     loop.submit(c.TeleopPose((9.0, 0.0, 9.0)))
     loop.step_once()
-    assert loop.teleop_goal[0].tolist() == [WORKSPACE_MAX[0], 0.0, WORKSPACE_MAX[2]]
+    assert loop.session.teleop_goal[0].tolist() == [WORKSPACE_MAX[0], 0.0, WORKSPACE_MAX[2]]
     loop.submit(c.TeleopPose((start[0], start[1], -0.30)))
     for _ in range(200):  # long enough for the mount to get there at its speed limit
         loop.step_once()
@@ -390,7 +392,7 @@ def test_teleop_keeps_the_wrist_in_the_workspace(tmp_path):
     assert loop.episode.commanded_wrist_pose().position[2] < start[2] - 0.1  # it did move
     loop.submit(c.TeleopPose((0.0, float("nan"), 0.2)))
     loop.step_once()
-    assert "TeleopPose refused" in loop.message and "finite" in loop.message
+    assert "TeleopPose refused" in loop.board.text and "finite" in loop.board.text
 
 
 # -- only the console's own pages may drive it (Host and Origin checked) -------------------------

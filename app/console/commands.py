@@ -3,13 +3,18 @@
 Callbacks never touch the episode; they build one of these frozen values and queue it. The
 loop thread applies it between ticks (see `actions.py`); the E-stop does not queue, it goes
 to the loop out of band (`ConsoleLoop.request_estop`). `needs_control` says whether only the
-client holding the control lock may send it (the E-stop is open to every viewer).
+client holding the control lock may send it (the E-stop is open to every viewer). A command
+that is not allowed now raises `Refused`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import ClassVar
+
+
+class Refused(RuntimeError):
+    """A command the console does not allow now (the message says why)."""
 
 
 @dataclass(frozen=True)

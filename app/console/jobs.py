@@ -1,9 +1,10 @@
 """Slow work off the console's loop thread: file reads and writes, building an episode, planning.
 
-A handler on the loop thread starts a job with `Jobs.start(name, work, done)`: `work()` runs
-on a thread of its own; its result (or exception) comes back to the loop as a `JobDone`
-command, and the loop calls `done(result)` between ticks. So no command holds the loop (and
-with it the E-stop, the ticks and the view) for longer than a few milliseconds.
+A command handler asks for one by returning a `JobRequest(name, work, done)`; the loop starts
+it with `Jobs.start`: `work()` runs on a thread of its own; its result (or exception) comes
+back to the loop as a `JobDone` command, and the loop calls `done(result)` between ticks. So
+no command holds the loop (and with it the E-stop, the ticks and the view) for longer than a
+few milliseconds.
 
 An "exclusive" job uses the episode itself (grasp prediction): while it runs, the loop does
 not tick, and it re-draws the last frame. A job that has not finished after `timeout` seconds
@@ -17,6 +18,18 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class JobRequest:
+    """Slow work a command handler asks for: `work()` off the loop thread, then
+    `done(result) -> message` back on it; exclusive: it holds the episode; timeout [s]."""
+
+    name: str
+    work: Callable[[], object]
+    done: Callable[[object], str]
+    exclusive: bool = False
+    timeout: float = 10.0
 
 
 @dataclass

@@ -24,7 +24,8 @@ from app.console import commands as c
 from app.console.controls import ClientControls
 from app.console.frame import ViewFrame
 from app.console.lock import ControlLock
-from app.console.loop import ConsoleLoop, Notice
+from app.console.loop import ConsoleLoop
+from app.console.notices import Notice
 from app.console.origin import OriginPolicy, guarded_viser_server
 from app.console.page_script import PAGE_SCRIPT
 from app.console.panels import MonitorPanel
@@ -148,7 +149,7 @@ class Console:
         estop.on_trigger(self._estop_hotkey)
         self.estop_command = estop
         if record:
-            self.loop.start_recording()
+            self.loop.session.start_recording()
         self.loop.submit(c.ListPresets())
         self.loop.drain()
         self.loop.render()  # first frame before anyone connects
@@ -236,7 +237,7 @@ class Console:
     def report_error(self, client_id: int | None, text: str) -> None:
         """An exception in a GUI callback: tell that browser and show it in the monitor."""
         log.error("console callback: %s", text)
-        self.loop.message, self.loop.message_is_error = text, True  # shown at the next frame
+        self.loop.board.post(text, True, "")  # shown at the next frame (an error: any stage)
         self.notify(client_id, "Error", text, error=True)
 
     def _lock_changed(self, previous: int | None, holder: int | None) -> None:
@@ -344,7 +345,7 @@ def run_console(args) -> int:
     print(
         f"TacDexGrasp console on http://{host}:{console.port}  "
         f"({config.object} / {config.method} / {config.scenario}); presets in "
-        f"{console.loop.presets.folder}/, recordings in {recorder.folder}/; Ctrl-C to stop",
+        f"{console.loop.session.presets.folder}/, recordings in {recorder.folder}/; Ctrl-C to stop",
         flush=True,
     )
     console.serve_forever()  # Ctrl-C / SIGTERM: stopped, then `main`'s line, 130 / 143

@@ -388,3 +388,13 @@ def test_a_console_command_flows_one_way():
         for line in _reached([start], ("module", "deferred", "typing"), banned)
     ]
     assert not bad, "\n".join(bad)
+
+
+def test_the_backends_import_neither_the_emulators_nor_the_rig_factory():
+    """backends/ sit below the rig factory (`tacdexgrasp.rigs`, which builds them) and below
+    their test emulators (`tacdexgrasp.emulators`, which stand behind them): no arrow points
+    up, through any chain of imports of any kind."""
+    banned = ("tacdexgrasp.emulators", "tacdexgrasp.rigs")
+    bad = _reached(_package("tacdexgrasp.backends"), ("module", "deferred", "typing"), banned)
+    assert not bad, "\n".join(bad)
+    assert _package("tacdexgrasp.emulators"), "the emulators have moved: update this rule"

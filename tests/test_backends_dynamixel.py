@@ -10,7 +10,6 @@ import pytest
 
 from tacdexgrasp.backends import dynamixel_protocol as dxl
 from tacdexgrasp.backends.dynamixel_bus import BusError
-from tacdexgrasp.backends.dynamixel_emulator import DynamixelBusEmulator, FirstOrderServos
 from tacdexgrasp.backends.leap_dynamixel import LeapDynamixelHand
 from tacdexgrasp.backends.leap_motor import (
     RAD_PER_UNIT,
@@ -19,6 +18,7 @@ from tacdexgrasp.backends.leap_motor import (
     urdf_joint_limits,
 )
 from tacdexgrasp.backends.rig_config import HandConfig
+from tacdexgrasp.emulators.dynamixel_emulator import DynamixelBusEmulator, FirstOrderServos
 
 pytest.importorskip("dynamixel_sdk")
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tacdexgrasp.backends.emulated_rig import EmulatedRig
 from tacdexgrasp.backends.hardware_rig import build_hardware_rig
 from tacdexgrasp.backends.rig_config import Mount
+from tacdexgrasp.emulators.emulated_rig import EmulatedRig
 from tacdexgrasp.episode import Episode, EpisodeConfig, Stage
 from tacdexgrasp.planning.grasp_file import load_grasp
 

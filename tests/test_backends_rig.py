@@ -16,7 +16,6 @@ import pytest
 
 from app import hardware_cli
 from tacdexgrasp.backends import dynamixel_protocol as dxl
-from tacdexgrasp.backends.dynamixel_emulator import DynamixelBusEmulator, FirstOrderServos
 from tacdexgrasp.backends.hardware_rig import RigFault, RigStartError, build_hardware_rig
 from tacdexgrasp.backends.rig_config import (
     HandConfig,
@@ -27,7 +26,8 @@ from tacdexgrasp.backends.rig_config import (
     dump_rig_config,
     load_rig_config,
 )
-from tacdexgrasp.backends.tac3d_emitter import Tac3DEmitter, free_udp_ports
+from tacdexgrasp.emulators.dynamixel_emulator import DynamixelBusEmulator, FirstOrderServos
+from tacdexgrasp.emulators.tac3d_emitter import Tac3DEmitter, free_udp_ports
 from tacdexgrasp.episode import Episode, EpisodeConfig, Stage
 from tacdexgrasp.leap_hand import URDF_PATH
 from tacdexgrasp.rigs import build_rig_from_config

@@ -1,4 +1,4 @@
-"""Real-hardware backends behind the `tacdexgrasp.hardware` interfaces, and their emulators.
+"""Real-hardware backends behind the `tacdexgrasp.hardware` interfaces.
 
 The rig: `hardware_rig` (HardwareRig, build_hardware_rig) from a TOML file (`rig_config`),
 checked by `rig_check` (`tacdexgrasp hardware check`).
@@ -11,8 +11,6 @@ checked by `rig_check` (`tacdexgrasp hardware check`).
 - The arm: `ur_arm` (ur-rtde, servoL follower with limits) or `fixed_wrist`; `rotations`.
 - The camera stand-ins: `camera`. Measured rates: `rate_meter`.
 
-The emulators, for the tests without hardware: `dynamixel_emulator` (a Protocol 2.0 bus on a
-pseudo-terminal, packets from `dynamixel_protocol`), `tac3d_emitter` (Tac3D frames on the
-loopback), `ur_standin` (ur-rtde's methods) and `emulated_rig` (the MuJoCo rig in real time
-behind all three).
+Their emulators, for the tests without hardware, live above the rig factory in
+`tacdexgrasp.emulators`; nothing here imports them or the factory.
 """

@@ -22,7 +22,6 @@ from dataclasses import replace
 
 import numpy as np
 
-from tacdexgrasp.backends.dynamixel_emulator import DynamixelBusEmulator
 from tacdexgrasp.backends.rig_config import (
     ArmConfig,
     HandConfig,
@@ -32,8 +31,11 @@ from tacdexgrasp.backends.rig_config import (
     SensorsConfig,
 )
 from tacdexgrasp.backends.rotations import matrix_to_rotvec, rotvec_to_matrix
-from tacdexgrasp.backends.tac3d_emitter import Tac3DEmitter, free_udp_ports
-from tacdexgrasp.backends.ur_standin import RTDEStandIn, pose_vector
+from tacdexgrasp.emulators.dynamixel_emulator import DynamixelBusEmulator
+from tacdexgrasp.emulators.tac3d_emitter import Tac3DEmitter, free_udp_ports
+from tacdexgrasp.emulators.ur_standin import RTDEStandIn, pose_vector
+from tacdexgrasp.rigs import build_rig
+from tacdexgrasp.sim.tactile import TactileConfig
 from tacdexgrasp.trajectories import Pose, Trajectory
 from tacdexgrasp.types import FINGERS
 
@@ -149,9 +151,6 @@ class EmulatedRig:
         fast_sync_read: bool = True,
         seed: int = 0,
     ):
-        from tacdexgrasp.rigs import build_rig
-        from tacdexgrasp.sim.tactile import TactileConfig
-
         tactile = TactileConfig(rows=grid[0], cols=grid[1], noise_std=0.0)
         self.sim = build_rig(kind, obj, seed, tactile=tactile)
         self.grid = grid

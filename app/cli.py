@@ -171,10 +171,10 @@ def _chain(*callbacks):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from tacdexgrasp.bench import check_choice, rig_kinds
     from tacdexgrasp.control.params import ControllerParams
     from tacdexgrasp.episode import Episode, episode_config
     from tacdexgrasp.faults import faulty_episode, parse_faults
+    from tacdexgrasp.validation import check_choice, rig_kinds
 
     check_choice("--rig", args.rig, rig_kinds())
     params = ControllerParams.load(args.params) if args.params else ControllerParams()
@@ -355,7 +355,7 @@ def cmd_fault_bench(args: argparse.Namespace) -> int:
 
 def cmd_console(args: argparse.Namespace) -> int:
     from app.console import run_console
-    from tacdexgrasp.bench import check_choice, rig_kinds
+    from tacdexgrasp.validation import check_choice, rig_kinds
 
     check_choice("--rig", args.rig, rig_kinds())
     return run_console(args)

@@ -32,6 +32,7 @@ from tacdexgrasp.control.registry import BENCH_ORDER, DEFAULT_METHOD, METHODS, P
 from tacdexgrasp.metrics import EpisodeResult
 from tacdexgrasp.scenarios import DISTURB_SCENARIOS, SCENARIOS
 from tacdexgrasp.sim.objects import BUILTIN_OBJECTS, CATEGORIES, PAPER_OBJECTS, get_object
+from tacdexgrasp.validation import check_choice, one_line, resolve_objects, rig_kinds, split_names
 
 METHOD_TITLES = {
     "robust": "TacDexGrasp-R (improved)",
@@ -52,61 +53,6 @@ FORCE_PLOT_OBJECTS = ("apple", "soft_toy", "bottle", "shampoo")
 
 _COST = {"deformable": 2.0, "elongated": 1.5}
 """Rough relative wall time of an episode by category (flex bodies cost most), for ordering."""
-
-
-def rig_kinds() -> tuple[str, ...]:
-    """The valid rig kinds (tacdexgrasp.rigs.SIM_RIG_KINDS)."""
-    from tacdexgrasp.rigs import SIM_RIG_KINDS
-
-    return tuple(SIM_RIG_KINDS)
-
-
-def check_choice(field: str, value: str, valid: Iterable[str]) -> str:
-    """`value` if it is one of `valid`, else ValueError naming the field and the valid values."""
-    valid = tuple(valid)
-    if value not in valid:
-        raise ValueError(f"{field}: unknown name {value!r}; valid: {', '.join(valid)}")
-    return value
-
-
-def _names(field: str, values: Iterable[str] | str) -> list[str]:
-    """Names from a list and/or comma-separated strings, in order, without repeats."""
-    if isinstance(values, str):
-        values = [values]
-    out: list[str] = []
-    for value in values:
-        for name in str(value).split(","):
-            name = name.strip()
-            if name and name not in out:
-                out.append(name)
-    if not out:
-        raise ValueError(f"{field}: give at least one name")
-    return out
-
-
-def _one_line(exc: Exception) -> str:
-    return " ".join(str(exc).split())
-
-
-def resolve_objects(objects: Iterable[str] | str) -> dict[str, str]:
-    """Object names or files -> {object name: what a Job loads (built-in key or file path)}.
-
-    Raises ValueError naming `objects` and the valid names for an unknown one.
-    """
-    out: dict[str, str] = {}
-    for item in _names("objects", objects):
-        try:
-            spec = get_object(item)
-        except (ValueError, FileNotFoundError) as exc:
-            raise ValueError(f"objects: {_one_line(exc)}") from None
-        if spec is BUILTIN_OBJECTS.get(spec.name):
-            source = spec.name
-        else:
-            source = str(Path(item).expanduser().resolve())
-        if spec.name in out and out[spec.name] != source:
-            raise ValueError(f"objects: two objects are named {spec.name!r} ({item!r})")
-        out[spec.name] = source
-    return out
 
 
 @dataclass(frozen=True)
@@ -151,9 +97,9 @@ def select(
     (.json or .toml, see ControllerParams.load) or None for the defaults. goal_current_ma: the
     servos' goal current [mA] for every method (`rigs.servo_at_current`; None: the rig's own)."""
     objs = resolve_objects(objects)
-    meths = tuple(check_choice("methods", m, METHODS) for m in _names("methods", methods))
+    meths = tuple(check_choice("methods", m, METHODS) for m in split_names("methods", methods))
     names = []
-    for name in _names("scenarios", scenarios):  # "disturb": the six directions
+    for name in split_names("scenarios", scenarios):  # "disturb": the six directions
         names.extend(DISTURB_SCENARIOS if name == "disturb" else [name])
     scens = tuple(check_choice("scenarios", s, (*SCENARIOS, "disturb")) for s in names)
     check_choice("rig", rig, rig_kinds())
@@ -168,9 +114,9 @@ def select(
         try:
             params = ControllerParams.load(params)
         except FileNotFoundError as exc:
-            raise FileNotFoundError(f"params: {_one_line(exc)}") from None
+            raise FileNotFoundError(f"params: {one_line(exc)}") from None
         except ValueError as exc:
-            raise ValueError(f"params: {_one_line(exc)}") from None
+            raise ValueError(f"params: {one_line(exc)}") from None
     from tacdexgrasp.rigs import servo_at_current
 
     servo = servo_at_current(rig, goal_current_ma)

@@ -223,8 +223,9 @@ def run_fault_bench(out, faults=None, objects=RIGID_OBJECTS, seeds: int = 1, wor
     Rows stream to fault_episodes.partial.jsonl; the episodes already in the folder (that
     file, or fault_episodes.jsonl) are not run again unless `fresh`; an interruption writes
     the table of what ran and leaves the partial file for the rerun."""
-    from tacdexgrasp.bench import append_row, read_rows, resolve_objects, write_rows
+    from tacdexgrasp.bench import append_row, read_rows, write_rows
     from tacdexgrasp.control.registry import DEFAULT_METHOD, METHODS
+    from tacdexgrasp.validation import resolve_objects
 
     method = method or DEFAULT_METHOD
     if method not in METHODS:

@@ -154,6 +154,22 @@ def test_the_object_surface_comes_from_the_ground_truth():
     np.testing.assert_allclose(np.abs(local[0]).max(axis=0), half, rtol=1e-6)
 
 
+def test_a_slow_command_comes_back_as_a_job_request_not_a_call_into_the_loop(loop):
+    """A command flows one way (loop -> actions -> session): a handler with slow work returns
+    a JobRequest for the loop to run; it starts nothing itself and never calls the loop."""
+    from app.console.jobs import JobRequest
+
+    session = loop.session
+    request = actions.apply(session, c.ListPresets())
+    assert isinstance(request, JobRequest) and request.name == "list presets"
+    assert not loop.jobs.running  # the handler started nothing
+    session.preset_names[:] = ["stale.json"]
+    assert request.done(["a.json", "b.json"]) == "" and session.preset_names == ["a.json", "b.json"]
+    for command in (c.LoadPreset("p"), c.SavePreset("p")):  # files: read and written off it
+        assert isinstance(actions.apply(session, command), JobRequest)
+    assert not loop.jobs.running
+
+
 def test_the_stage_line_names_the_stage_the_episode_is_in():
     """The line under the stage is built from the stage now: the transport's description
     only while transporting, never after the episode is done (issue 13: "transport: lift,

@@ -12,6 +12,8 @@ from app.console.loop import ConsoleLoop
 from tacdexgrasp.episode import LEGAL, Episode, EpisodeConfig, Stage, StageError
 from tacdexgrasp.trajectories import Shake, Waypoints
 
+pytestmark = pytest.mark.xdist_group("console_episode")  # module fixtures, tests in order
+
 
 class _NoRig:
     def __getattr__(self, name):

@@ -15,6 +15,8 @@ from tacdexgrasp.episode import Episode, EpisodeConfig, Stage
 from tacdexgrasp.recording import Recorder, layout, recorder
 from tacdexgrasp.recording.mapping import DENSE, SPARSE
 
+pytestmark = pytest.mark.xdist_group("console_whatif")  # module fixtures, tests in order
+
 TRANSPORT_S = 1.5
 """[s] of lift recorded after the grasp."""
 

@@ -11,6 +11,8 @@ from tacdexgrasp.control.registry import METHODS
 from tacdexgrasp.episode import Episode, EpisodeConfig, Stage, StageError
 from tacdexgrasp.sim.objects import ObjectSpec
 
+pytestmark = pytest.mark.xdist_group("episode")  # module fixtures, tests in order
+
 
 @pytest.fixture(scope="module")
 def box_run():

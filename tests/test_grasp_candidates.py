@@ -14,6 +14,8 @@ from tacdexgrasp.planning import PlannerOptions, plan_grasp
 from tacdexgrasp.planning.collision import HandPoints, link_box_points
 from tacdexgrasp.planning.force_score import nominal_friction, score_contacts
 
+pytestmark = pytest.mark.xdist_group("grasp_candidates")  # module fixtures, tests in order
+
 SCENES = {
     "flat_box": ("box", (0.14, 0.064, 0.018)),
     "thin_box": ("box", (0.105, 0.016, 0.07)),

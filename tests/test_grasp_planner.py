@@ -30,6 +30,8 @@ from tacdexgrasp.planning.grasp_file import (
 from tacdexgrasp.sim.scene import build_scene
 from tacdexgrasp.sim.servo import ServoConfig
 
+pytestmark = pytest.mark.xdist_group("grasp_planner")  # module fixtures, tests in order
+
 AWAY = (np.array([0.0, 0.35, 0.45]), np.eye(3))
 """Wrist pose that keeps the hand out of the camera's view [m]."""
 

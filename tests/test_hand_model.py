@@ -10,6 +10,8 @@ from tacdexgrasp.sim.scene import build_scene
 from tacdexgrasp.sim.servo import ServoConfig
 from tacdexgrasp.types import FINGERS
 
+pytestmark = pytest.mark.xdist_group("hand_model")  # module fixtures, tests in order
+
 
 @pytest.fixture(scope="module")
 def kin():

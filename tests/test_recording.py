@@ -21,6 +21,8 @@ from tacdexgrasp.recording.viewer import _rerun_binary
 from tacdexgrasp.tick_record import TickRecord
 from tacdexgrasp.types import FINGERS
 
+pytestmark = pytest.mark.xdist_group("recording")  # module fixtures, tests in order
+
 CONFIG = EpisodeConfig(object="white_box", scenario="lift_hold")
 
 

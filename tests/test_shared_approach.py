@@ -19,7 +19,10 @@ from tacdexgrasp.episode import Episode, StageError
 from tacdexgrasp.perf.episode_bench import _digest
 from tacdexgrasp.shared_approach import episode_config, group_jobs, run_group, split_groups
 
-pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+pytestmark = [
+    pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork"),
+    pytest.mark.xdist_group("shared_approach"),  # module fixtures, tests in order
+]
 
 
 def _same(a, b) -> bool:

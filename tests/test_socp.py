@@ -17,6 +17,8 @@ from tacdexgrasp.control.contact import Contact, tangent_basis
 from tacdexgrasp.control.pyramid import PyramidAllocator
 from tacdexgrasp.control.socp import SocpAllocator, conic_program
 
+pytestmark = pytest.mark.xdist_group("socp")  # module fixtures, tests in order
+
 CONE_TOL = 1e-6  # [N] solver feasibility tolerance on forces of order 1 N
 
 

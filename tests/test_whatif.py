@@ -17,6 +17,8 @@ from tacdexgrasp.whatif.comparison import LIMITS, faithfulness
 from tacdexgrasp.whatif.replay import check_method, replay
 from tacdexgrasp.whatif.stream import load_stream
 
+pytestmark = pytest.mark.xdist_group("whatif")  # module fixtures, tests in order
+
 TRANSPORT_S = 2.5
 """[s] of the transport stage recorded (after the grasp): the lift's first part."""
 

@@ -265,7 +265,9 @@ def test_exception_in_the_loop_still_leaves_a_complete_file(tmp_path):
 @pytest.fixture(scope="module")
 def small_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("small") / "small.rrd"
-    recorder = Recorder(path, flush_every=5, flush_interval=1e9)
+    # Not compacted: a block per 5 ticks, in tick order, the framing a killed writer leaves
+    # (only a clean close compacts), which the cuts below imitate.
+    recorder = Recorder(path, flush_every=5, flush_interval=1e9, compact=False)
     for k in range(1, 41):
         recorder(_synthetic(k))
     recorder.close()

@@ -29,7 +29,8 @@ class ConsoleRecorder:
     """Recordings of the console's episodes (see module doc).
 
     folder: the recordings folder; live: None, "web" or "spawn" (a live Rerun viewer on
-    127.0.0.1, see `Recorder`); recorder_options: passed to `Recorder.for_episode`.
+    127.0.0.1, see `Recorder`); recorder_options: passed to `Recorder.for_episode`, on top of
+    `recorder.COMPACT` (float16 taxels, link frames at about 6 Hz).
     """
 
     def __init__(
@@ -154,11 +155,10 @@ class ConsoleRecorder:
                 next_size = now + SIZE_PERIOD
 
     def _open(self, config):
-        from tacdexgrasp.recording.recorder import Recorder
+        from tacdexgrasp.recording.recorder import COMPACT, Recorder
 
-        recorder = Recorder.for_episode(
-            config, directory=self.folder, live=self.live, **self.options
-        )
+        options = {**COMPACT, **self.options}  # compact unless told otherwise
+        recorder = Recorder.for_episode(config, directory=self.folder, live=self.live, **options)
         self.path = recorder.path
         self.files.append(recorder.path)
         self.viewer_url = recorder.viewer_url

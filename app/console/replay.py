@@ -27,6 +27,7 @@ from app.console.scene import SceneView
 from app.console.server import CAMERA_LOOK_AT, CAMERA_POSITION
 from app.console.whatif_panel import WhatIfPanel
 from tacdexgrasp.control.params import ControllerParams, recorded_params
+from tacdexgrasp.recording.mapping import READ_BACK
 from tacdexgrasp.tick_record import TickRecord
 
 REPLAY_SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4")
@@ -58,7 +59,8 @@ def _params(values: dict) -> ControllerParams:
 class Replay:
     """Plays TickRecords into the shared views (see module doc).
 
-    records: the recording's ticks in order; episode: its episode properties (object, method,
+    records: the recording's ticks in order (a list, or `Recording.records()`, which builds
+    each when it is reached); episode: its episode properties (object, method,
     scenario, seed); params: its controller parameters; surfaces: (ticks (m,), vertices
     (m, k, 3) [m] world, faces (l, 3)) of a deformable object, or None; path: the recording's
     file, which the What-if panel reruns (None: it says it has none); presets: the folder its
@@ -81,8 +83,12 @@ class Replay:
             raise ValueError("the recording holds no ticks to replay")
         self.server = server
         self.records = records
-        self.times = np.array([r.time for r in records])
-        self.ticks = np.array([r.tick for r in records], np.int64)
+        column = getattr(records, "column", None)  # a recording's TickRecords: built on access
+        if column is not None:
+            self.times, self.ticks = records.times, records.ticks
+        else:
+            self.times = np.array([r.time for r in records])
+            self.ticks = np.array([r.tick for r in records], np.int64)
         self.surfaces = surfaces
         if surfaces is not None:
             rgba = geometry.rgba if geometry is not None else (0.8, 0.8, 0.8, 1.0)
@@ -96,7 +102,11 @@ class Replay:
         self.speed = 1.0
         self.overlays = dict.fromkeys(OVERLAYS, True)
         self.overlays["teleop"] = False
-        self.path = np.array([r.wrist_target for r in records])
+        self.path = (
+            np.asarray(column("wrist_target"))
+            if column is not None
+            else np.array([r.wrist_target for r in records])
+        )
         self.frames = 0
         self.problem = ""
         self._t_anchor: tuple[float, float] | None = None
@@ -230,7 +240,7 @@ class Replay:
             self.scene.update(frame)
             self.whatif.update(frame.record, self.overlays["targets"] and frame.targets_live)
             self.monitor.update(frame)
-        self.timeline.value = int(self.records[index].tick)
+        self.timeline.value = int(self.ticks[index])
         self._shown = index
         self._dirty = False
         self.frames += 1
@@ -283,8 +293,8 @@ def open_replay(
     from tacdexgrasp.recording import read_recording
 
     check_port(host, port)  # busy: an error before the file is read (0: any free port)
-    recording = read_recording(Path(path))
-    records = recording.frames()
+    recording = read_recording(Path(path), entities=READ_BACK)  # not what is only drawn
+    records = recording.records()  # TickRecords built as the replay reaches them
     server = guarded_viser_server(OriginPolicy(host), host=host, port=port, verbose=verbose)
     check_served(server, host, port)
     server.gui.configure_theme(show_share_button=False, brand_color=(230, 120, 20))

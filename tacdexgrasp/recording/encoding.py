@@ -99,8 +99,10 @@ class _Encoder:
         strips = pa.ListArray.from_arrays(_offsets(strip_lengths), inner, type=strip_type)
         return pa.ListArray.from_arrays(_offsets(counts), strips, type=list_type)
 
-    def tensors(self, block: np.ndarray) -> pa.Array:
-        """(n, *shape) float32 -> list<TensorData>, one tensor per tick."""
+    def tensors(self, block: np.ndarray, dtype=np.float32) -> pa.Array:
+        """(n, *shape) values -> list<TensorData>, one tensor per tick, stored as `dtype`
+        (`TENSOR_DTYPES`: float32, or float16 for compact recordings)."""
+        child_name = TENSOR_DTYPES[np.dtype(dtype).name]
         list_type = self.fields["Tensor:data"].type
         struct_type = list_type.value_type
         n, shape = block.shape[0], block.shape[1:]
@@ -118,12 +120,12 @@ class _Encoder:
         )
         union_type = buffer_f.type
         children = []
-        f32_code = None
+        code = None
         for i in range(union_type.num_fields):
             child = union_type.field(i)
-            if child.name == "F32":
-                f32_code = union_type.type_codes[i]
-                values = pa.array(np.ascontiguousarray(block, np.float32).reshape(-1))
+            if child.name == child_name:
+                code = union_type.type_codes[i]
+                values = pa.array(np.ascontiguousarray(block, dtype).reshape(-1))
                 offsets = pa.array(np.arange(0, n * size + 1, size, dtype=np.int32))
                 children.append(pa.ListArray.from_arrays(offsets, values, type=child.type))
             else:
@@ -133,7 +135,7 @@ class _Encoder:
             n,
             [
                 None,
-                pa.py_buffer(np.full(n, f32_code, np.int8)),
+                pa.py_buffer(np.full(n, code, np.int8)),
                 pa.py_buffer(np.arange(n, dtype=np.int32)),
             ],
             children=children,
@@ -146,16 +148,24 @@ class _Encoder:
         )
 
 
+TENSOR_DTYPES = {"float32": "F32", "float16": "F16"}
+"""Storage dtypes of the taxel tensors -> the TensorData buffer variant holding them."""
+
+
 class Block:
     """The columns of one block of n ticks, collected into one Arrow RecordBatch.
 
     enc: the `_Encoder`; buffers: {name: (n, ...) array} of the block (TickRecord fields and
-    derived signals); ones: (n,) int32 ones, the counts of one-item-per-tick columns.
+    derived signals); ones: (n,) int32 ones, the counts of one-item-per-tick columns;
+    taxel_dtype: how the taxel tensors are stored (`TENSOR_DTYPES`).
     Scalars entities are filled column by column (`scalars`) and added at the end.
     """
 
-    def __init__(self, enc: _Encoder, buffers: dict[str, np.ndarray], n: int):
+    def __init__(
+        self, enc: _Encoder, buffers: dict[str, np.ndarray], n: int, taxel_dtype=np.float32
+    ):
         self.enc, self.buffers, self.n = enc, buffers, n
+        self.taxel_dtype = np.dtype(taxel_dtype)
         self.ones = np.ones(n, np.int32)
         self._index: dict[str, tuple[pa.Field, pa.Array]] = {}
         self._columns: list[tuple[pa.Field, pa.Array]] = []

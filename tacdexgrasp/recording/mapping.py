@@ -187,7 +187,10 @@ class FingerPoints(Codec):
 
 @dataclass(frozen=True)
 class Tensor(Codec):
-    """One Tensor per tick, float32 [N], dims `layout.TAXEL_DIMS`."""
+    """One Tensor per tick [N], dims `layout.TAXEL_DIMS`; stored float32 (`atol`), or float16
+    where the recorder was asked for compact taxels (`recorder.COMPACT`: relative error
+    <= 2**-11, i.e. <= 0.12 mN below 0.25 N, under the sensor's 1 mN noise); read back as
+    float32."""
 
     entity: str
     dtype = np.float32
@@ -197,14 +200,21 @@ class Tensor(Codec):
         return (self.entity,)
 
     def encode(self, values, block) -> None:
-        block.add(self.entity, "Tensor:data", block.enc.tensors(values))
+        block.add(self.entity, "Tensor:data", block.enc.tensors(values, block.taxel_dtype))
 
     def decode(self, frames, field):
+        """(n, *shape) in the stored dtype (float16 stays float16, half the memory of a long
+        recording's column; `Field.value` gives each TickRecord float32)."""
         rec = frames.rec
         if rec.has(self.entity, "Tensor:data"):
-            ticks, values = rec.tensors(self.entity)
-            if len(ticks):
-                return frames.align(ticks, values, field.fill, np.float32)
+            col = rec._col(self.entity, "Tensor:data")
+            values = col.uniform()
+            if values is not None and len(col.ticks):
+                values = values[:, 0]
+                if np.array_equal(col.ticks, rec.ticks):  # every tick: no aligned copy
+                    return values
+                dtype = values.dtype if values.dtype == np.float16 else np.float32
+                return frames.align(col.ticks, values, field.fill, dtype)
         return np.full((frames.n, *_default_taxel_shape()), field.fill, np.float32)
 
 
@@ -317,6 +327,8 @@ class Field:
             return str(v)
         if self.shape == ():
             return {"float": float, "int": int, "bool": bool}[self.kind](v)
+        if v.dtype == np.float16:  # compact taxels: float32 in the TickRecord
+            return v.astype(np.float32)
         return np.array(v)
 
 
@@ -387,3 +399,10 @@ FIELDS: tuple[Field, ...] = (
 
 DENSE: tuple[Field, ...] = tuple(f for f in FIELDS if not f.codec.sparse)
 SPARSE: tuple[Field, ...] = tuple(f for f in FIELDS if f.codec.sparse)
+
+READ_BACK: tuple[str, ...] = (
+    *dict.fromkeys(e for f in FIELDS for e in f.codec.entities()),
+    L.OBJECT_SURFACE,
+)
+"""Every entity a reader of TickRecords needs (and the deformable object's surface): what
+`read_recording(path, entities=READ_BACK)` reads, leaving out what is only drawn."""

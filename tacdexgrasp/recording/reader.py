@@ -179,8 +179,20 @@ def _tensors(structs: pa.StructArray) -> np.ndarray:
         child = buffers.field(i)
         if pa.types.is_list(child.type):
             children[code] = (child.offsets.to_numpy(), child.values.to_numpy(zero_copy_only=False))
+    n = len(structs)
+    first = tuple(int(x) for x in shape_vals[shape_off[0] : shape_off[1]]) if n else ()
+    size = int(np.prod(first))
+    if n and np.all(codes == codes[0]) and np.all(np.diff(shape_off) == len(first)):
+        c_off, c_vals = children[codes[0]]
+        rows = value_off[:n]
+        same = np.all(shape_vals.reshape(n, len(first)) == np.asarray(first)) if first else True
+        starts = c_off[rows]
+        if same and np.all(c_off[rows + 1] - starts == size) and np.all(
+            np.diff(starts) == size
+        ):  # the usual column: one shape, one dtype, contiguous (no copy per tensor)
+            return np.asarray(c_vals[starts[0] : starts[0] + n * size]).reshape(n, *first)
     out = []
-    for j in range(len(structs)):
+    for j in range(n):
         shape = tuple(int(x) for x in shape_vals[shape_off[j] : shape_off[j + 1]])
         c_off, c_vals = children[codes[j]]
         o = value_off[j]
@@ -290,7 +302,7 @@ class Recording:
         values = col.uniform()
         if values is None:
             raise RecordingError(f"{self.path.name}: {entity} has rows without one tensor each")
-        return col.ticks, values[:, 0]
+        return col.ticks, values[:, 0].astype(np.float32, copy=False)  # float16: compact
 
     def texts(self, entity: str = L.EVENTS) -> list[tuple[int, float, str, str]]:
         """A TextLog entity: [(tick, time [s], text, level)] in order."""
@@ -363,6 +375,13 @@ class Recording:
         else:
             raise ValueError("give a tick or a time")
         return self._frames().one(k)
+
+    def records(self):
+        """Every tick as a TickRecord, built when it is asked for (`records.TickRecords`: a
+        sequence, as `frames()` but without holding them all)."""
+        from tacdexgrasp.recording.records import TickRecords
+
+        return TickRecords(self._frames())
 
     def fields(self, names) -> dict:
         """{name: column} of the named TickRecord fields for every tick, decoded through
@@ -561,12 +580,29 @@ def _content_filter(entities) -> list[str] | None:
 
 
 def _selected(reader, store):
-    """The chunk stream of `store`, through the file's manifest where it has one (so that a
-    filter loads only the chunks it keeps; a killed writer's file has none)."""
+    """(the chunk stream of `store`, whether it is fragmented): through the file's manifest
+    where it has one (so that a filter loads only the chunks it keeps; a killed writer's file
+    has none, and is taken as fragmented)."""
     try:
-        return reader.store(store=store).stream()
+        lazy = reader.store(store=store)
     except Exception:  # no footer / manifest
-        return reader.stream(store=store)
+        return reader.stream(store=store), True
+    return lazy.stream(), _fragmented(lazy)
+
+
+FRAGMENTED = 8
+"""Chunks per entity above which a selective read merges them first (`_merged_profile`); a
+compacted recording (`compact`) has about one per entity."""
+
+
+def _fragmented(lazy) -> bool:
+    """Whether the store's manifest lists many chunks per entity (a file never compacted)."""
+    try:
+        lines = str(lazy.summary()).splitlines()
+    except Exception:
+        return True
+    entities = {line.split(" ", 1)[0] for line in lines}
+    return len(lines) > FRAGMENTED * max(len(entities), 1)
 
 
 def _merged_profile():
@@ -599,9 +635,13 @@ def _read_chunks(source: Path, shown: Path, entities=None) -> tuple[dict, dict]:
         store = next((s for s in stores if s.application_id == L.APPLICATION_ID), stores[0])
         try:
             content = _content_filter(entities)
-            stream = reader.stream(store=store) if content is None else _selected(reader, store)
-            if content is not None:
-                stream = stream.filter(content=content).collect(optimize=_merged_profile()).stream()
+            if content is None:
+                stream = reader.stream(store=store)
+            else:
+                stream, fragmented = _selected(reader, store)
+                stream = stream.filter(content=content)
+                if fragmented:  # thousands of small chunks: merge them before decoding
+                    stream = stream.collect(optimize=_merged_profile()).stream()
             for chunk in stream:
                 _take(chunk, properties, columns)
         except RecordingError:

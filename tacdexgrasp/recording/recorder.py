@@ -34,7 +34,8 @@ import pyarrow as pa
 import rerun as rr
 
 from tacdexgrasp.recording import layout as L
-from tacdexgrasp.recording.encoding import Block, _any_value, _Encoder, _encoder
+from tacdexgrasp.recording.compact import compact_recording
+from tacdexgrasp.recording.encoding import TENSOR_DTYPES, Block, _any_value, _Encoder, _encoder
 from tacdexgrasp.recording.link_poses import _LinkPoses
 from tacdexgrasp.recording.mapping import DENSE, SPARSE
 from tacdexgrasp.recording.naming import _reserve, recording_name
@@ -61,6 +62,13 @@ FLUSH_INTERVAL = 0.25
 the block being written). Each block costs about 50 ms of encoding whatever its size, so a
 much shorter interval slows a recorded headless run markedly."""
 
+COMPACT = {"taxel_dtype": "float16", "link_every": 5}
+"""Recorder options for compact recordings (the console's): taxel tensors as float16
+(relative error <= 2**-11: <= 0.12 mN below 0.25 N, under the sensor's 1 mN noise; nothing
+the replay or the what-if replay reads from them needs more) and the link frames, which
+only Rerun's viewer draws (the replay computes them from the recorded float64 joint
+angles), every fifth tick (about 6 Hz)."""
+
 
 class Recorder:
     """Writes TickRecords to a .rrd file in the layout of `layout` (see module doc).
@@ -74,6 +82,9 @@ class Recorder:
     runs faster than real time) and about every 8 ticks live at 30 Hz. A kill loses the ticks
     not yet handed over and, rarely, the block still being written (see `last_flushed_tick`).
     link_every: log the link transforms every that many ticks (1 = every tick).
+    taxel_dtype: "float32" (default) or "float16" (half the size; see `COMPACT`).
+    compact: on a clean close, rewrite the file with its chunks merged (`compact`: the same
+    rows, a fraction of the framing; much faster to read).
     """
 
     def __init__(
@@ -86,6 +97,8 @@ class Recorder:
         flush_every: int = 300,
         flush_interval: float = FLUSH_INTERVAL,
         link_every: int = 1,
+        taxel_dtype: str = "float32",
+        compact: bool = True,
         web_port: int = 9090,
         grpc_port: int = 9876,
         open_browser: bool = False,
@@ -96,6 +109,11 @@ class Recorder:
             raise ValueError("flush_every and link_every must be integers >= 1")
         if not flush_interval >= 0:
             raise ValueError(f"flush_interval must be >= 0 s, got {flush_interval!r}")
+        if taxel_dtype not in TENSOR_DTYPES:
+            valid = sorted(TENSOR_DTYPES)
+            raise ValueError(f"taxel_dtype must be one of {valid}, got {taxel_dtype!r}")
+        self.taxel_dtype = np.dtype(taxel_dtype)
+        self.compact = bool(compact)
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.live = live
@@ -240,6 +258,7 @@ class Recorder:
                 "flush_every": self.flush_every,
                 "flush_interval": self.flush_interval,
                 "link_every": self.link_every,
+                "taxel_dtype": self.taxel_dtype.name,
             },
         )
 
@@ -375,7 +394,9 @@ class Recorder:
         self._send_surface()  # also one logged after its tick's block was handed over
 
     def _dense_batch(self, n: int) -> pa.RecordBatch:
-        block = Block(self._encoder, {k: v[:n] for k, v in self._buf.items()}, n)
+        block = Block(
+            self._encoder, {k: v[:n] for k, v in self._buf.items()}, n, self.taxel_dtype
+        )
         for f in DENSE:
             f.codec.encode(block.buffers[f.name], block)
         draw_block(block, self._links, self.link_every)
@@ -436,6 +457,8 @@ class Recorder:
             atexit.unregister(self.close)
             self.rec.disconnect()  # flushes everything, writes the end marker and footer
             self.last_flushed_tick = self._pending_tick
+        if self.compact:
+            compact_recording(self.path, L.blueprint())
 
     def __enter__(self) -> Recorder:
         return self

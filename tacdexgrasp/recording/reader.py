@@ -121,6 +121,15 @@ class _Column:
             self._rows = [v[a : a + c] for a, c in zip(self.starts, self.counts, strict=True)]
         return self._rows
 
+    def singles(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """(ticks, values (m, ...)) of the rows with one item, leaving out empty rows (e.g.
+        the link frames between those logged every `link_every` ticks); values None when a
+        row holds several."""
+        if not isinstance(self.values, np.ndarray) or np.any(self.counts > 1):
+            return self.ticks, None
+        one = self.counts == 1
+        return self.ticks[one], self.values[self.starts[one]]
+
     def uniform(self) -> np.ndarray | None:
         """Values as (n, count, ...) when every row has the same number of items, else None."""
         if not len(self.counts) or not isinstance(self.values, np.ndarray):
@@ -290,11 +299,11 @@ class Recording:
         """A Transform3D entity: (ticks (n,), positions (n, 3) [m], rotations (n, 3, 3))."""
         pos = self._col(entity, "Transform3D:translation")
         mats = self._col(entity, "Transform3D:mat3x3")
-        p, m = pos.uniform(), mats.uniform()
-        if not np.array_equal(pos.ticks, mats.ticks) or p is None or m is None:
+        (pt, p), (mt, m) = pos.singles(), mats.singles()  # rows without one: not logged then
+        if not np.array_equal(pt, mt) or p is None or m is None:
             raise RecordingError(f"{self.path.name}: {entity} translations and rotations differ")
-        R = m[:, 0].astype(float).reshape(-1, 3, 3).transpose(0, 2, 1)  # stored column-major
-        return pos.ticks, p[:, 0].astype(float), R
+        R = m.astype(float).reshape(-1, 3, 3).transpose(0, 2, 1)  # stored column-major
+        return pt, p.astype(float), R
 
     def tensors(self, entity: str = L.TAXELS) -> tuple[np.ndarray, np.ndarray]:
         """A Tensor entity: (ticks (n,), values (n, *shape) float32)."""

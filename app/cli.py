@@ -104,7 +104,8 @@ PERF_BENCHES = {
     "console": "the console without a browser: frame rate [Hz] and command-to-effect "
     "latency [ms] (--seconds)",
     "record": "recording overhead: wall and CPU time with and without a recorder, file size "
-    "per simulated minute",
+    "per simulated minute; then a console session's recording (--minutes): its size per "
+    "simulated minute, and the time and peak memory to open it for replay and for whatif",
     "plan": "grasp planning time [ms] (p50 / p95 / max) on the built-in and unseen objects, "
     "3 seeds each",
     "capacity": "can the hand hold each object? grip capacity of its planned grasp in object "
@@ -132,8 +133,10 @@ def cmd_perf(args: argparse.Namespace) -> int:
             result = run_console_bench(seconds=args.seconds)
     elif args.what == "record":
         from tacdexgrasp.recording.perf import run_record_bench
+        from tacdexgrasp.recording.session_bench import run_session_bench
 
         result = run_record_bench()
+        result.update(run_session_bench(minutes=args.minutes))
     elif args.what == "plan":
         from tacdexgrasp.perf.plan_bench import run_plan_bench
 
@@ -510,6 +513,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="solves for `perf socp`")
     perf.add_argument("--seconds", type=number(0.0, 3600.0, low_open=True), default=5.0,
                       help="time for `perf sim|console` [s]")
+    perf.add_argument("--minutes", type=number(0.0, 60.0, low_open=True), default=9.0,
+                      help="`perf record`: simulated minutes of the console session [min]")
     perf.add_argument("--objects", nargs="+", help="`perf capacity`: objects (default: all, "
                       "built-in and tests/unseen_objects)")
     perf.add_argument("--seeds", type=integer(1, 10_000), default=1,

@@ -144,3 +144,15 @@ def test_the_console_records_compactly(records, tmp_path):
     assert layout_props["taxel_dtype"] == COMPACT["taxel_dtype"] == "float16"
     assert layout_props["link_every"] == COMPACT["link_every"]
     assert len(rec) == len(records) and _chunks(path) < 200  # compacted at the stop
+
+
+def test_the_session_bench_reports_size_and_opening():
+    from tacdexgrasp.recording.session_bench import run_session_bench
+
+    out = run_session_bench(minutes=0.3)
+    assert out["session_sim_minutes"] >= 0.3 and out["ticks"] > 300
+    assert 0 < out["session_mb_per_sim_minute"] < 34  # the layout-4 writer's was about 34
+    for what in ("replay", "whatif"):
+        assert out[f"open_{what}_s"] > 0 and out[f"open_{what}_peak_mb"] > 0
+    with pytest.raises(ValueError, match="minutes must be in"):
+        run_session_bench(minutes=0)

@@ -353,7 +353,9 @@ def test_whatif_and_replay_say_a_recording_is_incomplete(tmp_path, capsys, monke
     from tacdexgrasp.recording.recorder import Recorder
 
     path = tmp_path / "full.rrd"
-    recorder = Recorder(path, flush_every=5, flush_interval=1e9)
+    # not compacted: blocks in tick order, the framing a SIGKILLed run leaves (a clean close
+    # compacts the file)
+    recorder = Recorder(path, flush_every=5, flush_interval=1e9, compact=False)
     for k in range(1, 81):
         recorder(_synthetic(k))
     recorder.close()

@@ -76,13 +76,20 @@ log/params                TextLog         the controller parameters in effect, n
 
 Recording properties (static, `rr.send_property`; each a column per recording):
 ``layout`` (layout_name, layout_version, stages, fingers, joints, links, flush_every,
-flush_interval, link_every), ``episode`` (object, method, scenario, seed, vary_object,
+flush_interval, link_every, taxel_dtype), ``episode`` (object, method, scenario, seed, vary_object,
 software_version, started, external_grasp), ``params`` (ControllerParams.flat()), and,
 written by `Recorder.finish` / `close`, ``outcome`` (EpisodeResult.summary(), non-scalars as
 JSON, plus status "finished" | "closed" | "interrupted" | "error", and error).
 
-Precision: Scalars are float64; poses, points and arrows float32 (about 1e-7 relative, i.e.
-< 0.1 um here); taxels float32.
+Precision: Scalars are float64 (joint angles, forces, normals: what the what-if replay
+reads, exact); poses, points and arrows float32 (about 1e-7 relative, i.e. < 0.1 um here);
+taxels float32, or float16 in compact recordings (the console's, `recorder.COMPACT`:
+relative 2**-11, under the sensor's 1 mN noise below 2 N; property taxel_dtype). The link
+frames, drawn for Rerun's viewer only, follow from q (the replay recomputes them); compact
+recordings log them every fifth tick.
+
+Size: a clean close merges each entity's per-block chunks into a few large ones
+(`compact`), losslessly; a killed writer's file keeps its blocks (every one readable).
 """
 
 from __future__ import annotations

@@ -12,7 +12,9 @@ files of layout version 1 (before the contact normals were recorded as data; see
 Which entity gives which TickRecord field: `mapping.FIELDS`; a deformable object's surface,
 when it was logged: `Recording.surfaces()`. A reader that needs a few signals reads only
 their entities (`read_recording(path, entities=...)`, e.g. the what-if replay) and decodes
-only the fields it uses (`Recording.fields(names)`).
+only the fields it uses (`Recording.fields(names)`). A long recording replays through
+`Recording.records()` (TickRecords built on access, from `mapping.READ_BACK` entities)
+rather than `frames()` (all of them at once).
 """
 
 from __future__ import annotations

@@ -24,13 +24,19 @@ log = logging.getLogger("tacdexgrasp.console")
 SIZE_PERIOD = 0.5
 """How often the recording thread reads the file's size [s]."""
 
+FILE_FLUSH_INTERVAL = 1.0
+"""[s] block interval of a recording without a live viewer: what a kill loses at most (about
+30 ticks); the blocks a live viewer needs four times a second would make a long session's
+file tens of thousands of chunks, slow to compact at its end (`recording.compact`)."""
+
 
 class ConsoleRecorder:
     """Recordings of the console's episodes (see module doc).
 
     folder: the recordings folder; live: None, "web" or "spawn" (a live Rerun viewer on
     127.0.0.1, see `Recorder`); recorder_options: passed to `Recorder.for_episode`, on top of
-    `recorder.COMPACT` (float16 taxels, link frames at about 6 Hz).
+    `recorder.COMPACT` (float16 taxels, link frames at about 6 Hz) and, without a live
+    viewer, a block a second (`FILE_FLUSH_INTERVAL`).
     """
 
     def __init__(
@@ -158,6 +164,8 @@ class ConsoleRecorder:
         from tacdexgrasp.recording.recorder import COMPACT, Recorder
 
         options = {**COMPACT, **self.options}  # compact unless told otherwise
+        if self.live is None:
+            options.setdefault("flush_interval", FILE_FLUSH_INTERVAL)
         recorder = Recorder.for_episode(config, directory=self.folder, live=self.live, **options)
         self.path = recorder.path
         self.files.append(recorder.path)

@@ -6,7 +6,10 @@ console writes a block about every 8 ticks (`recorder.FLUSH_INTERVAL` at 30 Hz),
 about 70 chunks every quarter second, and each chunk carries its Arrow schema and metadata:
 most of such a file is framing, and reading it back means decoding every chunk. Compacted,
 the file holds the same rows (every component, timeline and property, bit for bit) in about
-one chunk per entity and `MAX_CHUNK_BYTES`, plus the viewer blueprint again.
+one chunk per entity and `MAX_CHUNK_BYTES`, plus the viewer blueprint again. It costs about
+0.1 ms per chunk read (a 9-minute console session in blocks of a second: 40k chunks, 3-9 s);
+a process ended meanwhile leaves the original file whole (and '<name>.compacting', removed
+by the next compaction of that file).
 """
 
 from __future__ import annotations

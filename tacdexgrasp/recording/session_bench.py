@@ -2,10 +2,10 @@
 it again (`tacdexgrasp perf record`).
 
 `run_session_bench` records one headless episode's ticks, writes them over and over (ticks
-and times shifted on) for `minutes` of simulated time as the console writes them (a block
-about every 8 ticks: `recorder.FLUSH_INTERVAL` at 30 Hz; `recorder.COMPACT`), then opens the
-file in a fresh process twice, as the replay does (the TickRecord entities, every tick's
-TickRecord on call, the first built) and as `whatif` does (`whatif.stream.load_stream`),
+and times shifted on) for `minutes` of simulated time as the console writes them
+(`recorder.COMPACT`, a block a second without a live viewer: `CONSOLE_BLOCK`), then opens
+the file in a fresh process twice, as the replay does (the TickRecord entities, every
+tick's TickRecord on call, one built) and as `whatif` does (`whatif.stream.load_stream`),
 reporting each one's wall time and the process's peak memory (its imports included).
 """
 
@@ -19,11 +19,12 @@ import tempfile
 import time
 from pathlib import Path
 
-CONSOLE_BLOCK = 8
-"""[ticks] the console's block: FLUSH_INTERVAL (0.25 s) of ticks at about 30 Hz."""
+CONSOLE_BLOCK = 30
+"""[ticks] the console's block without a live viewer: app.console.recording's
+FILE_FLUSH_INTERVAL (1 s) of ticks at about 30 Hz (with a live viewer: 8, a quarter second)."""
 
 _OPEN = """
-import json, resource, sys, time
+import json, sys, time
 t0 = time.perf_counter()
 what, path = sys.argv[1], sys.argv[2]
 if what == "replay":
@@ -34,8 +35,9 @@ if what == "replay":
 else:
     from tacdexgrasp.whatif.stream import load_stream
     n = len(load_stream(path).ticks)
-print(json.dumps({"s": time.perf_counter() - t0, "ticks": n,
-                  "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+s = time.perf_counter() - t0
+hwm = next(line for line in open("/proc/self/status") if line.startswith("VmHWM"))
+print(json.dumps({"s": s, "ticks": n, "peak_mb": int(hwm.split()[1]) / 1024}))
 """
 
 
@@ -49,11 +51,15 @@ def _open(what: str, path: Path) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def run_session_bench(minutes: float = 9.0, object: str = "white_box", directory=None) -> dict:
-    """Figures of a `minutes` [simulated min] console recording (see module doc): ticks,
+def run_session_bench(
+    minutes: float = 9.0, object: str = "white_box", directory=None, block: int = CONSOLE_BLOCK
+) -> dict:
+    """Figures of a `minutes` [simulated min] console recording written in blocks of `block`
+    ticks (see module doc): ticks,
     session_sim_minutes, session_mb, session_mb_per_sim_minute, session_write_s (its
     writing and compaction, wall), open_replay_s / open_replay_peak_mb and open_whatif_s /
-    open_whatif_peak_mb (a fresh process each; MB = 2**20 bytes of peak resident memory)."""
+    open_whatif_peak_mb (a fresh process each; MB = 2**20 bytes of peak resident memory,
+    VmHWM: Linux; getrusage's would carry over the parent's peak across exec)."""
     from tacdexgrasp.episode import Episode, EpisodeConfig
     from tacdexgrasp.recording.recorder import COMPACT, Recorder
 
@@ -68,7 +74,7 @@ def run_session_bench(minutes: float = 9.0, object: str = "white_box", directory
         path = Path(directory or tmp) / "session.rrd"
         t0, n, k = time.perf_counter(), 0, 0
         with Recorder.for_episode(
-            config, path=path, flush_every=CONSOLE_BLOCK, flush_interval=1e9, **COMPACT
+            config, path=path, flush_every=block, flush_interval=1e9, **COMPACT
         ) as recorder:
             while k * period < minutes * 60.0:
                 for r in ticks:

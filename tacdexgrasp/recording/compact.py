@@ -1,10 +1,10 @@
 """Compaction of a closed recording: its many small per-block chunks merged into a few large
 ones per entity, rewritten in place (through a temporary file and an atomic rename).
 
-A recorder writes one chunk per entity and block of ticks, so that a kill loses little; the
-console writes a block about every 8 ticks (`recorder.FLUSH_INTERVAL` at 30 Hz), i.e.
-about 70 chunks every quarter second, and each chunk carries its Arrow schema and metadata:
-most of such a file is framing, and reading it back means decoding every chunk. Compacted,
+A recorder writes one chunk per entity and block of ticks, so that a kill loses little; at
+30 Hz the console writes a block a second (a quarter second with a live viewer), i.e. about
+70 chunks each time, and each chunk carries its Arrow schema and metadata: much of such a
+file is framing, and reading it back means decoding every chunk. Compacted,
 the file holds the same rows (every component, timeline and property, bit for bit) in about
 one chunk per entity and `MAX_CHUNK_BYTES`, plus the viewer blueprint again. It costs about
 0.1 ms per chunk read (a 9-minute console session in blocks of a second: 40k chunks, 3-9 s);

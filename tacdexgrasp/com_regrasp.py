@@ -192,7 +192,7 @@ class ComStage:
 
     def _begin_regrasp(self, s_c: float, reading: ProbeReading) -> bool:
         ep = self.episode
-        options = replace(ep.config.planner, off_center=float(s_c))
+        options = replace(ep._planner_options(), off_center=float(s_c))
         try:
             plan = plan_grasp(self.cloud, ep.kin, options)
         except GraspPlanningError as exc:
@@ -237,7 +237,7 @@ class ComStage:
                 return None
             plan = self._new_plan
             ep.rig.hand.command(plan.q_pregrasp)
-            ep.rig.wrist.follow(_move(ep.rig.wrist.commanded_pose(), plan.wrist))
+            ep.rig.wrist.follow(_move(ep.rig.wrist.commanded_pose(), plan.wrist, plan.approach))
             self.phase = "move"
             return None
         if self.phase == "move" and not ep.rig.wrist.busy:
@@ -246,11 +246,12 @@ class ComStage:
         return None
 
 
-def _move(here: Pose, target: Pose):
-    """The open hand's path to a new grasp: a low hop when the yaw is kept, else from above."""
+def _move(here: Pose, target: Pose, direction=(0.0, 0.0, -1.0)):
+    """The open hand's path to a new grasp: a low hop when the yaw is kept, else along the
+    plan's approach `direction` (from above, or from the side for a lateral grasp)."""
     c = (np.trace(here.rotation.T @ target.rotation) - 1.0) / 2.0
     if np.arccos(np.clip(c, -1.0, 1.0)) > SAME_YAW:
-        return approach(here, target, clearance=0.10, duration=2.0)
+        return approach(here, target, clearance=0.10, duration=2.0, direction=direction)
     up = np.array([0.0, 0.0, HOP])
     a, b = Pose(here.position + up, here.rotation), Pose(target.position + up, target.rotation)
     across = float(np.linalg.norm(b.position - a.position))

@@ -269,12 +269,21 @@ class Episode:
         self._require("predict")
         try:
             self._cloud = capture_cloud(self.rig.camera)
-            self.plan = plan_grasp(self._cloud, self.kin, self.config.planner)
+            self.plan = plan_grasp(self._cloud, self.kin, self._planner_options())
         except GraspPlanningError as exc:
             self._fail(f"grasp planning failed: {exc}")
             return None
         self._set_stage(Stage.PREDICTED)
         return self.plan
+
+    def _planner_options(self) -> PlannerOptions:
+        """The configured planner options, the capacity estimate's torque limit set from the
+        rig's own (`hardware.Hand.torque_limit`) unless configured."""
+        options = self.config.planner
+        limit = getattr(self.rig.hand, "torque_limit", None)
+        if options.torque_limit is None and limit is not None:
+            options = replace(options, torque_limit=float(limit))
+        return options
 
     def grasp(self) -> None:
         """Grasping stage: move to the pregrasp, then close the fingers onto the object."""
@@ -283,10 +292,14 @@ class Episode:
         assert plan is not None
         self._frozen.clear()
         self._measure_capacity(plan)
+        self.metrics.grasp_family = getattr(plan, "family", "")
         self.rig.hand.command(plan.q_pregrasp)
         start = self.rig.wrist.commanded_pose()
         target = plan.wrist if plan.wrist is not None else start  # joints-only grasp files
-        self.rig.wrist.follow(approach(start, target, clearance=0.10, duration=2.0))
+        direction = getattr(plan, "approach", (0.0, 0.0, -1.0))  # a lateral grasp: sideways
+        self.rig.wrist.follow(
+            approach(start, target, clearance=0.10, duration=2.0, direction=direction)
+        )
         self._set_stage(Stage.APPROACH)
 
     def _measure_capacity(self, plan) -> None:

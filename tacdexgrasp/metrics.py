@@ -84,6 +84,8 @@ class EpisodeResult:
         from its centre (`com_regrasp`); com_error: that estimate minus the truth [m], both
         taken from the grip at the probe (analysis only); NaN where no probe concluded.
     regrasps: how many times the probe sent the episode back to grasp.
+    grasp_family: the planned grasp's family (`planning.families.FAMILIES`; "" without a
+        planned grasp, e.g. a grasp file or a failed plan).
 
     A NaN is a missing value: in the JSON the tool writes (`run --json`, episodes.jsonl;
     `strict_json`) it is null. g_est_over_g and mu_est_over_mu are null when the controller
@@ -120,6 +122,7 @@ class EpisodeResult:
     com_estimate: float = float("nan")
     com_error: float = float("nan")
     regrasps: int = 0
+    grasp_family: str = ""
 
     @property
     def holdable(self) -> bool | None:
@@ -194,6 +197,8 @@ class MetricsTracker:
         """The plan's force floor over the true weight (EpisodeResult.force_floor_over_g)."""
         self.com_estimate = self.com_error = float("nan")
         self.regrasps = 0
+        self.grasp_family = ""
+        """The planned grasp's family (EpisodeResult.grasp_family)."""
         keys = ("time", "stage", "target_normal", "measured_normal", "mu_est", "mass_est",
                 "mass_true", "total_force", "part_forces", "wrist_z")
         self.traces: dict[str, list] = {k: [] for k in keys}
@@ -358,4 +363,5 @@ class MetricsTracker:
             com_estimate=float(self.com_estimate),
             com_error=float(self.com_error),
             regrasps=int(self.regrasps),
+            grasp_family=str(self.grasp_family),
         )

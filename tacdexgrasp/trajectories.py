@@ -244,10 +244,22 @@ def lift(start: Pose, height: float = 0.10, duration: float = 1.5) -> Waypoints:
     return Waypoints([start, top], [duration])
 
 
-def approach(start: Pose, target: Pose, clearance: float = 0.08, duration: float = 2.0):
-    """Move above the target by `clearance` [m], then straight down onto it."""
-    above = Pose(target.position + np.array([0.0, 0.0, clearance]), target.rotation)
-    return Waypoints([start, above, target], [duration * 0.6, duration * 0.4])
+def approach(start: Pose, target: Pose, clearance: float = 0.08, duration: float = 2.0,
+             direction=(0.0, 0.0, -1.0)):  # fmt: skip
+    """Move `clearance` [m] back from the target against the unit world `direction` of the
+    last leg (default down: above the target), then straight onto it. A direction that is
+    not vertical (a lateral grasp, from the side) passes `clearance` above that point first,
+    so the hand comes down beside the object and then in."""
+    d = np.asarray(direction, float)
+    if d.shape != (3,) or not np.all(np.isfinite(d)) or abs(np.linalg.norm(d) - 1.0) > 1e-6:
+        raise ValueError(f"approach direction must be a finite unit 3-vector, got {direction!r}")
+    back = Pose(target.position - clearance * d, target.rotation)
+    if d[2] <= -0.99:  # from above
+        return Waypoints([start, back, target], [duration * 0.6, duration * 0.4])
+    high = Pose(back.position + np.array([0.0, 0.0, clearance]), target.rotation)
+    return Waypoints(
+        [start, high, back, target], [duration * 0.45, duration * 0.2, duration * 0.35]
+    )
 
 
 def transport_path(start: Pose, distance: float = 0.15, duration: float = 5.0) -> Waypoints:

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import FINGER_JOINTS, N_JOINTS, URDF_PATH
+from tacdexgrasp.leap_hand import FINGER_JOINTS, N_JOINTS, PAD_SIZE, URDF_PATH
 from tacdexgrasp.planning.collision import distal_boxes
 from tacdexgrasp.planning.force_score import ForceScore, load_cases, score_contacts
 from tacdexgrasp.planning.ik import IKProblem, surface_point
@@ -69,6 +69,11 @@ class Candidate:
     widest section's height above the table [m], about which the hidden lower part is
     taken to mirror the seen upper part (None for a pinch); rank: steps away from the
     preferred grasp (each pinch height above the widest section's middle, the turn).
+    family: one of `families.FAMILIES`; heights: per-pad contact heights above the table
+    [m] (a lateral grasp's stacked pads; None: `height` for all); contact_z: where the pads
+    touch [m] when it differs from the pad centres' height (an edge pinch of an object lower
+    than a pad, the pads' lower halves on its edges); max_tilt: the palm's roll/pitch bound
+    [rad] (None: `PlannerOptions.max_tilt`).
     """
 
     kind: str
@@ -82,6 +87,10 @@ class Candidate:
     score: ForceScore | None = None
     mirror_z: float | None = None
     rank: int = 0
+    family: str = "top"
+    heights: dict | None = None
+    contact_z: float | None = None
+    max_tilt: float | None = None
     curve_cache: dict = field(default_factory=dict, compare=False, repr=False)
     """Unscaled side curves of `profile` fitted so far, by long-axis target [m] (shared by
     the candidates on the same profile)."""
@@ -187,22 +196,36 @@ def enumerate_candidates(
             out += _frame_candidates(frame, is_turned, options)
         except GraspPlanningError as exc:
             errors.append(exc)
+    return score_candidates(est, out, options), errors
+
+
+def score_candidates(
+    est: ObjectEstimate, candidates: list[Candidate], options: PlannerOptions
+) -> list[Candidate]:
+    """`candidates` with their force scores at the planned contacts (thumb on the -u side),
+    about the estimate's `com_reference`."""
     scored = []
     length = float(est.extents[0])
     cases = load_cases(est.axes, length, options)
-    for c in out:
+    for c in candidates:
         points, normals = planned_contacts(problem(c, 1.0, None, options))
+        if c.contact_z is not None:
+            points[:, 2] = options.table_z + c.contact_z
         score = score_contacts(
             points, normals, com_reference(est, options), est.axes, length, options, cases=cases
         )
         scored.append(replace(c, score=score, curve_cache=c.curve_cache))
-    return scored, errors
+    return scored
 
 
 def _frame_candidates(frame: ObjectEstimate, is_turned: bool, options: PlannerOptions):
-    """The pinch and envelope candidates of one grasp direction."""
+    """The pinch and envelope candidates of one grasp direction (family "flat" for an
+    object too low for a pinch at `min_pad_clearance`, else "top")."""
     local = frame.to_local(frame.points)
     top = float(frame.extents[2])
+    family = (
+        "flat" if top < options.min_pad_clearance + PAD_SIZE / 2 + options.top_margin else "top"
+    )
     length = float(frame.extents[0])
     out = []
     for rank, h in enumerate(grasp_heights(local, top, options)):
@@ -210,6 +233,7 @@ def _frame_candidates(frame: ObjectEstimate, is_turned: bool, options: PlannerOp
         cache: dict = {}  # side curves shared by the layouts at this section
         for lay in layouts(profile, options, frame.radius):
             kind = dict(kind="pinch", height=h, tilt=0.0, scale=1.0, rank=rank + int(is_turned))
+            kind["family"] = family
             kind["curve_cache"] = cache
             out.append(
                 Candidate(frame=frame, turned=is_turned, layout=lay, profile=profile, **kind)
@@ -225,6 +249,7 @@ def _frame_candidates(frame: ObjectEstimate, is_turned: bool, options: PlannerOp
             continue  # the fingertip would touch the table
         for lay in layouts(profile, options, frame.radius * scale):
             kind = dict(kind="envelope", height=z, tilt=tilt, scale=scale, mirror_z=vp.z_w)
+            kind["family"] = family
             kind["curve_cache"] = unscaled
             out.append(
                 Candidate(
@@ -243,7 +268,12 @@ def problem(
     candidate: Candidate, k: float, posture: np.ndarray | None, options: PlannerOptions
 ) -> IKProblem:
     """The IK problem of `candidate` with the fingers on the +k side of the frame's narrow
-    axis (thumb on -k) and the unused fingers at `posture` (None: zeros)."""
+    axis (thumb on -k) and the unused fingers at `posture` (None: zeros); a lateral one's
+    from `lateral.lateral_problem`."""
+    if candidate.family == "lateral":
+        from tacdexgrasp.planning.lateral import lateral_problem
+
+        return lateral_problem(candidate, k, posture, options)
     est, lay = candidate.frame, candidate.layout
     pads = candidate.pads
     joints = np.array(sorted(j for f in pads for j in FINGER_JOINTS[f]))

@@ -215,20 +215,23 @@ def pregrasp_collision(
     t: np.ndarray,
     R: np.ndarray,
     options: PlannerOptions,
+    approach=(0.0, 0.0, -1.0),
 ) -> str | None:
-    """At the pregrasp q_pre [rad] and on the way straight down to it nothing comes within
-    `collision_margin` of the hull; the hand stays `table_clearance` above the table and
-    the fingers `self_margin` apart. None if clear, else what touches."""
+    """At the pregrasp q_pre [rad] and on the way to it along the unit world direction
+    `approach` (default straight down) nothing comes within `collision_margin` of the hull;
+    the hand stays `table_clearance` above the table and the fingers `self_margin` apart.
+    None if clear, else what touches."""
     gap = hand.self_distance(q_pre)
     if gap < options.self_margin:
         return f"two fingers come {gap * 1000:.1f} mm close at the pregrasp"
     pre = hand.points(q_pre) @ R.T + t
+    back = -np.asarray(approach, float)
     for dz in np.linspace(0.0, options.approach_height, 6):
-        sd = hull.signed_distance(pre + np.array([0.0, 0.0, dz])).min()
+        sd = hull.signed_distance(pre + dz * back).min()
         if sd < options.collision_margin:
             return (
                 f"the pregrasp hand comes {sd * 1000:.1f} mm from the object {dz * 1000:.0f} mm "
-                f"above the pregrasp (needs {options.collision_margin * 1000:.0f} mm)"
+                f"before the pregrasp (needs {options.collision_margin * 1000:.0f} mm)"
             )
     if pre[:, 2].min() - options.table_z < options.table_clearance:
         return "the pregrasp hand touches the table"

@@ -31,9 +31,10 @@ from tacdexgrasp.planning.ik import (
     solve_pregrasp,
     surface_point,
 )
+from tacdexgrasp.planning.lateral import approach_direction as lateral_approach
 from tacdexgrasp.planning.object_estimate import ObjectEstimate
 from tacdexgrasp.planning.options import PlannerOptions
-from tacdexgrasp.planning.plan import GraspPlan, PlannedContact
+from tacdexgrasp.planning.plan import DOWN, GraspPlan, PlannedContact
 from tacdexgrasp.trajectories import Pose
 
 GRASP_JOINT_MARGIN = 0.02
@@ -68,7 +69,8 @@ def evaluate(
     clear, and score the reached contacts about the centroid of `estimate` (the object's,
     not the candidate's turned frame), moved by `options.off_center` (`com_reference`)."""
     est = problem.estimate
-    grasp = solve_grasp(problem, kin, options.max_tilt, GRASP_JOINT_MARGIN)
+    max_tilt = options.max_tilt if candidate.max_tilt is None else candidate.max_tilt
+    grasp = solve_grasp(problem, kin, max_tilt, GRASP_JOINT_MARGIN)
     t, R, q_grasp = grasp.t, grasp.R, grasp.q
     pk = PadKinematics(kin, problem.pads)
     contacts, pos_err, ang_err = [], [], []
@@ -77,8 +79,11 @@ def evaluate(
         pw, zw = t + R @ p, R @ z
         s = float(est.to_local(pw)[0])
         point, n = surface_point(problem, f, s)
-        contacts.append(PlannedContact(f, point, n))
         pos_err.append(float(np.linalg.norm(pw - point)))
+        touch = point
+        if candidate.contact_z is not None:  # an edge pinch: the force acts on the edge
+            touch = point + (options.table_z + candidate.contact_z - point[2]) * est.axes[:, 2]
+        contacts.append(PlannedContact(f, touch, n))
         ang_err.append(float(np.arccos(np.clip(zw @ n, -1.0, 1.0))))
         targets[f] = point - _backoff(problem, candidate, f, s, n, options)
         normals[f] = n
@@ -115,9 +120,10 @@ def evaluate(
             f"(wanted {options.standoff * 1000:.0f} mm)"
         )
         return Outcome(None, fail_score + 0.5, ("ik_residual", message, details))
+    approach = lateral_approach(R) if candidate.family == "lateral" else np.array(DOWN)
     for posture in clear_postures:
         q = _with_posture(q_pre, candidate, posture)
-        failure = pregrasp_collision(hand, hull, q, t, R, options)
+        failure = pregrasp_collision(hand, hull, q, t, R, options, approach)
         if failure is None:
             q_grasp = _with_posture(q_grasp, candidate, posture)
             q_pre = _with_posture(q_pre, candidate, posture)
@@ -154,6 +160,8 @@ def evaluate(
         tilt=candidate.tilt,
         turned=candidate.turned,
         force=score,
+        family=candidate.family,
+        approach=tuple(float(a) for a in approach),
     )
     return Outcome(plan, fail_score, None)
 

@@ -10,6 +10,9 @@ import numpy as np
 FINGER_ORDER: tuple[str, ...] = ("index", "middle", "ring")
 """Non-thumb fingers in palm +y to -y order."""
 
+FAMILY_NAMES: tuple[str, ...] = ("top", "flat", "lateral")
+"""Grasp families (`families`): from above, a flat object's low or edge pinch, beside."""
+
 REASONS: tuple[str, ...] = (
     "bad_cloud",
     "empty_cloud",
@@ -69,6 +72,15 @@ class PlannerOptions:
         scores better by more than this fraction; preference_step: a pinch above the
         widest section's middle, or across the long axis, must score better by this
         fraction per step (each height higher, the turn) to be tried first.
+    families: grasp families tried (`families.FAMILIES`: "top" from above, "flat" a low or
+        edge pinch of a flat object, "lateral" beside a standing object); the planner keeps
+        each family's best and picks among them by estimated capacity (`families`).
+    family_margin: a family other than "top" is chosen only when its estimated capacity is
+        at least this factor above the best "top" plan's (the pinch from above is the most
+        tried; another family must clearly carry more).
+    torque_limit: the servos' joint torque limit [N*m] for the capacity estimate's
+        normal-force caps; None: the full hand's at `leap_hand.FULL_HAND_CURRENT` (the
+        Episode sets it from the rig it drives).
     """
 
     off_center: float | None = None
@@ -98,11 +110,28 @@ class PlannerOptions:
     max_evaluations: int = 6
     score_tolerance: float = 0.05
     preference_step: float = 0.05
+    families: tuple[str, ...] = ("top", "flat", "lateral")
+    family_margin: float = 1.15
+    torque_limit: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("standoff", "min_width", "max_width", "max_residual", "max_tilt"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"PlannerOptions.{name} must be > 0, got {getattr(self, name)}")
+        bad = [f for f in self.families if f not in FAMILY_NAMES]
+        if bad or not self.families:
+            raise ValueError(
+                f"PlannerOptions.families must be some of {', '.join(FAMILY_NAMES)}, "
+                f"got {self.families}"
+            )
+        if not self.family_margin >= 1.0:
+            raise ValueError(f"PlannerOptions.family_margin must be >= 1, got {self.family_margin}")
+        if self.torque_limit is not None and not (
+            np.isfinite(self.torque_limit) and self.torque_limit > 0
+        ):
+            raise ValueError(
+                f"PlannerOptions.torque_limit must be > 0 N*m, got {self.torque_limit}"
+            )
         if self.fingers is not None:
             bad = [f for f in self.fingers if f not in FINGER_ORDER]
             if bad or not 1 <= len(self.fingers) <= 3:

@@ -10,10 +10,14 @@ from tacdexgrasp.planning.force_score import ForceScore
 from tacdexgrasp.planning.object_estimate import ObjectEstimate
 from tacdexgrasp.trajectories import Pose
 
-KINDS: tuple[str, ...] = ("pinch", "envelope")
+KINDS: tuple[str, ...] = ("pinch", "envelope", "edge", "lateral")
 """Candidate kinds: `pinch` (horizontal normals at the widest section or above it, from the
 top, also low on a flat object), `envelope` (contacts below the widest section of a curved
-profile, normals tilted up)."""
+profile, normals tilted up), `edge` (a thin flat object's edges, the pads above its top:
+`flat`), `lateral` (the hand beside a standing object: `lateral`)."""
+
+DOWN = (0.0, 0.0, -1.0)
+"""The approach direction of a grasp from above (world)."""
 
 
 @dataclass(frozen=True)
@@ -41,6 +45,12 @@ class GraspPlan:
     turned: the grasp closes along the object's long axis (a short object grasped across
     its length); force: the force score at the planned contacts; evaluated: candidates
     solved (IK and checks) before this one was chosen.
+    family: the grasp family (`families.FAMILIES`); capacity: its estimated grip capacity
+    [N] (`families.estimated_capacity`; NaN when not computed, e.g. a grasp file);
+    approach: (3,) unit world direction of the wrist's last approach leg onto the
+    pregrasp (down for a grasp from above, horizontal for a lateral one); alternatives:
+    the best plan of each other family that passed (for display; their own alternatives
+    empty).
     """
 
     wrist: Pose
@@ -62,6 +72,10 @@ class GraspPlan:
     turned: bool = False
     force: ForceScore | None = None
     evaluated: int = 0
+    family: str = "top"
+    capacity: float = float("nan")
+    approach: tuple[float, float, float] = DOWN
+    alternatives: tuple = ()
 
     @property
     def q_grasp(self) -> np.ndarray:
@@ -76,10 +90,11 @@ class GraspPlan:
         raise ValueError(f"finger {finger!r} is not in this grasp; used: {', '.join(self.fingers)}")
 
     def summary(self) -> str:
-        """One line: kind, fingers, height [mm], tilt [deg] and the force score."""
+        """One line: family, kind, fingers, height [mm], tilt [deg], force score, capacity."""
         force = "" if self.force is None else f" peak/G {self.force.ratio:.2f}"
         turned = " turned" if self.turned else ""
+        cap = f", capacity {self.capacity:.2f} N" if np.isfinite(self.capacity) else ""
         return (
-            f"{self.kind}{turned} {'+'.join(self.fingers)} at {self.grasp_height * 1000:.0f} mm, "
-            f"tilt {np.degrees(self.tilt):.0f} deg{force}"
+            f"{self.family}: {self.kind}{turned} {'+'.join(self.fingers)} at "
+            f"{self.grasp_height * 1000:.0f} mm, tilt {np.degrees(self.tilt):.0f} deg{force}{cap}"
         )

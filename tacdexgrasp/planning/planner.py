@@ -1,4 +1,9 @@
-"""`plan_grasp`: from a segmented cloud to the grasp that needs the least force.
+"""`plan_grasp`: from a segmented cloud to the grasp that needs the least force, in the
+grasp family that carries the most (`families`).
+
+Each family's candidates are searched on their own, as follows, and the best plan of each
+family gets its estimated capacity; `families.choose` takes one (the others ride along in
+`GraspPlan.alternatives`, for display).
 
 The candidates (`candidates`) are scored by force before any IK, then solved and checked
 (`evaluate`) best score first, with each posture of the unused fingers in turn (and, for a
@@ -18,9 +23,10 @@ from dataclasses import replace
 import numpy as np
 
 from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.planning.candidates import UNUSED_POSTURES, enumerate_candidates, problem
+from tacdexgrasp.planning.candidates import UNUSED_POSTURES, problem
 from tacdexgrasp.planning.collision import HandPoints, ObjectHull
 from tacdexgrasp.planning.evaluate import Outcome, evaluate
+from tacdexgrasp.planning.families import FAMILIES, choose, estimated_capacity, family_candidates
 from tacdexgrasp.planning.object_estimate import estimate_object
 from tacdexgrasp.planning.options import GraspPlanningError, PlannerOptions
 from tacdexgrasp.planning.plan import GraspPlan
@@ -29,8 +35,9 @@ from tacdexgrasp.planning.plan import GraspPlan
 def plan_grasp(
     cloud: np.ndarray, kinematics: HandKinematics, options: PlannerOptions | None = None
 ) -> GraspPlan:
-    """Plan a pregrasp and grasp from above from a segmented cloud (N, 3) [m], world frame
-    (a `perception.PointCloud` is accepted too).
+    """Plan a pregrasp and grasp (from above, or beside a standing object: `families`)
+    from a segmented cloud (N, 3) [m], world frame (a `perception.PointCloud` is accepted
+    too).
 
     `kinematics` is updated in place (its last configuration is left undefined). Raises
     GraspPlanningError (reason in REASONS) when no acceptable grasp exists.
@@ -53,12 +60,39 @@ def plan_grasp(
             f"{options.min_width * 1000:.0f} mm",
             {"width": width, "length": length},
         )
-    candidates, errors = enumerate_candidates(est, options)
+    candidates, errors = family_candidates(est, options)
     if not candidates:
         raise errors[0]
-    candidates.sort(key=lambda c: c.order(options))
     hulls: dict[float | None, ObjectHull] = {}
     hand = HandPoints(kinematics)
+    plans, failures, solved = {}, [], 0
+    for family in FAMILIES:
+        group = sorted(
+            (c for c in candidates if c.family == family), key=lambda c: c.order(options)
+        )
+        if not group:
+            continue
+        best, fails, n = _search(group, est, kinematics, hand, hulls, options)
+        solved += n
+        failures += fails
+        if best is not None:
+            plans[family] = replace(best, capacity=estimated_capacity(best, kinematics, options))
+    if plans:
+        chosen = choose(plans, options)
+        others = tuple(p for p in plans.values() if p is not chosen)
+        return replace(
+            chosen,
+            planning_time=time.perf_counter() - start,
+            evaluated=solved,
+            alternatives=others,
+        )
+    reason, message, details = min(failures, key=lambda o: o.fail_score).failure
+    raise GraspPlanningError(reason, message, details)
+
+
+def _search(candidates, est, kinematics, hand, hulls, options):
+    """The search of one family's candidates, sorted best score first (module doc): (the
+    best plan that passed or None, the failed outcomes, solves)."""
     passed: list[tuple[float, GraspPlan]] = []  # (sort key at the reached contacts, plan)
     failures: list[Outcome] = []
     solved = 0
@@ -89,8 +123,5 @@ def plan_grasp(
             <= rest[0].order(options) * (1.0 + options.score_tolerance)
         ):
             break
-    if passed:
-        best = min(passed, key=lambda kp: kp[0])[1]
-        return replace(best, planning_time=time.perf_counter() - start, evaluated=solved)
-    reason, message, details = min(failures, key=lambda o: o.fail_score).failure
-    raise GraspPlanningError(reason, message, details)
+    best = min(passed, key=lambda kp: kp[0])[1] if passed else None
+    return best, failures, solved

@@ -87,6 +87,13 @@ def plan_grasp(
             alternatives=others,
         )
     reason, message, details = min(failures, key=lambda o: o.fail_score).failure
+    if errors and all(c.kind == "edge" for c in candidates):
+        # Too low for a pinch, and the edge pinch that was tried failed too: say the first.
+        first = errors[0]
+        raise GraspPlanningError(
+            first.reason, f"{first.args[0].split(': ', 1)[-1]}; an edge pinch failed too "
+            f"({reason}: {message})", first.details,
+        )  # fmt: skip
     raise GraspPlanningError(reason, message, details)
 
 

@@ -252,7 +252,7 @@ def test_short_object_uses_two_fingers_and_no_offset(kin):
     [
         ((0.3, 0.2, 0.07), "too_wide"),
         ((0.015, 0.015, 0.013), "too_small"),
-        ((0.1, 0.06, 0.012), "too_small"),
+        ((0.1, 0.06, 0.005), "too_small"),  # 12 mm: an edge pinch (test_grasp_families)
         ((0.1, 0.005, 0.06), "too_small"),
     ],
 )

@@ -209,8 +209,13 @@ def score_candidates(
     cases = load_cases(est.axes, length, options)
     for c in candidates:
         points, normals = planned_contacts(problem(c, 1.0, None, options))
-        if c.contact_z is not None:
+        if c.contact_z is not None:  # an edge pinch: on the edge, in from the pad centres
+            inward = normals - normals[:, 2:3] * np.array([0.0, 0.0, 1.0])
+            inward /= np.linalg.norm(inward, axis=1, keepdims=True)
+            drop = points[:, 2] - (options.table_z + c.contact_z)
+            points = points + (drop * np.tan(c.tilt))[:, None] * inward
             points[:, 2] = options.table_z + c.contact_z
+            normals = inward  # not credited with the lean (`flat`)
         score = score_contacts(
             points, normals, com_reference(est, options), est.axes, length, options, cases=cases
         )

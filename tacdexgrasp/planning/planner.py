@@ -77,6 +77,12 @@ def plan_grasp(
         failures += fails
         if best is not None:
             plans[family] = replace(best, capacity=estimated_capacity(best, kinematics, options))
+    feasible = {f: p for f, p in plans.items() if p.force.feasible and p.capacity > 0}
+    if feasible or not errors:
+        plans = feasible or plans
+    else:  # only plans that hold nothing, where a direction gave none: say why not
+        plans = {}
+        failures = []
     if plans:
         chosen = choose(plans, options)
         others = tuple(p for p in plans.values() if p is not chosen)
@@ -86,6 +92,8 @@ def plan_grasp(
             evaluated=solved,
             alternatives=others,
         )
+    if not failures:
+        raise errors[0]
     reason, message, details = min(failures, key=lambda o: o.fail_score).failure
     if errors and all(c.kind == "edge" for c in candidates):
         # Too low for a pinch, and the edge pinch that was tried failed too: say the first.

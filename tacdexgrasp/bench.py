@@ -373,7 +373,7 @@ def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
     objects: the row order (default the paper's)."""
     rows = [["Category", "Object", "G~/G", "mu~/mu", "F_max/G", "F_peak/G", "F_max/floor",
              "Success (#/K)", "Public (#/K)", "Capacity/G (min)", "Holdable (#/K)",
-             "Success if holdable", "COM err [mm] (regrasps)"]]
+             "Success if holdable", "COM err [mm] (regrasps)", "Grasp families"]]
     for name in _objects_in([r for r in results if r.method == method], objects):
         sel = [r for r in results if r.method == method and r.object == name]
         rows.append([
@@ -389,8 +389,24 @@ def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
             _least([r.grip_capacity_over_g for r in sel], "{:.2f}"),
             *_holdable_cells(sel),
             com_cell(sel),
+            family_cell(sel),
         ])
     return rows
+
+
+def family_counts(results: list[EpisodeResult]) -> dict[str, int]:
+    """How many episodes planned each grasp family (`EpisodeResult.grasp_family`; "none"
+    where no grasp was planned)."""
+    counts: dict[str, int] = {}
+    for r in results:
+        key = r.grasp_family or "none"
+        counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
+def family_cell(results: list[EpisodeResult]) -> str:
+    """Table II's family cell: e.g. "top 4, lateral 1"."""
+    return ", ".join(f"{f} {n}" for f, n in family_counts(results).items())
 
 
 def _com_numbers(results: list[EpisodeResult]) -> tuple[float, int, int]:
@@ -432,7 +448,7 @@ TABLE_TWO_CSV_HEAD = ["scenario", "method", "category", "object", "g_est_over_g"
                       "mu_est_over_mu", "f_max_over_g", "f_peak_contact_over_g", "successes",
                       "successes_public", "episodes", "grip_capacity_over_g_min",
                       "capacity_known", "holdable", "successes_holdable", "f_max_over_floor",
-                      "com_abs_error_mean", "com_probed", "regrasps"]
+                      "com_abs_error_mean", "com_probed", "regrasps", "grasp_families"]
 
 
 def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
@@ -452,6 +468,7 @@ def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
             *_holdable_counts(sel),
             f"{_finite_mean([r.f_max_over_floor for r in sel]):.4f}",
             *_com_csv(sel),
+            " ".join(f"{f}:{n}" for f, n in family_counts(sel).items()),
         ])
     return rows
 
@@ -800,6 +817,7 @@ def _write_outputs(out: Path, sel: Selection, everything: list[Job], n_main: int
         "failure_counts": failures,
         "holdable": dict(zip(("capacity_known", "holdable", "successes_holdable"),
                              _holdable_counts(main), strict=True)),
+        "grasp_families": family_counts(main),
     }
 
 

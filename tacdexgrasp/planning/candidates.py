@@ -70,10 +70,8 @@ class Candidate:
     taken to mirror the seen upper part (None for a pinch); rank: steps away from the
     preferred grasp (each pinch height above the widest section's middle, the turn).
     family: one of `families.FAMILIES`; heights: per-pad contact heights above the table
-    [m] (a lateral grasp's stacked pads; None: `height` for all); contact_z: where the pads
-    touch [m] when it differs from the pad centres' height (an edge pinch of an object lower
-    than a pad, the pads' lower halves on its edges); max_tilt: the palm's roll/pitch bound
-    [rad] (None: `PlannerOptions.max_tilt`).
+    [m] (a lateral grasp's stacked pads; None: `height` for all); max_tilt: the palm's
+    roll/pitch bound [rad] (None: `PlannerOptions.max_tilt`).
     """
 
     kind: str
@@ -89,7 +87,6 @@ class Candidate:
     rank: int = 0
     family: str = "top"
     heights: dict | None = None
-    contact_z: float | None = None
     max_tilt: float | None = None
     curve_cache: dict = field(default_factory=dict, compare=False, repr=False)
     """Unscaled side curves of `profile` fitted so far, by long-axis target [m] (shared by
@@ -209,13 +206,6 @@ def score_candidates(
     cases = load_cases(est.axes, length, options)
     for c in candidates:
         points, normals = planned_contacts(problem(c, 1.0, None, options))
-        if c.contact_z is not None:  # an edge pinch: on the edge, in from the pad centres
-            inward = normals - normals[:, 2:3] * np.array([0.0, 0.0, 1.0])
-            inward /= np.linalg.norm(inward, axis=1, keepdims=True)
-            drop = points[:, 2] - (options.table_z + c.contact_z)
-            points = points + (drop * np.tan(c.tilt))[:, None] * inward
-            points[:, 2] = options.table_z + c.contact_z
-            normals = inward  # not credited with the lean (`flat`)
         score = score_contacts(
             points, normals, com_reference(est, options), est.axes, length, options, cases=cases
         )

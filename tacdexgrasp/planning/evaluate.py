@@ -79,11 +79,8 @@ def evaluate(
         pw, zw = t + R @ p, R @ z
         s = float(est.to_local(pw)[0])
         point, n = surface_point(problem, f, s)
+        contacts.append(PlannedContact(f, point, n))
         pos_err.append(float(np.linalg.norm(pw - point)))
-        touch = point
-        if candidate.contact_z is not None:  # an edge pinch: the force acts on the edge
-            touch = _edge_point(point, n, options.table_z + candidate.contact_z, est.axes[:, 2])
-        contacts.append(PlannedContact(f, touch, _flat_normal(n, est.axes[:, 2], candidate)))
         ang_err.append(float(np.arccos(np.clip(zw @ n, -1.0, 1.0))))
         targets[f] = point - _backoff(problem, candidate, f, s, n, options)
         normals[f] = n
@@ -187,22 +184,6 @@ def _backoff(
     hw = problem.curves[finger](s)[0]
     extra = hw * (1.0 / candidate.scale - 1.0)
     return (options.standoff + extra) * horizontal
-
-
-def _flat_normal(n: np.ndarray, up: np.ndarray, candidate: Candidate) -> np.ndarray:
-    """The planned contact normal: n, made horizontal for an edge pinch (`flat`)."""
-    if candidate.kind != "edge":
-        return n
-    h = n - (n @ up) * up
-    return h / np.linalg.norm(h)
-
-
-def _edge_point(pad: np.ndarray, n: np.ndarray, z: float, up: np.ndarray) -> np.ndarray:
-    """Where a tilted pad centred at `pad` (3,) with inward normal n touches an edge at height
-    z [m]: down its face (perpendicular to n) to that height."""
-    down = up - (up @ n) * n  # the face's up direction
-    down = -down / np.linalg.norm(down)
-    return pad + (pad @ up - z) / max(-(down @ up), 1e-6) * down
 
 
 def _with_posture(q: np.ndarray, candidate: Candidate, posture: np.ndarray | None) -> np.ndarray:

@@ -1,15 +1,14 @@
-"""Edge pinches of thin flat objects: the pads' lower halves on the edges, the hand tilted.
+"""Low edge pinches of flat objects: the pads as low as the fingertips allow.
 
-A pinch from above needs the object's top `flat_pad_clearance` + half a pad +
-`flat_top_margin` above the table (18 mm): a pad centre lower than that puts its edge on
-the table. A thinner object (a tool, a phone, a lid lying flat) is pinched on its edges
-with the pads as low as the fingertips allow (their lowest point `table_clearance` +
-`EDGE_GAP` up), their centres above the object's top, so each pad touches the edge with
-its lower half; the hand may also lean (`EDGE_TILTS`, the palm up to `EDGE_MAX_TILT`) so
-that the faces look up at the edges. The planned contacts sit in the middle of the overlap
-of pad and edge (`Candidate.contact_z`), the pad centres out from it along the face, with
-horizontal normals: the capacity is not credited with the lean (the gel's rim faces down).
-Family "flat", kind "edge". Lengths [m], angles [rad].
+A pinch from above puts a pad centre at least `flat_pad_clearance` + half a pad up and
+`flat_top_margin` below the object's top, so it needs a top 18 mm up. A flatter object (a
+lid, a case, a tablet lying flat) is pinched on its edges with the pads lower: each
+fingertip's lowest point `table_clearance` + `EDGE_GAP` above the table, the pad centre
+(the gel dome's pole, where it presses) still `EDGE_POLE_MARGIN` below the top. The palm
+may lean further than for a pinch (`EDGE_MAX_TILT`). Lower than that the pad's pole is above the
+top and it touches with its rim, which faces down and out: the simulated hand then does
+not lift the object (a 10 mm tool, 0/3), so the planner reports it too small. Family
+"flat", kind "edge". Lengths [m], angles [rad].
 """
 
 from __future__ import annotations
@@ -23,46 +22,38 @@ from tacdexgrasp.planning.object_estimate import ObjectEstimate
 from tacdexgrasp.planning.options import PlannerOptions
 from tacdexgrasp.planning.side_profile import side_profile
 
-EDGE_MIN_TOP = 0.006
-"""Thinnest object an edge pinch takes [m]: a pad's lower edge, `table_clearance` +
-`EDGE_GAP` up, must still overlap the object's edge by a few millimetres."""
-
 EDGE_MAX_TILT = 0.6
 """Largest roll/pitch of the palm for an edge pinch [rad] (a pinch: `max_tilt`)."""
 
-EDGE_TILTS = (0.0, float(np.radians(10.0)))
-"""Tilts of the pads' inward normals above the horizontal [rad]. A pad centred above the
-object's top touches the edge with its lower half, where the simulated gel dome's surface
-faces down and out (about 6 deg at 3 mm below its centre, 13 deg at 6 mm): leaning the pad
-back makes up part of that, at the cost of a higher pad centre (its back reaches down)."""
+EDGE_TILTS = (0.0,)
+"""Tilts of the pads' inward normals above the horizontal [rad]. Only level pads: a pad
+leaning back touches a vertical edge with its dome below the pole, where the normal is
+horizontal again, so the lean would be credited with a lift it does not give."""
 
-EDGE_GAP = 0.003
-"""Extra height [m] of the tilted fingertip's lowest point above `table_clearance`."""
+EDGE_GAP = 0.002
+"""Extra height [m] of the fingertip's lowest point above `table_clearance`."""
+
+EDGE_POLE_MARGIN = 0.001
+"""How far below the object's top a pad centre must stay [m]."""
 
 
 def edge_candidates(est: ObjectEstimate, options: PlannerOptions) -> list[Candidate]:
-    """Edge pinches (module doc), unscored: for an object whose top is at least EDGE_MIN_TOP
-    and too low for a pinch from above; none when `options.families` leaves "flat" out."""
+    """Edge pinches (module doc), unscored, for an object too low for a pinch from above;
+    none when `options.families` leaves "flat" out."""
     top = float(est.extents[2])
     pinch_z = options.flat_pad_clearance + PAD_SIZE / 2
     if "flat" not in options.families or top >= pinch_z + options.flat_top_margin:
         return []
-    if top < EDGE_MIN_TOP:
-        return []
+    end, depth = fingertip_reach()
     out = []
     for frame, is_turned in grasp_frames(est, options):
         local = frame.to_local(frame.points)
-        profile = side_profile(local, 0.5 * top, float(frame.extents[0]))
-        cache: dict = {}
-        hw = float(profile.hw.max())
         for tilt in EDGE_TILTS:
-            end, depth = fingertip_reach()
+            cache: dict = {}
             pad_z = options.table_clearance + EDGE_GAP + end * np.cos(tilt) + depth * np.sin(tilt)
-            if pad_z - PAD_SIZE / 2 * np.cos(tilt) > top - 0.001:
-                continue  # the pad's lower edge would not reach the object
-            # the pad centre out from the edge so that its tilted face passes through it
-            contact = 0.5 * (top + pad_z - PAD_SIZE / 2 * np.cos(tilt))
-            scale = 1.0 + (pad_z - contact) * np.tan(tilt) / max(hw, 1e-3)
+            if pad_z > top - EDGE_POLE_MARGIN:
+                continue
+            profile = side_profile(local, pad_z, float(frame.extents[0]))
             for lay in layouts(profile, options, frame.radius):
                 out.append(
                     Candidate(
@@ -70,13 +61,12 @@ def edge_candidates(est: ObjectEstimate, options: PlannerOptions) -> list[Candid
                         frame=frame,
                         turned=is_turned,
                         layout=lay,
-                        height=pad_z,
+                        height=float(pad_z),
                         tilt=tilt,
                         profile=profile,
-                        scale=float(scale),
+                        scale=1.0,
                         rank=int(is_turned),
                         family="flat",
-                        contact_z=float(contact),
                         max_tilt=EDGE_MAX_TILT,
                         curve_cache=cache,
                     )

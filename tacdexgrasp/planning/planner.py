@@ -78,11 +78,9 @@ def plan_grasp(
         if best is not None:
             plans[family] = replace(best, capacity=estimated_capacity(best, kinematics, options))
     feasible = {f: p for f, p in plans.items() if p.force.feasible and p.capacity > 0}
-    if feasible or not errors:
-        plans = feasible or plans
-    else:  # only plans that hold nothing, where a direction gave none: say why not
-        plans = {}
-        failures = []
+    if plans and not feasible and errors:
+        raise errors[0]  # only plans that hold nothing, where a direction gave none
+    plans = feasible or plans
     if plans:
         chosen = choose(plans, options)
         others = tuple(p for p in plans.values() if p is not chosen)
@@ -92,8 +90,6 @@ def plan_grasp(
             evaluated=solved,
             alternatives=others,
         )
-    if not failures:
-        raise errors[0]
     reason, message, details = min(failures, key=lambda o: o.fail_score).failure
     if errors and all(c.kind == "edge" for c in candidates):
         # Too low for a pinch, and the edge pinch that was tried failed too: say the first.

@@ -31,7 +31,8 @@ def run_summary_lines(s: dict, show_variation: bool = False) -> list[str]:
         f"seed {seed}: {outcome}",
         f"  grip      F_max/G {_num(s['f_max_over_g'])} (peak contact "
         f"{_num(s['f_peak_contact_over_g'])}); grasp capacity {_num(capacity)} x the weight"
-        + (": no controller holds it" if capacity < 1.0 else ""),
+        + (": no controller holds it" if capacity < 1.0 else "")
+        + (f"; grasp family {s['grasp_family']}" if s.get("grasp_family") else ""),
         f"  in hand   slip {_num(s['max_slip'] * 1e3, '.1f')} mm (limit "
         f"{crit['max_slip'] * 1e3:.0f} mm), rotation {_num(s['max_rotation_deg'], '.1f')} deg "
         f"(limit {crit['max_rotation_deg']:.0f} deg); "

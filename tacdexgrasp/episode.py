@@ -390,6 +390,7 @@ class Episode:
         self.plan = plan
         self._frozen.clear()
         self._measure_capacity(plan)
+        self.metrics.grasp_family = getattr(plan, "family", "")
         self.method.begin(plan.q_pregrasp, plan.dq_grasp, plan.fingers)
         self.metrics.start_grasp(self.rig.time)
         self._grasp_limit = self.rig.time + GRASP_STAGE_TIMEOUT

@@ -90,7 +90,14 @@ def _predict(loop: ConsoleState, cmd: c.Predict, client_id: int | None) -> str:
     def done(_) -> str:
         if ep.stage == Stage.FAILED:
             raise Refused(f"prediction failed: {ep.failure}")
-        return "grasp predicted: the ghost hand shows the pregrasp and the grasp"
+        plan = ep.plan
+        family = getattr(plan, "family", "")
+        others = ", ".join(
+            f"{a.family} {a.capacity:.2f} N" for a in getattr(plan, "alternatives", ())
+        )
+        named = f" ({family} grasp, capacity {plan.capacity:.2f} N)" if family else ""
+        fainter = f"; fainter ghosts: the other families' best ({others})" if others else ""
+        return f"grasp predicted{named}: the ghost hand shows the pregrasp and the grasp{fainter}"
 
     loop.start_job("predict", ep.predict, done, client_id, True, PREDICT_TIMEOUT)
     return ""
@@ -427,9 +434,17 @@ def plan_poses(loop: ConsoleState) -> PlanPoses | None:
         return None
     wrist = plan.wrist if plan.wrist is not None else ep.commanded_wrist_pose()
     q0 = np.asarray(plan.q_pregrasp, float)
+    alternatives = tuple(
+        (a.family, float(a.capacity), np.asarray(a.wrist.position, float),
+         np.asarray(a.wrist.rotation, float), np.asarray(a.q_grasp, float))
+        for a in getattr(plan, "alternatives", ())
+    )  # fmt: skip
     return PlanPoses(
         np.asarray(wrist.position, float),
         np.asarray(wrist.rotation, float),
         q0,
         q0 + np.asarray(plan.dq_grasp, float),
+        family=getattr(plan, "family", ""),
+        capacity=float(getattr(plan, "capacity", float("nan"))),
+        alternatives=alternatives,
     )

@@ -41,12 +41,18 @@ DEFAULT_RGBA = (0.8, 0.8, 0.8, 1.0)
 @dataclass(frozen=True)
 class PlanPoses:
     """A predicted grasp, drawn as a ghost hand: palm pose (position (3,) [m], rotation
-    (3, 3) world-from-palm), joints at the pregrasp and at the grasp (16,) [rad]."""
+    (3, 3) world-from-palm), joints at the pregrasp and at the grasp (16,) [rad]; its grasp
+    family and estimated capacity [N] (NaN: unknown); alternatives: the best grasp of each
+    other family the planner solved, as (family, capacity [N], palm position (3,), palm
+    rotation (3, 3), joints at the grasp (16,)), drawn as fainter ghosts."""
 
     wrist_position: np.ndarray
     wrist_rotation: np.ndarray
     q_pregrasp: np.ndarray
     q_grasp: np.ndarray
+    family: str = ""
+    capacity: float = float("nan")
+    alternatives: tuple = ()
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,14 @@ PATH_RGB = (60, 170, 255)
 GHOST_RGBA = {"pregrasp": (0.35, 0.60, 1.00, 0.22), "grasp": (0.20, 0.85, 0.55, 0.30)}
 """Colours of the ghost hands of a predicted grasp (r, g, b, opacity in [0, 1])."""
 
+FAMILY_GHOST_RGBA = {
+    "top": (0.95, 0.75, 0.20, 0.14),
+    "flat": (0.95, 0.45, 0.85, 0.14),
+    "lateral": (0.30, 0.90, 0.95, 0.14),
+}
+"""Colours of the fainter ghosts of the other grasp families' best plans (at their grasp),
+each labelled with its family and estimated capacity (`planning.families`)."""
+
 
 class SceneView:
     """Scene handles and their per-frame update (see module doc).
@@ -78,6 +86,15 @@ class SceneView:
                 server, hand_urdf(urdf_path), root_node_name=root, mesh_color_override=rgba
             )
             self.ghosts[name] = (ghost_frame, ghost)
+        self.family_ghosts: dict[str, tuple[viser.FrameHandle, ViserUrdf, viser.LabelHandle]] = {}
+        for name, rgba in FAMILY_GHOST_RGBA.items():
+            root = f"/ghost/family_{name}"
+            ghost_frame = scene.add_frame(root, show_axes=False, visible=False)
+            ghost = ViserUrdf(
+                server, hand_urdf(urdf_path), root_node_name=root, mesh_color_override=rgba
+            )
+            label = scene.add_label(f"/ghost_label/{name}", name, visible=False)
+            self.family_ghosts[name] = (ghost_frame, ghost, label)
         self._ghost_plan = None
         self.object: viser.MeshHandle | None = None
         self.object_geometry: ObjectGeometry | None = None
@@ -217,8 +234,20 @@ class SceneView:
                 ghost_frame, ghost = self.ghosts[name]
                 ghost_frame.position, ghost_frame.wxyz = plan.wrist_position, wxyz
                 ghost.update_cfg(np.asarray(q)[self._urdf_order])
+            for family, capacity, position, rotation, q in plan.alternatives:
+                if family not in self.family_ghosts:
+                    continue
+                ghost_frame, ghost, label = self.family_ghosts[family]
+                ghost_frame.position = position
+                ghost_frame.wxyz = geo.wxyz_from_matrix(rotation)
+                ghost.update_cfg(np.asarray(q)[self._urdf_order])
+                label.position = position
+                label.text = f"{family}: {capacity:.2f} N (not chosen)"
+        shown_families = set() if not visible else {a[0] for a in plan.alternatives}
         for ghost_frame, _ in self.ghosts.values():
             ghost_frame.visible = visible
+        for family, (ghost_frame, _, label) in self.family_ghosts.items():
+            ghost_frame.visible = label.visible = family in shown_families
 
     @staticmethod
     def _arrows(handle, origins, forces, mask, shown: bool, scale: float) -> None:

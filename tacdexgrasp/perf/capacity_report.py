@@ -85,6 +85,7 @@ def capacity_row(
         **row,
         **({"pushes": out} if pushes else {}),
         "plan": plan.summary(),
+        "family": plan.family,
         "caps": dict(zip(fingers, caps.round(3).tolist(), strict=True)),
         "force": grip_capacity(points, normals, caps, mu) / weight,
         "moment": moment,
@@ -107,7 +108,26 @@ def run_capacity_report(objects, seeds: int = 1, rig: str = "realistic", goal_cu
             if verbose:
                 print(format_row(row), flush=True)
                 print(f"{'':>22s}-> {verdict(row)}", flush=True)
-    return {"rows": rows}
+    totals = tally(rows)
+    if verbose:
+        families = ", ".join(f"{f} {n}" for f, n in totals["families"].items())
+        print(f"holdable (capacity >= 1.2, moment included): {totals['holdable']}/"
+              f"{len(rows)}; grasp families: {families}", flush=True)
+    return {"rows": rows, **totals}
+
+
+def tally(rows: list[dict]) -> dict:
+    """{holdable: rows whose capacity (moment included where known) reaches 1.2, families:
+    rows per grasp family ("none": no plan)}."""
+    families: dict[str, int] = {}
+    held = 0
+    for row in rows:
+        key = row.get("family", "none")
+        families[key] = families.get(key, 0) + 1
+        if "force" in row:
+            cap = row["force"] if row["moment"] is None else min(row["force"], row["moment"])
+            held += cap >= 1.2
+    return {"holdable": held, "families": families}
 
 
 HEADER = (

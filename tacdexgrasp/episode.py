@@ -55,6 +55,7 @@ from tacdexgrasp.planning.force_floor import plan_force_floor
 from tacdexgrasp.planning.grasp_file import GraspTarget
 from tacdexgrasp.planning.grasp_planner import GraspPlan, GraspPlanningError, PlannerOptions
 from tacdexgrasp.planning.grip_capacity import plan_capacity
+from tacdexgrasp.planning.lateral import approach_for
 from tacdexgrasp.planning.planner import plan_grasp
 from tacdexgrasp.prediction import capture_cloud
 from tacdexgrasp.rigs import build_rig
@@ -296,7 +297,8 @@ class Episode:
         self.rig.hand.command(plan.q_pregrasp)
         start = self.rig.wrist.commanded_pose()
         target = plan.wrist if plan.wrist is not None else start  # joints-only grasp files
-        direction = getattr(plan, "approach", (0.0, 0.0, -1.0))  # a lateral grasp: sideways
+        # a lateral grasp comes in sideways; a grasp file's from its palm's rotation
+        direction = getattr(plan, "approach", None) or approach_for(target.rotation)
         self.rig.wrist.follow(
             approach(start, target, clearance=0.10, duration=2.0, direction=direction)
         )

@@ -33,8 +33,9 @@ horizontal again, so the lean would be credited with a lift it does not give."""
 EDGE_GAP = 0.002
 """Extra height [m] of the fingertip's lowest point above `table_clearance`."""
 
-EDGE_POLE_MARGIN = 0.001
-"""How far below the object's top a pad centre must stay [m]."""
+EDGE_POLE_MARGIN = 0.003
+"""How far below the estimated top a pad centre must stay [m] (the simulated camera's
+mixed pixels at a box's top edges put the cloud's top 2-3 mm above the true one)."""
 
 
 def edge_candidates(est: ObjectEstimate, options: PlannerOptions) -> list[Candidate]:

@@ -114,3 +114,12 @@ def approach_direction(R: np.ndarray) -> np.ndarray:
     d = -np.asarray(R, float)[:, 2].copy()
     d[2] = 0.0
     return d / max(float(np.linalg.norm(d)), 1e-12)
+
+
+def approach_for(R: np.ndarray) -> tuple[float, float, float]:
+    """The approach direction (3,) for a grasp known only by its palm rotation R (a grasp
+    file): sideways (`approach_direction`) when palm z is within 60 deg of horizontal, else
+    down."""
+    if abs(float(np.asarray(R, float)[2, 2])) < 0.5:
+        return tuple(float(a) for a in approach_direction(R))
+    return (0.0, 0.0, -1.0)

@@ -197,15 +197,17 @@ def enumerate_candidates(
 
 
 def score_candidates(
-    est: ObjectEstimate, candidates: list[Candidate], options: PlannerOptions
+    est: ObjectEstimate, candidates: list[Candidate], options: PlannerOptions, build=None
 ) -> list[Candidate]:
     """`candidates` with their force scores at the planned contacts (thumb on the -u side),
-    about the estimate's `com_reference`."""
+    about the estimate's `com_reference`; `build(candidate, k, posture, options)` makes
+    their IK problems (None: `problem`)."""
+    build = problem if build is None else build
     scored = []
     length = float(est.extents[0])
     cases = load_cases(est.axes, length, options)
     for c in candidates:
-        points, normals = planned_contacts(problem(c, 1.0, None, options))
+        points, normals = planned_contacts(build(c, 1.0, None, options))
         score = score_contacts(
             points, normals, com_reference(est, options), est.axes, length, options, cases=cases
         )
@@ -264,11 +266,7 @@ def problem(
 ) -> IKProblem:
     """The IK problem of `candidate` with the fingers on the +k side of the frame's narrow
     axis (thumb on -k) and the unused fingers at `posture` (None: zeros); a lateral one's
-    from `lateral.lateral_problem`."""
-    if candidate.family == "lateral":
-        from tacdexgrasp.planning.lateral import lateral_problem
-
-        return lateral_problem(candidate, k, posture, options)
+    is `lateral.lateral_problem` (`families.family_problem` picks)."""
     est, lay = candidate.frame, candidate.layout
     pads = candidate.pads
     joints = np.array(sorted(j for f in pads for j in FINGER_JOINTS[f]))

@@ -24,12 +24,14 @@ from tacdexgrasp.planning.candidates import (
     Candidate,
     com_reference,
     enumerate_candidates,
+    problem,
     score_candidates,
 )
 from tacdexgrasp.planning.flat import edge_candidates
 from tacdexgrasp.planning.force_score import nominal_friction
 from tacdexgrasp.planning.grip_capacity import grip_capacity, planned_caps
-from tacdexgrasp.planning.lateral import lateral_candidates
+from tacdexgrasp.planning.ik import IKProblem
+from tacdexgrasp.planning.lateral import lateral_candidates, lateral_problem
 from tacdexgrasp.planning.object_estimate import ObjectEstimate
 from tacdexgrasp.planning.options import FAMILY_NAMES, GraspPlanningError, PlannerOptions
 
@@ -44,10 +46,19 @@ def family_candidates(
     errors of the grasp directions that gave none."""
     out, errors = enumerate_candidates(est, options)
     out = [c for c in out if c.family in options.families]
-    out += score_candidates(
-        est, lateral_candidates(est, options) + edge_candidates(est, options), options
-    )
+    extra = lateral_candidates(est, options) + edge_candidates(est, options)
+    out += score_candidates(est, extra, options, build=family_problem)
     return out, errors
+
+
+def family_problem(
+    candidate: Candidate, k: float, posture: np.ndarray | None, options: PlannerOptions
+) -> IKProblem:
+    """The IK problem of any family's candidate (`lateral.lateral_problem` for a lateral
+    one, else `candidates.problem`)."""
+    if candidate.family == "lateral":
+        return lateral_problem(candidate, k, posture, options)
+    return problem(candidate, k, posture, options)
 
 
 def torque_limit(options: PlannerOptions) -> float:

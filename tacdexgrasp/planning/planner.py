@@ -23,10 +23,16 @@ from dataclasses import replace
 import numpy as np
 
 from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.planning.candidates import UNUSED_POSTURES, problem
+from tacdexgrasp.planning.candidates import UNUSED_POSTURES
 from tacdexgrasp.planning.collision import HandPoints, ObjectHull
 from tacdexgrasp.planning.evaluate import Outcome, evaluate
-from tacdexgrasp.planning.families import FAMILIES, choose, estimated_capacity, family_candidates
+from tacdexgrasp.planning.families import (
+    FAMILIES,
+    choose,
+    estimated_capacity,
+    family_candidates,
+    family_problem,
+)
 from tacdexgrasp.planning.object_estimate import estimate_object
 from tacdexgrasp.planning.options import GraspPlanningError, PlannerOptions
 from tacdexgrasp.planning.plan import GraspPlan
@@ -118,7 +124,7 @@ def _search(candidates, est, kinematics, hand, hulls, options):
         # the second yaw is tried only for a grasp shifted along the long axis.
         signs = (1.0, -1.0) if abs(cand.layout.off_center) > 1e-3 else (1.0,)
         for k in signs:
-            p = problem(cand, k, None, options)
+            p = family_problem(cand, k, None, options)
             hull = hulls[cand.mirror_z]
             outcome = evaluate(p, cand, est, kinematics, hand, hull, options, postures)
             solved += 1

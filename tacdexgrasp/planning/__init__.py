@@ -2,7 +2,8 @@
 
 `plan_grasp` turns a single-view segmented point cloud into a pregrasp (wrist pose and 16
 joint angles) and the joint delta that closes the pads onto the object, choosing among
-candidates of several kinds the one that needs the least force. It uses no learned weights
+candidates of several kinds the one that needs the least force, in the grasp family that
+carries the most. It uses no learned weights
 and sees only the cloud, never the object's true shape or mass. One module per step:
 
 1. `object_estimate`: horizontal axes, centre and extents, the hidden side completed by
@@ -19,7 +20,12 @@ and sees only the cloud, never the object's true shape or mass. One module per s
    boxes (from the URDF, parsed once in `tacdexgrasp.hand_description`) against the hull of
    the completed cloud, the table and the other fingers; `evaluate`: one candidate solved,
    checked and scored again.
-6. `planner`: `plan_grasp`, best score first; `plan`: the `GraspPlan` it returns.
+6. `planner`: `plan_grasp`, best score first within each grasp family; `families`: the
+   families (`top` from above, `flat`: a low object's pinch and `flat.edge_candidates`,
+   `lateral`: `lateral.lateral_candidates`, the hand beside a standing object) and the
+   choice among their best plans by estimated grip capacity; `plan`: the `GraspPlan` it
+   returns (its `family`, `capacity`, `approach` direction and the other families'
+   `alternatives`).
 
 `options` holds `PlannerOptions` and `GraspPlanningError`; `grasp_file` reads and writes
 grasps from other planners.

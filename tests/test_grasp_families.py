@@ -20,6 +20,7 @@ from tacdexgrasp.trajectories import approach
 from tacdexgrasp.types import GRAVITY
 
 HERE = Path(__file__).resolve().parent
+BOX = str(HERE / "family_objects" / "standing_box.toml")
 CUP = str(HERE / "family_objects" / "standing_cup.toml")
 CAN = str(HERE / "unseen_objects" / "standing_can.toml")
 FLAT_BOX = str(HERE / "family_objects" / "flat_box.toml")
@@ -41,12 +42,13 @@ def flat_box(height: float) -> ObjectSpec:
     return ObjectSpec("low_box", "rigid", "box", (0.14, 0.07, height), 0.08, 0.6)
 
 
-@pytest.mark.parametrize("obj", [CUP, CAN])
+@pytest.mark.parametrize("obj", [BOX, CAN])
 def test_standing_object_gets_a_lateral_plan(kin, obj):
     plan = plan_grasp(cloud_of(obj), kin, PlannerOptions(families=("lateral",)))
     assert plan.family == "lateral" and plan.kind == "lateral"
     R = plan.wrist.rotation
     assert abs(R[2, 2]) < 0.3  # palm z close to horizontal: the hand beside the object
+    assert plan.wrist.position[2] >= 0.05  # inside the wrist's box (`workspace`)
     assert abs(plan.approach[2]) < 1e-9 and np.linalg.norm(plan.approach) == pytest.approx(1)
     z = {c.finger: c.point[2] for c in plan.contacts}
     assert z["index"] < z["middle"] - 0.03  # stacked up the side, the index lowest
@@ -56,11 +58,18 @@ def test_standing_object_gets_a_lateral_plan(kin, obj):
     assert plan.capacity == pytest.approx(estimated_capacity(plan, kin, PlannerOptions()))
 
 
-def test_lateral_capacity_holds_the_standing_cup(kin):
-    """The estimate (nominal friction, no truth) already carries 1.2 x the cup's weight."""
-    plan = plan_grasp(cloud_of(CUP), kin, PlannerOptions(families=("lateral",)))
-    weight = get_object(CUP).mass * GRAVITY
+def test_lateral_capacity_holds_the_standing_box(kin):
+    """The estimate (nominal friction, no truth) already carries 1.2 x the box's weight."""
+    plan = plan_grasp(cloud_of(BOX), kin, PlannerOptions(families=("lateral",)))
+    weight = get_object(BOX).mass * GRAVITY
     assert plan.capacity / weight >= 1.2
+
+
+def test_no_lateral_grasp_puts_the_palm_below_the_wrist_box(kin):
+    """The 100 mm cup is too low for two stacked pads with the palm 50 mm up."""
+    with pytest.raises(GraspPlanningError, match="lateral") as info:
+        plan_grasp(cloud_of(CUP), kin, PlannerOptions(families=("lateral",)))
+    assert info.value.reason == "too_small"
 
 
 def test_low_objects_use_the_flat_family(kin):
@@ -105,7 +114,7 @@ def test_family_options_are_checked():
 
 
 def test_approach_comes_in_sideways_for_a_lateral_grasp(kin):
-    plan = plan_grasp(cloud_of(CUP), kin, PlannerOptions(families=("lateral",)))
+    plan = plan_grasp(cloud_of(BOX), kin, PlannerOptions(families=("lateral",)))
     start = plan.wrist.__class__(np.array([-0.3, 0.0, 0.3]), np.eye(3))
     path = approach(start, plan.wrist, clearance=0.10, duration=2.0, direction=plan.approach)
     end = path.pose(path.duration).position
@@ -121,8 +130,8 @@ def test_approach_comes_in_sideways_for_a_lateral_grasp(kin):
 
 
 def test_grasp_files_keep_working(kin, tmp_path):
-    plan = plan_grasp(cloud_of(CUP), kin, PlannerOptions(families=("lateral",)))
-    path = save_grasp(tmp_path / "lateral.json", plan, "standing_cup")
+    plan = plan_grasp(cloud_of(BOX), kin, PlannerOptions(families=("lateral",)))
+    path = save_grasp(tmp_path / "lateral.json", plan, "standing_box")
     loaded = load_grasp(path)
     assert isinstance(loaded, GraspTarget)
     assert np.allclose(loaded.q_pregrasp, plan.q_pregrasp)
@@ -133,12 +142,12 @@ def test_grasp_files_keep_working(kin, tmp_path):
     assert approach_for(GraspTarget.from_plan(top).wrist.rotation) == (0.0, 0.0, -1.0)
 
 
-def test_lateral_episode_holds_the_standing_cup():
-    """A short episode: the hand comes in from the side, closes and carries the cup."""
+def test_lateral_episode_holds_the_standing_box():
+    """A short episode: the hand comes in from the side, closes and carries the box."""
     from tacdexgrasp.episode import Episode, EpisodeConfig
 
     config = EpisodeConfig(
-        object=CUP, method="robust", planner=PlannerOptions(families=("lateral",))
+        object=BOX, method="robust", planner=PlannerOptions(families=("lateral",))
     )
     result = Episode(config).run()
     assert result.grasp_family == "lateral"

@@ -36,6 +36,7 @@ from tacdexgrasp.planning.object_estimate import ObjectEstimate
 from tacdexgrasp.planning.options import PlannerOptions
 from tacdexgrasp.planning.plan import DOWN, GraspPlan, PlannedContact
 from tacdexgrasp.trajectories import Pose
+from tacdexgrasp.workspace import check_wrist_position
 
 GRASP_JOINT_MARGIN = 0.02
 """How far inside its limits each joint stays at the grasp [rad]."""
@@ -87,6 +88,10 @@ def evaluate(
     residual, normal_error = max(pos_err), max(ang_err)
     fail_score = residual + 0.01 * normal_error
     details = {"residual": residual, "normal_error": normal_error, "cost": grasp.cost}
+    try:  # the wrist's box (the palm at least 5 cm above the table: a lateral grasp's limit)
+        check_wrist_position(t - np.array([0.0, 0.0, options.table_z]), "planned palm position")
+    except ValueError as exc:
+        return Outcome(None, fail_score + 0.5, ("collision", str(exc), details))
     if residual > options.max_residual or normal_error > options.max_normal_error:
         message = (
             f"the pads reach the planned contacts only within {residual * 1000:.1f} mm "

@@ -26,14 +26,15 @@ from tacdexgrasp.planning.object_estimate import ObjectEstimate
 from tacdexgrasp.planning.options import FINGER_ORDER, PlannerOptions
 from tacdexgrasp.planning.side_profile import side_profile
 
-LATERAL_MIN_TOP = 0.07
-"""Lowest object top above the table [m] for a lateral grasp (two pads one above the other
-at the hand's spacing, the lower one clear of the table)."""
+LATERAL_MIN_TOP = 0.105
+"""Lowest object top above the table [m] for a lateral grasp: two pads one above the other
+at the hand's spacing, the lower one at LATERAL_LOW, the upper one half a pad and
+`top_margin` below the top."""
 
-LATERAL_LOW = 0.026
-"""Lowest pad centre of a lateral grasp above the table [m]: the hand reaches 22 mm past
-the index pad along palm +y (the palm's edge), which points down, and keeps
-`table_clearance` above the table."""
+LATERAL_LOW = 0.045
+"""Lowest pad centre of a lateral grasp above the table [m]. The palm's origin sits about
+8 mm above the index pad (palm y down), and the wrist's box keeps it at least 50 mm above
+the table (`workspace.WORKSPACE_MIN`); the hand itself reaches only 22 mm below the pad."""
 
 LATERAL_SPACING = FINGER_SPACING
 """Vertical spacing of the stacked pads [m] (the hand's natural spacing)."""

@@ -33,6 +33,7 @@ from tacdexgrasp.planning.families import (
     family_candidates,
     family_problem,
 )
+from tacdexgrasp.planning.lateral import LATERAL_MIN_TOP
 from tacdexgrasp.planning.object_estimate import estimate_object
 from tacdexgrasp.planning.options import GraspPlanningError, PlannerOptions
 from tacdexgrasp.planning.plan import GraspPlan
@@ -68,7 +69,15 @@ def plan_grasp(
         )
     candidates, errors = family_candidates(est, options)
     if not candidates:
-        raise errors[0]
+        if errors:
+            raise errors[0]
+        raise GraspPlanningError(
+            "too_small",
+            f"no grasp of the families {', '.join(options.families)} fits an object "
+            f"{est.extents[2] * 1000:.0f} mm tall (a lateral grasp needs its top at least "
+            f"{LATERAL_MIN_TOP * 1000:.0f} mm up)",
+            {"height": float(est.extents[2])},
+        )
     hulls: dict[float | None, ObjectHull] = {}
     hand = HandPoints(kinematics)
     plans, failures, solved = {}, [], 0

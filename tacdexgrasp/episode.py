@@ -281,9 +281,8 @@ class Episode:
         """The configured planner options, the capacity estimate's torque limit set from the
         rig's own (`hardware.Hand.torque_limit`) unless configured."""
         options = self.config.planner
-        limit = getattr(self.rig.hand, "torque_limit", None)
-        if options.torque_limit is None and limit is not None:
-            options = replace(options, torque_limit=float(limit))
+        if options.torque_limit is None:
+            options = replace(options, torque_limit=float(self.rig.hand.torque_limit))
         return options
 
     def grasp(self) -> None:
@@ -293,12 +292,13 @@ class Episode:
         assert plan is not None
         self._frozen.clear()
         self._measure_capacity(plan)
-        self.metrics.grasp_family = getattr(plan, "family", "")
+        planned = isinstance(plan, GraspPlan)  # else a grasp file's GraspTarget
+        self.metrics.grasp_family = plan.family if planned else ""
         self.rig.hand.command(plan.q_pregrasp)
         start = self.rig.wrist.commanded_pose()
         target = plan.wrist if plan.wrist is not None else start  # joints-only grasp files
         # a lateral grasp comes in sideways; a grasp file's from its palm's rotation
-        direction = getattr(plan, "approach", None) or approach_for(target.rotation)
+        direction = plan.approach if planned else approach_for(target.rotation)
         self.rig.wrist.follow(
             approach(start, target, clearance=0.10, duration=2.0, direction=direction)
         )
@@ -392,7 +392,7 @@ class Episode:
         self.plan = plan
         self._frozen.clear()
         self._measure_capacity(plan)
-        self.metrics.grasp_family = getattr(plan, "family", "")
+        self.metrics.grasp_family = plan.family
         self.method.begin(plan.q_pregrasp, plan.dq_grasp, plan.fingers)
         self.metrics.start_grasp(self.rig.time)
         self._grasp_limit = self.rig.time + GRASP_STAGE_TIMEOUT

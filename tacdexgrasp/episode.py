@@ -55,6 +55,7 @@ from tacdexgrasp.planning.force_floor import plan_force_floor
 from tacdexgrasp.planning.grasp_file import GraspTarget
 from tacdexgrasp.planning.grasp_planner import GraspPlan, GraspPlanningError, PlannerOptions
 from tacdexgrasp.planning.grip_capacity import plan_capacity
+from tacdexgrasp.planning.lateral import approach_for
 from tacdexgrasp.planning.planner import plan_grasp
 from tacdexgrasp.prediction import capture_cloud
 from tacdexgrasp.rigs import build_rig
@@ -299,12 +300,20 @@ class Episode:
         self._require("predict")
         try:
             self._cloud = capture_cloud(self.rig.camera)
-            self.plan = plan_grasp(self._cloud, self.kin, self.config.planner)
+            self.plan = plan_grasp(self._cloud, self.kin, self._planner_options())
         except GraspPlanningError as exc:
             self._fail(f"grasp planning failed: {exc}")
             return None
         self._set_stage(Stage.PREDICTED)
         return self.plan
+
+    def _planner_options(self) -> PlannerOptions:
+        """The configured planner options, the capacity estimate's torque limit set from the
+        rig's own (`hardware.Hand.torque_limit`) unless configured."""
+        options = self.config.planner
+        if options.torque_limit is None:
+            options = replace(options, torque_limit=float(self.rig.hand.torque_limit))
+        return options
 
     def grasp(self) -> None:
         """Grasping stage: move to the pregrasp, then close the fingers onto the object."""
@@ -313,10 +322,16 @@ class Episode:
         assert plan is not None
         self._frozen.clear()
         self._measure_capacity(plan)
+        planned = isinstance(plan, GraspPlan)  # else a grasp file's GraspTarget
+        self.metrics.grasp_family = plan.family if planned else ""
         self.rig.hand.command(plan.q_pregrasp)
         start = self.rig.wrist.commanded_pose()
         target = plan.wrist if plan.wrist is not None else start  # joints-only grasp files
-        self.rig.wrist.follow(approach(start, target, clearance=0.10, duration=2.0))
+        # a lateral grasp comes in sideways; a grasp file's from its palm's rotation
+        direction = plan.approach if planned else approach_for(target.rotation)
+        self.rig.wrist.follow(
+            approach(start, target, clearance=0.10, duration=2.0, direction=direction)
+        )
         self._set_stage(Stage.APPROACH)
 
     def _measure_capacity(self, plan) -> None:
@@ -406,6 +421,7 @@ class Episode:
         self.plan = plan
         self._frozen.clear()
         self._measure_capacity(plan)
+        self.metrics.grasp_family = plan.family
         self.method.begin(plan.q_pregrasp, plan.dq_grasp, plan.fingers)
         self.metrics.start_grasp(self.rig.time)
         self._grasp_limit = self.rig.time + GRASP_STAGE_TIMEOUT

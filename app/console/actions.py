@@ -53,7 +53,14 @@ def _predict(session: ConsoleSession, cmd: c.Predict) -> Outcome:
     def done(_) -> str:
         if ep.stage == Stage.FAILED:
             raise Refused(f"prediction failed: {ep.failure}")
-        return "grasp predicted: the ghost hand shows the pregrasp and the grasp"
+        plan = ep.plan
+        family = getattr(plan, "family", "")
+        others = ", ".join(
+            f"{a.family} {a.capacity:.2f} N" for a in getattr(plan, "alternatives", ())
+        )
+        named = f" ({family} grasp, capacity {plan.capacity:.2f} N)" if family else ""
+        fainter = f"; fainter ghosts: the other families' best ({others})" if others else ""
+        return f"grasp predicted{named}: the ghost hand shows the pregrasp and the grasp{fainter}"
 
     return JobRequest("predict", ep.predict, done, True, PREDICT_TIMEOUT)
 

@@ -66,11 +66,19 @@ def plan_poses(session: HasEpisode) -> PlanPoses | None:
         return None
     wrist = plan.wrist if plan.wrist is not None else ep.commanded_wrist_pose()
     q0 = np.asarray(plan.q_pregrasp, float)
+    alternatives = tuple(
+        (a.family, float(a.capacity), np.asarray(a.wrist.position, float),
+         np.asarray(a.wrist.rotation, float), np.asarray(a.q_grasp, float))
+        for a in getattr(plan, "alternatives", ())
+    )  # fmt: skip
     return PlanPoses(
         np.asarray(wrist.position, float),
         np.asarray(wrist.rotation, float),
         q0,
         q0 + np.asarray(plan.dq_grasp, float),
+        family=getattr(plan, "family", ""),
+        capacity=float(getattr(plan, "capacity", float("nan"))),
+        alternatives=alternatives,
     )
 
 

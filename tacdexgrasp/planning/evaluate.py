@@ -31,10 +31,12 @@ from tacdexgrasp.planning.ik import (
     solve_pregrasp,
     surface_point,
 )
+from tacdexgrasp.planning.lateral import approach_direction as lateral_approach
 from tacdexgrasp.planning.object_estimate import ObjectEstimate
 from tacdexgrasp.planning.options import PlannerOptions
-from tacdexgrasp.planning.plan import GraspPlan, PlannedContact
+from tacdexgrasp.planning.plan import DOWN, GraspPlan, PlannedContact
 from tacdexgrasp.trajectories import Pose
+from tacdexgrasp.workspace import check_wrist_position
 
 GRASP_JOINT_MARGIN = 0.02
 """How far inside its limits each joint stays at the grasp [rad]."""
@@ -68,7 +70,8 @@ def evaluate(
     clear, and score the reached contacts about the centroid of `estimate` (the object's,
     not the candidate's turned frame), moved by `options.off_center` (`com_reference`)."""
     est = problem.estimate
-    grasp = solve_grasp(problem, kin, options.max_tilt, GRASP_JOINT_MARGIN)
+    max_tilt = options.max_tilt if candidate.max_tilt is None else candidate.max_tilt
+    grasp = solve_grasp(problem, kin, max_tilt, GRASP_JOINT_MARGIN)
     t, R, q_grasp = grasp.t, grasp.R, grasp.q
     pk = PadKinematics(kin, problem.pads)
     contacts, pos_err, ang_err = [], [], []
@@ -85,6 +88,10 @@ def evaluate(
     residual, normal_error = max(pos_err), max(ang_err)
     fail_score = residual + 0.01 * normal_error
     details = {"residual": residual, "normal_error": normal_error, "cost": grasp.cost}
+    try:  # the wrist's box (the palm at least 5 cm above the table: a lateral grasp's limit)
+        check_wrist_position(t - np.array([0.0, 0.0, options.table_z]), "planned palm position")
+    except ValueError as exc:
+        return Outcome(None, fail_score + 0.5, ("collision", str(exc), details))
     if residual > options.max_residual or normal_error > options.max_normal_error:
         message = (
             f"the pads reach the planned contacts only within {residual * 1000:.1f} mm "
@@ -115,9 +122,10 @@ def evaluate(
             f"(wanted {options.standoff * 1000:.0f} mm)"
         )
         return Outcome(None, fail_score + 0.5, ("ik_residual", message, details))
+    approach = lateral_approach(R) if candidate.family == "lateral" else np.array(DOWN)
     for posture in clear_postures:
         q = _with_posture(q_pre, candidate, posture)
-        failure = pregrasp_collision(hand, hull, q, t, R, options)
+        failure = pregrasp_collision(hand, hull, q, t, R, options, approach)
         if failure is None:
             q_grasp = _with_posture(q_grasp, candidate, posture)
             q_pre = _with_posture(q_pre, candidate, posture)
@@ -154,6 +162,8 @@ def evaluate(
         tilt=candidate.tilt,
         turned=candidate.turned,
         force=score,
+        family=candidate.family,
+        approach=tuple(float(a) for a in approach),
     )
     return Outcome(plan, fail_score, None)
 
@@ -171,6 +181,9 @@ def _backoff(
     widest section's extra half width at s."""
     if candidate.tilt == 0:
         return options.standoff * n
+    if candidate.kind == "edge":  # straight out: backing off along n would go down
+        horizontal = n - (n @ problem.estimate.axes[:, 2]) * problem.estimate.axes[:, 2]
+        return options.standoff * horizontal / np.linalg.norm(horizontal)
     horizontal = n - (n @ problem.estimate.axes[:, 2]) * problem.estimate.axes[:, 2]
     horizontal /= np.linalg.norm(horizontal)
     hw = problem.curves[finger](s)[0]

@@ -103,7 +103,8 @@ def test_the_report_on_the_realistic_rig():
         assert row["plan_view"] < row["force"]
         assert row["pushes"]["+z"] is None
         assert all(r <= row["force"] * np.sqrt(2) for d, r in row["pushes"].items() if r)
-        assert set(row["caps"]) == set(row["plan"].split()[1].split("+"))
+        fingers = next(word for word in row["plan"].split() if "+" in word)
+        assert set(row["caps"]) == set(fingers.split("+"))
     # the bottle is well within the full hand; the shampoo, 180 g at mu 0.35-0.4, held
     # 2.8 cm off its centre of mass, is not holdable (its moment below 1.2 of the weight)
     assert rows["bottle"]["moment"] > 2.0

@@ -19,12 +19,22 @@ from tacdexgrasp.control.method import Observation
 @dataclass(frozen=True)
 class Estimate:
     """The estimator's output: mu~, mass m~ [kg] and the support G~ (3,) [N] (NaN: none);
-    settled: whether the estimates have stopped changing (the lift may speed up)."""
+    settled: whether the estimates have stopped changing (the lift may speed up).
+
+    The improved method's reflex (`slip_reflex`) adds: external_load (3,) [N], the net force
+    the contacts must supply beyond G~ (a push; zeros: none); mu_plan, the friction the
+    allocation plans with while the friction probe lowers the squeeze (NaN: plan with mu);
+    slipping / slip_all: the fingers whose pads show slip this frame, and whether the whole
+    grip should tighten (gross slip, a lost contact, a load's onset)."""
 
     mu: float = float("nan")
     mass: float = float("nan")
     gravity_support: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     settled: bool = True
+    external_load: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    mu_plan: float = float("nan")
+    slipping: tuple[str, ...] = ()
+    slip_all: bool = False
 
 
 @dataclass(frozen=True)

@@ -246,6 +246,22 @@ class RobustParams:
     com_probe: probe the gentle first centimetre of an elongated object's lift for its centre
         of mass, and when it pivots about the pads, set it down and grasp it again over the
         estimate (`tacdexgrasp.com_regrasp`; the Episode's stage, not a controller block).
+
+    The slip and load reflex and the friction probe (`slip_reflex`; each switch off, with
+    mu_safety 1, gives the method as it was before them):
+    reflex: per-pad slip from the taxel field within one frame (`slip_detector`) tightens
+        the grip: every contact's grip floor rises to its measured normal force plus
+        reflex_step [N] (gross slip, a lost contact, a load's onset) or the slipping pad's
+        alone (incipient slip). shear_jump [-], cop_step [m], motion_step [m]: its thresholds.
+    external_load: estimate the load beyond the weight (`external_load`), plan for it within
+        the force caps, keep it out of G~. load_deadband: a residual beyond this share of
+        m~ g is a load; load_absorb [ticks]: a load that lasts longer counts as weight.
+    mu_safety: mu~ is this share of what the friction observations and the probe show (the
+        pads read the ratio a few percent high: mu~ must err low).
+    friction_probe: once the grip is settled and quiet for probe_wait [ticks], lower the
+        squeeze until a contact cannot follow (`friction_probe`): mu_plan rises by
+        probe_step every probe_step_ticks, up to probe_max_mu, never below probe_min_normal
+        [N] at a loaded contact.
     """
 
     mu_quantile: float = bounded(1.0, 0.5, 1.0)
@@ -268,14 +284,30 @@ class RobustParams:
     track_squeeze_only: bool = True
     mu_hold_settled: bool = False
     com_probe: bool = True
+    reflex: bool = True
+    shear_jump: float = bounded(0.3, 0.01, 10.0)
+    cop_step: float = bounded(0.0005, 1e-05, 0.01)
+    motion_step: float = bounded(0.001, 1e-05, 0.02)
+    reflex_step: float = bounded(0.3, 0.0, GAMMA_UP_MAX)
+    external_load: bool = True
+    load_deadband: float = bounded(0.25, 0.0, 5.0)
+    load_absorb: int = bounded(90, 1, 3000)
+    mu_safety: float = bounded(0.85, 0.5, 1.0)
+    friction_probe: bool = True
+    probe_wait: int = bounded(10, 1, 300)
+    probe_step: float = bounded(0.05, 0.005, 0.5)
+    probe_step_ticks: int = bounded(2, 1, 30)
+    probe_max_mu: float = bounded(1.6, 0.1, 3.0)
+    probe_min_normal: float = bounded(0.3, 0.0, GAMMA_UP_MAX)
 
     def __post_init__(self) -> None:
         _check_numbers(
             self,
             ("mu_average", "weight_rise_window", "settle_window", "moment_window",
-             "side_load_window"),
+             "side_load_window", "load_absorb", "probe_wait", "probe_step_ticks"),
         )
-        for name in ("track_squeeze_only", "com_probe"):
+        for name in ("track_squeeze_only", "com_probe", "reflex", "external_load",
+                     "friction_probe"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
 
@@ -294,7 +326,10 @@ OWNER: dict[str, str] = {f.name: block for block, cls in BLOCKS.items() for f in
 """Field name -> the block that owns it (names are unique across blocks)."""
 assert len(OWNER) == sum(len(fields(cls)) for cls in BLOCKS.values()), "field names must be unique"
 
-BEFORE_THEY_EXISTED: dict[str, object] = {"mass_memory": 0.0, "com_probe": False}
+BEFORE_THEY_EXISTED: dict[str, object] = {
+    "mass_memory": 0.0, "com_probe": False, "reflex": False, "external_load": False,
+    "mu_safety": 1.0, "friction_probe": False,
+}
 """Fields whose default changed the controller's behaviour when they were added, with the
 value that gives the code before them: a recording's parameters that lack such a field were
 in effect with this value (`recorded_params`)."""

@@ -27,9 +27,17 @@ torque), averaged over `moment_window` ticks (restarted when the contact set cha
 most MAX_LEVER long. The program then also asks for the torque r x (1 + load_margin) G~
 about c, weighted by 1 / moment_length^2: an object held off its centre of mass gets the
 normal forces whose cones hold that torque's tangential forces too.
+
+The reflex (`slip_reflex`, from the estimate): the program supports (1 + load_margin)
+(G~ + L), L the external load; a pad that shows slip in its taxel field gets the grip floor
+f_n + reflex_step at once, and every contact does on gross slip, a lost contact or a load's
+onset (all within the caps). While the friction probe runs (estimate.mu_plan finite) the
+program plans with mu_plan and the grip floors are let go: the probe lowers the squeeze.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -107,7 +115,8 @@ class RobustAllocation:
             float(self.params.gamma_up),
         )
 
-    def _update_floors(self, obs: Observation, mu_plan: float, caps) -> tuple[str, ...]:
+    def _update_floors(self, obs: Observation, mu_plan: float, caps,
+                       estimate: Estimate | None = None) -> tuple[str, ...]:
         r = self.robust
         cset = obs.contacts
         # B^T f per contact, as each Contact.force_local computes it (a stacked matmul)
@@ -116,13 +125,22 @@ class RobustAllocation:
         tangential = np.hypot(local[:, 1], local[:, 2]).tolist()
         slipping = []
         fingers = cset.fingers
+        probing = estimate is not None and math.isfinite(estimate.mu_plan)
+        reflex = () if estimate is None else estimate.slipping
+        every = estimate is not None and estimate.slip_all
         for finger, fn, ft, cap in zip(fingers, normal, tangential, caps.tolist(), strict=True):
             floor = self.floor.get(finger, 0.0)
-            if fn > 0 and ft >= r.slip_ratio * mu_plan * fn:
+            if probing:
+                floor = 0.0  # the probe lowers the squeeze
+            elif fn > 0 and ft >= r.slip_ratio * mu_plan * fn:
                 slipping.append(finger)
                 floor = max(floor, (1.0 + r.slip_gain) * fn)
             else:
                 floor = max(floor - r.grip_relax, 0.0)
+            if every or finger in reflex:
+                floor = max(floor, fn + r.reflex_step)
+                if finger not in slipping:
+                    slipping.append(finger)
             self.floor[finger] = max(min(floor, cap - BOUND_GAP), 0.0)
         for finger in [f for f in self.floor if f not in fingers]:
             del self.floor[finger]
@@ -131,12 +149,16 @@ class RobustAllocation:
     def allocate(self, obs: Observation, estimate: Estimate, dt: float) -> Allocation:
         p = self.params
         contacts = obs.contacts.contacts
-        mu = p.friction_margin * estimate.mu
+        planned = estimate.mu_plan if math.isfinite(estimate.mu_plan) else estimate.mu
+        mu = p.friction_margin * planned
         caps = self._caps(obs)
-        slipping = self._update_floors(obs, mu, caps)
+        slipping = self._update_floors(obs, mu, caps, estimate)
         gamma_low = np.array([max(self.floor[c.finger], p.gamma_low) for c in contacts])
         gamma_low = np.minimum(gamma_low, np.maximum(caps - BOUND_GAP, 0.0))
-        support = (1.0 + self.robust.load_margin) * np.asarray(estimate.gravity_support, float)
+        support = np.asarray(estimate.gravity_support, float)
+        if self.robust.external_load:
+            support = support + np.asarray(estimate.external_load, float)
+        support = (1.0 + self.robust.load_margin) * support
         held = np.array([self.f_prev.get(c.finger, _NO_FORCE) for c in contacts])
         f_prev = (obs.contacts.bases.transpose(0, 2, 1) @ held[:, :, None])[:, :, 0]  # B^T f
         moment = {}

@@ -16,6 +16,11 @@
   their mean: the lift may then speed up.
 - with `mu_hold_settled`, mu~ stops taking observations the first time G~ is settled above
   mass_init (the weight is on the fingers).
+- the reflex and the probe (`slip_reflex`): `reflex` runs the per-pad slip detector;
+  `external_load` estimates the load beyond the weight and stops feeding the weight estimate
+  while one acts (G~ stays the weight); mu~ is mu_safety times the larger of the window
+  quantile and the friction probe's value; while the probe runs, the estimate is not settled
+  (a gated lift waits for it) and mu_plan tells the allocation the friction to plan with.
 """
 
 from __future__ import annotations
@@ -26,8 +31,11 @@ import numpy as np
 
 from tacdexgrasp.control.blocks import Estimate
 from tacdexgrasp.control.estimators import FrictionEstimator, WeightEstimator, mean
+from tacdexgrasp.control.external_load import ExternalLoad
+from tacdexgrasp.control.friction_probe import FrictionProbe
 from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import EstimatorParams, RobustParams
+from tacdexgrasp.control.slip_detector import SlipDetector, SlipReading
 from tacdexgrasp.types import GRAVITY
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -53,10 +61,23 @@ class RobustEstimator:
         """The last side_load_window horizontal net contact forces (3,) [N] (z = 0)."""
         self.mu_held = False
         """mu~ no longer takes observations (mu_hold_settled, once G~ settled)."""
+        r = robust
+        self.slip = SlipDetector(r.shear_jump, r.cop_step, r.motion_step)
+        self.load = ExternalLoad(r.load_deadband, r.load_absorb)
+        self.probe = FrictionProbe(
+            r.probe_step, r.probe_step_ticks, r.probe_max_mu, r.probe_wait, r.probe_min_normal,
+            est.friction_threshold,
+        )
+        self.last_slip = SlipReading()
+        """The slip detector's last reading (for traces)."""
 
     def reset(self) -> None:
         self.friction.reset()
         self.weight.reset()
+        self.slip.reset()
+        self.load.reset()
+        self.probe.reset()
+        self.last_slip = SlipReading()
         self.side_loads.clear()
         self.largest_mass = 0.0
         self.mu_held = False
@@ -70,6 +91,9 @@ class RobustEstimator:
         self.side_loads.extend(old.side_loads)
         self.largest_mass = old.largest_mass
         self.mu_held = old.mu_held
+        for block in ("slip", "load", "probe"):
+            getattr(self, block).adopt_state(getattr(old, block))
+        self.last_slip = old.last_slip
 
     @property
     def mu(self) -> float:
@@ -78,9 +102,16 @@ class RobustEstimator:
         samples = self.friction.samples
         if samples.size == 0:
             return self.params.mu_init
-        if self.robust.mu_quantile == 1.0:  # np.quantile's value at 1.0, without its cost
-            return max(self.robust.mu_floor, float(samples.max()))
-        return max(self.robust.mu_floor, float(np.quantile(samples, self.robust.mu_quantile)))
+        r = self.robust
+        if r.mu_quantile == 1.0:  # np.quantile's value at 1.0, without its cost
+            seen = float(samples.max())
+        else:
+            seen = float(np.quantile(samples, r.mu_quantile))
+        if r.friction_probe and self.probe.learned is not None:
+            seen = max(seen, self.probe.learned)
+        if r.mu_safety != 1.0:
+            seen *= r.mu_safety
+        return max(r.mu_floor, seen)
 
     @property
     def mass(self) -> float:
@@ -102,20 +133,55 @@ class RobustEstimator:
         level = max(average, self.params.mass_init)
         return float(np.abs(samples - average).max()) <= self.robust.settle_tolerance * level
 
-    def observe(self, obs: Observation) -> Estimate:
-        if not self.mu_held:
-            self.friction.update(obs.contacts)
-        weighed = self.weight.update(obs.contacts, obs.wrist.acceleration)
-        if self.robust.mu_hold_settled and self.settled and self.mass > self.params.mass_init:
-            self.mu_held = True  # settled with a load on the fingers, not at the empty floor
-        mass = self.mass
+    def _remembered(self, mass: float) -> float:
+        """m~ with mass_memory applied (and the largest m~ kept up to date)."""
         if self.robust.mass_memory > 0.0:
             self.largest_mass = max(self.largest_mass, mass)
             mass = max(mass, self.robust.mass_memory * self.largest_mass)
+        return mass
+
+    def observe(self, obs: Observation) -> Estimate:
+        r = self.robust
+        if r.reflex:
+            self.last_slip = self.slip.observe(obs)
+        if r.external_load and len(obs.contacts):  # before the weight takes this frame
+            on_fingers = self.settled and self.mass > self.params.mass_init
+            mass_before = max(self.mass, r.mass_memory * self.largest_mass)
+            self.load.observe(
+                obs.contacts.forces_world.sum(axis=0), mass_before, obs.wrist.acceleration,
+                on_fingers,
+            )
+        if not self.mu_held:
+            self.friction.update(obs.contacts)
+        if r.external_load and self.load.active:
+            weighed = False  # a load acts: G~ stays the weight
+        else:
+            weighed = self.weight.update(obs.contacts, obs.wrist.acceleration)
+        if self.robust.mu_hold_settled and self.settled and self.mass > self.params.mass_init:
+            self.mu_held = True  # settled with a load on the fingers, not at the empty floor
+        mass = self._remembered(self.mass)
         support = mass * GRAVITY * UP
         if self.robust.side_load_window > 0:
             if weighed:
                 self.side_loads.append(obs.contacts.forces_world.sum(axis=0) * _HORIZONTAL)
             if self.side_loads:
                 support = support + np.mean(self.side_loads, axis=0)
-        return Estimate(self.mu, mass, support, self.settled)
+        return self._reflex_estimate(obs, mass, support)
+
+    def _reflex_estimate(self, obs: Observation, mass: float, support) -> Estimate:
+        """The estimate with the reflex's and the probe's parts (module doc)."""
+        r, slip = self.robust, self.last_slip
+        load_on = r.external_load and self.load.active
+        disturbed = bool(slip.fingers) or load_on
+        mu_plan, ended = float("nan"), False
+        if r.friction_probe and len(obs.contacts):
+            was = self.probe.probing
+            on_fingers = self.settled and self.mass > self.params.mass_init
+            mu_plan = self.probe.observe(obs.contacts.forces_local, self.mu, on_fingers,
+                                         disturbed)
+            ended = was and not self.probe.probing and self.probe.reason in ("slip", "stall")
+        slip_all = slip.any_gross or (load_on and self.load.onset) or ended
+        external = self.load.load.copy() if load_on else np.zeros(3)
+        settled = self.settled and not self.probe.probing
+        return Estimate(self.mu, mass, support, settled, external, mu_plan, slip.fingers,
+                        bool(slip_all))

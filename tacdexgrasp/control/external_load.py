@@ -1,0 +1,95 @@
+"""The external load: the net contact force beyond what the weight estimate explains.
+
+The contacts supply F = m (a + g UP) - P on a held object of mass m pushed with P. With m~
+the weight estimate and a the hand's measured acceleration, the residual r = F - m~ (a + g UP)
+holds -P, plus what the pads' calibration adds to F (each pad reads a few percent off, so the
+squeeze's internal forces do not cancel in the sum: a bias of 0.1-0.3 N that moves slowly).
+
+- While no load acts, the bias b follows r (exponential mean, BIAS_RATE per frame).
+- A *load event* starts when |r - b| exceeds the deadband, load_deadband * m~ g +
+  DEADBAND_N: then the load is L = r - b, b stays as it was, and the caller stops feeding
+  the weight estimator (G~ stays the weight: neither the push nor the bias leaks into it).
+- The event ends when |r - b| is back inside the deadband, or after `absorb` frames: a load
+  that stays that long cannot be told from weight (rice poured in, a mass set down at once),
+  so the weight estimate takes it over from then on (no new event for HOLDOFF frames while
+  it does).
+
+Before the weight has settled on the fingers once, there is no load estimate (the rising
+weight would read as a load). Forces [N], accelerations [m/s^2].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tacdexgrasp.types import GRAVITY
+
+UP = np.array([0.0, 0.0, 1.0])
+
+DEADBAND_N = 0.05
+"""[N] the deadband's part that does not scale with the weight (the pads' noise)."""
+
+HOLDOFF = 15
+"""[frames] after a load is absorbed, no new event (the weight estimate takes it over)."""
+
+BIAS_RATE = 0.1
+"""Share of the residual's change the bias takes per frame while no load acts."""
+
+
+class ExternalLoad:
+    """External-load estimate (module doc): `deadband` relative to m~ g, `absorb` [frames]."""
+
+    def __init__(self, deadband: float, absorb: int) -> None:
+        self.deadband, self.absorb = float(deadband), int(absorb)
+        self.reset()
+
+    def reset(self) -> None:
+        self.bias = np.zeros(3)
+        """(3,) [N] the residual while no load acts (the pads' calibration, m~'s error)."""
+        self.load = np.zeros(3)
+        """(3,) [N] the latest load estimate L (zeros when none acts)."""
+        self.active = False
+        """Whether a load event is on."""
+        self.onset = False
+        """Whether the event began this frame."""
+        self.frames = 0
+        """Frames the event has lasted."""
+        self._armed = False
+        self._seeded = False
+        self._holdoff = 0
+
+    def adopt_state(self, old: ExternalLoad) -> None:
+        self.bias, self.load = old.bias.copy(), old.load.copy()
+        self.active, self.onset, self.frames = old.active, old.onset, old.frames
+        self._armed, self._seeded, self._holdoff = old._armed, old._seeded, old._holdoff
+
+    def observe(self, net_force, mass: float, acceleration, settled: bool) -> np.ndarray:
+        """One frame: net measured contact force (3,), weight estimate m~ [kg], the hand's
+        acceleration (3,), whether the weight estimate has settled; the load L (3,) after."""
+        net = np.asarray(net_force, float)
+        a = np.asarray(acceleration, float)
+        self.onset = False
+        if not (np.isfinite(net).all() and np.isfinite(a).all() and np.isfinite(mass)):
+            return self.load  # an unusable frame changes nothing
+        residual = net - mass * (a + GRAVITY * UP)
+        if not self._seeded:
+            self.bias, self._seeded = residual.copy(), True
+        self._armed |= settled
+        excess = residual - self.bias
+        band = self.deadband * mass * GRAVITY + DEADBAND_N
+        self._holdoff = max(self._holdoff - 1, 0)
+        outside = bool(self._armed and np.linalg.norm(excess) > band)
+        if self._holdoff and not self.active:
+            outside = False
+        if outside and self.frames < self.absorb:
+            self.onset = not self.active
+            self.active = True
+            self.frames += 1
+            self.load = excess
+            return self.load
+        if self.active and outside:  # absorbed: the weight estimate takes it over; no new
+            self._holdoff = HOLDOFF  # event while it does
+        self.active, self.frames = False, 0
+        self.load = np.zeros(3)
+        self.bias = self.bias + BIAS_RATE * (residual - self.bias)
+        return self.load

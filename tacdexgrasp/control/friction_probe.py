@@ -28,7 +28,7 @@ from collections import deque
 
 import numpy as np
 
-STALL = 0.9
+STALL = 0.0
 """The probe stops when the largest measured ratio has risen, since the probe began, by less
 than this share of the rise of the plan LAG frames before (the squeeze PID needs about that
 long to follow a new plan)."""

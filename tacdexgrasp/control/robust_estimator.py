@@ -70,6 +70,10 @@ class RobustEstimator:
         )
         self.last_slip = SlipReading()
         """The slip detector's last reading (for traces)."""
+        self._slip_armed = False
+        """Slip counts once the weight has settled on the fingers (before, the contacts are
+        still forming: a quiet hold's shear change stays below 0.1, a squeeze that is still
+        rising reaches 0.5-1)."""
 
     def reset(self) -> None:
         self.friction.reset()
@@ -78,6 +82,7 @@ class RobustEstimator:
         self.load.reset()
         self.probe.reset()
         self.last_slip = SlipReading()
+        self._slip_armed = False
         self.side_loads.clear()
         self.largest_mass = 0.0
         self.mu_held = False
@@ -93,7 +98,7 @@ class RobustEstimator:
         self.mu_held = old.mu_held
         for block in ("slip", "load", "probe"):
             getattr(self, block).adopt_state(getattr(old, block))
-        self.last_slip = old.last_slip
+        self.last_slip, self._slip_armed = old.last_slip, old._slip_armed
 
     @property
     def mu(self) -> float:
@@ -143,7 +148,9 @@ class RobustEstimator:
     def observe(self, obs: Observation) -> Estimate:
         r = self.robust
         if r.reflex:
-            self.last_slip = self.slip.observe(obs)
+            reading = self.slip.observe(obs)
+            self._slip_armed |= self.settled and self.mass > self.params.mass_init
+            self.last_slip = reading if self._slip_armed else SlipReading(signals=reading.signals)
         if r.external_load and len(obs.contacts):  # before the weight takes this frame
             on_fingers = self.settled and self.mass > self.params.mass_init
             mass_before = max(self.mass, r.mass_memory * self.largest_mass)

@@ -2,14 +2,15 @@
 
 Each frame, for every pad in contact in this frame and the one before:
 
-- shear field change: sum over taxels of |s_k - s_k,prev| over the pad's normal force, s_k
-  each taxel's shear (sensor x, y) [N]. A contact that starts to slip, or a load that arrives
-  at it, changes its shear field faster than the squeeze PID does (quiet hold: 0.03-0.12;
-  the first frame of a push of the object's weight: 0.4 and more). At `shear_jump` or more
-  the pad shows *incipient* slip.
-- centre-of-pressure motion on the pad [m] and the contact point's motion in the hand
-  (palm) frame [m]: the object moving over the pad, or the finger carried with it. At
-  `cop_step` / `motion_step` or more the pad shows *gross* slip.
+- shear field change: sum over taxels of |s_k / f_n - s_k,prev / f_n,prev|, s_k each
+  taxel's shear (sensor x, y) [N] and f_n the pad's normal force [N]: the shear field per
+  unit of pressing force, so that a squeeze that scales the whole patch changes nothing. A
+  contact that starts to slip, or a load that arrives at it, reshapes it. At `shear_jump` or
+  more the pad shows *incipient* slip.
+- centre-of-pressure motion on the pad [m], and the contact point's motion in the hand
+  (palm) frame [m] beyond what the finger's own motion carries it (J dq, from the measured
+  joints): the object moving over the pad. At `cop_step` / `motion_step` or more the pad
+  shows *gross* slip.
 - a pad that was in contact and is no longer, while another still is: the object leaves it
   (gross slip of the grasp as a whole).
 
@@ -64,31 +65,36 @@ class SlipDetector:
         self._shear: dict[str, np.ndarray] = {}
         self._cop: dict[str, np.ndarray] = {}
         self._point: dict[str, np.ndarray] = {}
+        self._q: np.ndarray | None = None
 
     def adopt_state(self, old: SlipDetector) -> None:
         self._shear, self._cop, self._point = dict(old._shear), dict(old._cop), dict(old._point)
+        self._q = old._q
 
     def observe(self, obs: Observation) -> SlipReading:
         """This frame's slip (and remember the frame for the next)."""
         R, p = obs.wrist.rotation, obs.wrist.position
+        q = np.asarray(obs.joints.q, float)
+        dq = np.zeros_like(q) if self._q is None or self._q.shape != q.shape else q - self._q
         shear, cops, points, signals = {}, {}, {}, {}
         incipient, gross = [], []
-        for c in obs.contacts.contacts:
+        for k, c in enumerate(obs.contacts.contacts):
             reading = obs.frame.pads.get(c.finger)
             if reading is None:
                 continue
             f = c.finger
-            shear[f] = np.asarray(reading.taxel_forces[..., :2], float)
+            fn = max(reading.normal_force, MIN_NORMAL)
+            shear[f] = np.asarray(reading.taxel_forces[..., :2], float) / fn
             cops[f] = reading.center_of_pressure()
             points[f] = R.T @ (np.asarray(c.position, float) - p)
             if f not in self._shear or shear[f].shape != self._shear[f].shape:
                 continue
-            fn = max(reading.normal_force, MIN_NORMAL)
-            change = float(np.abs(shear[f] - self._shear[f]).sum()) / fn
+            change = float(np.abs(shear[f] - self._shear[f]).sum())
             cop_step = 0.0
             if cops[f] is not None and self._cop.get(f) is not None:
                 cop_step = float(np.linalg.norm(cops[f] - self._cop[f]))
-            moved = float(np.linalg.norm(points[f] - self._point[f]))
+            carried = R.T @ (obs.contacts.jacobians[k] @ dq)
+            moved = float(np.linalg.norm(points[f] - self._point[f] - carried))
             signals[f] = (change, cop_step, moved)
             if not np.isfinite(change + cop_step + moved):
                 continue
@@ -97,5 +103,5 @@ class SlipDetector:
             if cop_step >= self.cop_step or moved >= self.motion_step:
                 gross.append(f)
         lost = tuple(f for f in self._shear if f not in shear) if shear else ()
-        self._shear, self._cop, self._point = shear, cops, points
+        self._shear, self._cop, self._point, self._q = shear, cops, points, q
         return SlipReading(tuple(incipient), tuple(gross), lost, signals)

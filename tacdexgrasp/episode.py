@@ -859,9 +859,10 @@ class Episode:
         points, normals = np.zeros((4, 3)), np.zeros((4, 3))
         measured, targets = np.zeros((4, 3)), np.zeros((4, 3))
         has_target, at_limit = np.zeros(4, bool), np.zeros(4, bool)
-        ratio = np.full(4, np.nan)
+        ratio, ratio_true = np.full(4, np.nan), np.full(4, np.nan)
         taxels = np.zeros((4, *rig.taxel_grid, 3))
         mu = report.mu if np.isfinite(report.mu) else self.config.params.estimator.mu_init
+        mu_true = self.truth.object_friction() if self.truth else np.nan  # analysis only
         raw = self._raw_frame  # what the sensors sent, faulty pads too (non-finite as 0)
         if raw is not None:
             for k, f in enumerate(FINGERS):
@@ -875,6 +876,7 @@ class Episode:
                 points[k], normals[k], measured[k] = c.position, c.normal, c.force_world
                 fn = c.force_local[0]
                 ratio[k] = c.tangential_magnitude / (mu * fn) if fn > 1e-9 else np.nan
+                ratio_true[k] = ratio[k] * mu / mu_true  # NaN without the truth
         for f, t in report.target_forces.items():
             k = FINGERS.index(f)
             targets[k], has_target[k] = t, True
@@ -920,6 +922,8 @@ class Episode:
             wrist_acceleration=(obs.wrist if obs is not None else wrist).acceleration,
             control_stage=self._control_stage if obs is not None else "",
             controller_params=self._params_json,
+            force_ratio_true=ratio_true,
+            slipping=np.array([f in report.slipping for f in FINGERS]),
         )
 
     # -- headless -------------------------------------------------------------------------

@@ -35,6 +35,9 @@ class TickRecord:
     stream a what-if replay (`tacdexgrasp.whatif`) reruns the blocks on.
     controller_params: the controller parameters in effect, as nested JSON
     (`ControllerParams.to_dict`; recorded when they change).
+    force_ratio_true: (4,) |f_t| / (mu f_n) at the simulation's true mu (analysis only; NaN on
+    hardware and out of contact), beside force_ratio's ratio at the estimate mu~.
+    slipping: (4,) bool, the fingers the method's own slip detector saw slip this tick.
     """
 
     time: float
@@ -72,6 +75,8 @@ class TickRecord:
     wrist_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
     control_stage: str = ""
     controller_params: str = ""
+    force_ratio_true: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
+    slipping: np.ndarray = field(default_factory=lambda: np.zeros(4, bool))
 
     @property
     def total_force(self) -> float:

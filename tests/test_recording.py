@@ -491,4 +491,6 @@ def test_dataclass_fields_are_all_reconstructed():
         "wrist_acceleration",
         "control_stage",
         "controller_params",
+        "force_ratio_true",
+        "slipping",
     }

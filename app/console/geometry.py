@@ -78,6 +78,22 @@ def ratio_colors(ratio: np.ndarray) -> np.ndarray:
     return rgb.astype(np.uint8)
 
 
+ESTIMATE_CAP = 0.95
+"""Without the truth, a ratio to the estimate mu~ is drawn at most this high (orange) unless
+the method's slip detector fires: mu~ errs low on purpose, so a contact past it still holds."""
+
+
+def cone_usage(force_ratio, force_ratio_true, slipping) -> np.ndarray:
+    """(4,) the cone usage the cones and the finger table are coloured by: at the true mu
+    where the simulation knows it; elsewhere at mu~, capped at ESTIMATE_CAP unless the
+    method's own detector sees the pad slip (then 1: red, "slides")."""
+    est = np.asarray(force_ratio, float)
+    true = np.asarray(force_ratio_true, float)
+    slips = np.asarray(slipping, bool)
+    capped = np.where(slips, np.maximum(est, 1.0), np.minimum(est, ESTIMATE_CAP))
+    return np.where(np.isfinite(true), true, capped)
+
+
 def pad_poses_world(
     kin: HandKinematics, q: np.ndarray, wrist_position: np.ndarray, wrist_rotation: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -15,7 +15,7 @@ import viser
 import viser.uplot as up
 
 from app.console.frame import FORCE_STAGES, ViewFrame, normal_forces
-from app.console.geometry import FORCE_SCALE, ratio_colors
+from app.console.geometry import FORCE_SCALE, cone_usage, ratio_colors
 from app.console.history import History
 from app.console.scene import MEASURED_RGB, TARGET_RGB
 from tacdexgrasp.types import FINGERS, GRAVITY
@@ -108,7 +108,8 @@ ARROW_LEGEND = (
     "Arrows ({scale} cm/N): "
     '<span style="color:{target};font-weight:700">&#9632; SOCP target f~</span> '
     '<span style="color:{measured};font-weight:700">&#9632; measured f</span>; small: taxels. '
-    "Cone colour = |f<sub>t</sub>| / (&mu;~ f<sub>n</sub>):"
+    "Cones drawn at &mu;~; colour = |f<sub>t</sub>| / (&mu; f<sub>n</sub>) at the true &mu; "
+    "(simulation), else at &mu;~ and red only where the slip detector fires:"
     '<div style="display:flex;align-items:center;gap:4px">'
     "<span>0 grip to spare</span>"
     '<span style="flex:1;height:8px;border-radius:3px;background:linear-gradient(90deg,'
@@ -368,17 +369,22 @@ def _finger_table(frame: ViewFrame) -> str:
     r = frame.record
     fn, ft = normal_forces(r)
     live = r.stage in FORCE_STAGES
-    colors = ratio_colors(r.force_ratio)
+    usage = cone_usage(r.force_ratio, r.force_ratio_true, r.slipping)
+    colors = ratio_colors(usage)
     rows = []
     for k, f in enumerate(FINGERS):
         contact = "&#9679;" if r.in_contact[k] else "&#9675;"
-        ratio = r.force_ratio[k]
-        ratio_text = f"{ratio:.2f}" if np.isfinite(ratio) else "-"
+        est, true = r.force_ratio[k], r.force_ratio_true[k]
+        ratio_text = f"{est:.2f}" if np.isfinite(est) else "-"
+        if np.isfinite(true):
+            ratio_text += f" / {true:.2f}"
+        if r.slipping[k]:
+            ratio_text += " slips"
         rgb = "#" + "".join(f"{int(x):02x}" for x in colors[k])
         ratio_cell = (
             f'<span style="background:{rgb};color:white;padding:0 4px;border-radius:3px">'
             f"{ratio_text}</span>"
-            if np.isfinite(ratio)
+            if np.isfinite(usage[k])
             else ratio_text
         )
         target = f"{ft[k]:.2f}" if (live and r.has_target[k]) else "-"
@@ -390,7 +396,7 @@ def _finger_table(frame: ViewFrame) -> str:
         )
     head = (
         "<tr><th>finger</th><th>contact</th><th>f<sub>n</sub> [N]</th><th>f~<sub>n</sub> [N]</th>"
-        "<th>|f<sub>t</sub>|/&mu;~f<sub>n</sub></th><th></th></tr>"
+        "<th>|f<sub>t</sub>|/&mu;~f<sub>n</sub> (/ at true &mu;)</th><th></th></tr>"
     )
     return (
         '<table style="width:100%;font-size:0.75em;line-height:1.15;text-align:left">'

@@ -187,9 +187,10 @@ class SceneView:
             self.taxels.points = points
             self.taxels.colors = colors
         self.taxels.visible = show["taxels"]
-        # friction cones at each contact, coloured by |f_t| / (mu~ f_n)
+        # friction cones at each contact (drawn at mu~), coloured by the cone usage at the true
+        # mu where simulated, else at mu~ (red only where the slip detector fires)
         mu = r.mu_est if np.isfinite(r.mu_est) else frame.status.params.estimator.mu_init
-        colors = geo.ratio_colors(r.force_ratio)
+        colors = geo.ratio_colors(geo.cone_usage(r.force_ratio, r.force_ratio_true, r.slipping))
         for k, cone in enumerate(self.cones):
             on = bool(show["cones"] and r.in_contact[k])
             if on:

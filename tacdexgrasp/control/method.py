@@ -31,6 +31,7 @@ class TickReport:
     held: True if the tick could not compute new targets and held the last good ones.
     note: why, when held. ready: the method's grip is ready for the motion to go on (its
     estimates have settled and no contact slips); methods that never wait say True.
+    slipping: the fingers whose contacts the method saw slip this tick (its own detector).
     """
 
     q_target: np.ndarray
@@ -43,3 +44,4 @@ class TickReport:
     held: bool = False
     note: str = ""
     ready: bool = True
+    slipping: tuple[str, ...] = ()

@@ -200,8 +200,9 @@ SERIES_NAMES: dict[str, list[str]] = {
     **{force_target(f): ["x", "y", "z"] for f in FINGERS},
     **{force_measured(f): ["x", "y", "z"] for f in FINGERS},
     **{force_normal(f): ["target", "measured"] for f in FINGERS},
-    **{force_ratio(f): ["|f_t| / (mu~ f_n)"] for f in FINGERS},
-    **{contact_flags(f): ["in contact", "has target", "at limit"] for f in FINGERS},
+    **{force_ratio(f): ["|f_t| / (mu~ f_n) estimate", "|f_t| / (mu f_n) truth"]
+       for f in FINGERS},
+    **{contact_flags(f): ["in contact", "has target", "at limit", "slips"] for f in FINGERS},
     **{contact_normal(f): ["n x", "n y", "n z"] for f in FINGERS},
     MU: ["mu~", "mu"],
     MASS: ["mass~ [kg]", "mass [kg]"],

@@ -102,6 +102,8 @@ class ScalarColumns(Codec):
         out = np.full((frames.n, size), field.fill, dtype=float)
         for p in self.parts:
             values, present = frames.scalars(p.entity)
+            if values.ndim < 2 or values.shape[1] < p.column + len(p.items):
+                continue  # a recording from before this column existed: the field's fill
             cols = values[present, p.column : p.column + len(p.items)]
             out[np.ix_(present, p.items)] = cols
         out = out.reshape(frames.n, *field.shape)
@@ -382,6 +384,8 @@ FIELDS: tuple[Field, ...] = (
     Field("wrist_acceleration", _vector(L.WRIST_ACCELERATION, 3), shape=(3,), fill=NAN),
     Field("control_stage", Changes(L.CONTROL_STAGE), kind="str", fill=""),
     Field("controller_params", Changes(L.PARAMS_LOG, archetype="text"), kind="str", fill=""),
+    Field("force_ratio_true", _per_finger(L.force_ratio, column=1), shape=(4,), fill=NAN),
+    Field("slipping", _per_finger(L.contact_flags, column=3), kind="bool", shape=(4,)),
 )
 """Every TickRecord field, in dataclass order (see the module doc)."""
 

@@ -29,6 +29,10 @@ UP = np.array([0.0, 0.0, 1.0])
 DEADBAND_N = 0.05
 """[N] the deadband's part that does not scale with the weight (the pads' noise)."""
 
+TAIL = 10
+"""[frames] after a load event ends the object still rings (it slid a little and is caught):
+the weight estimate takes no samples for this long (`settling`)."""
+
 HOLDOFF = 15
 """[frames] after a load is absorbed, no new event (the weight estimate takes it over)."""
 
@@ -57,11 +61,18 @@ class ExternalLoad:
         self._armed = False
         self._seeded = False
         self._holdoff = 0
+        self._since = TAIL
 
     def adopt_state(self, old: ExternalLoad) -> None:
         self.bias, self.load = old.bias.copy(), old.load.copy()
         self.active, self.onset, self.frames = old.active, old.onset, old.frames
         self._armed, self._seeded, self._holdoff = old._armed, old._seeded, old._holdoff
+        self._since = old._since
+
+    @property
+    def settling(self) -> bool:
+        """Whether a load acts or ended less than TAIL frames ago (the weight estimate waits)."""
+        return self.active or self._since < TAIL
 
     def observe(self, net_force, mass: float, acceleration, settled: bool) -> np.ndarray:
         """One frame: net measured contact force (3,), weight estimate m~ [kg], the hand's
@@ -86,10 +97,12 @@ class ExternalLoad:
             self.active = True
             self.frames += 1
             self.load = excess
+            self._since = 0
             return self.load
         if self.active and outside:  # absorbed: the weight estimate takes it over; no new
             self._holdoff = HOLDOFF  # event while it does
         self.active, self.frames = False, 0
+        self._since += 1
         self.load = np.zeros(3)
         self.bias = self.bias + BIAS_RATE * (residual - self.bias)
         return self.load

@@ -160,8 +160,8 @@ class RobustEstimator:
             )
         if not self.mu_held:
             self.friction.update(obs.contacts)
-        if r.external_load and self.load.active:
-            weighed = False  # a load acts: G~ stays the weight
+        if r.external_load and self.load.settling:
+            weighed = False  # a load acts (or just ended): G~ stays the weight
         else:
             weighed = self.weight.update(obs.contacts, obs.wrist.acceleration)
         if self.robust.mu_hold_settled and self.settled and self.mass > self.params.mass_init:

@@ -9,6 +9,9 @@ squeeze's internal forces do not cancel in the sum: a bias of 0.1-0.3 N that mov
 - A *load event* starts when |r - b| exceeds the deadband, load_deadband * m~ g +
   DEADBAND_N: then the load is L = r - b, b stays as it was, and the caller stops feeding
   the weight estimator (G~ stays the weight: neither the push nor the bias leaks into it).
+- A push arrives at once; what grows after its first ONSET frames is the pads' bias growing
+  with the squeeze the load itself called for (a feedback that would wind the grip up to the
+  caps): |L| stays at most the largest |L| of the event's first ONSET frames.
 - The event ends when |r - b| is back inside the deadband, or after `absorb` frames: a load
   that stays that long cannot be told from weight (rice poured in, a mass set down at once),
   so the weight estimate takes it over from then on (no new event for HOLDOFF frames while
@@ -28,6 +31,9 @@ UP = np.array([0.0, 0.0, 1.0])
 
 DEADBAND_N = 0.05
 """[N] the deadband's part that does not scale with the weight (the pads' noise)."""
+
+ONSET = 4
+"""[frames] the load's size is taken from the event's first frames (module doc)."""
 
 TAIL = 10
 """[frames] after a load event ends the object still rings (it slid a little and is caught):
@@ -62,12 +68,13 @@ class ExternalLoad:
         self._seeded = False
         self._holdoff = 0
         self._since = TAIL
+        self._size = 0.0
 
     def adopt_state(self, old: ExternalLoad) -> None:
         self.bias, self.load = old.bias.copy(), old.load.copy()
         self.active, self.onset, self.frames = old.active, old.onset, old.frames
         self._armed, self._seeded, self._holdoff = old._armed, old._seeded, old._holdoff
-        self._since = old._since
+        self._since, self._size = old._since, old._size
 
     @property
     def settling(self) -> bool:
@@ -96,6 +103,11 @@ class ExternalLoad:
             self.onset = not self.active
             self.active = True
             self.frames += 1
+            size = float(np.linalg.norm(excess))
+            if self.frames <= ONSET:
+                self._size = max(self._size if self.frames > 1 else 0.0, size)
+            elif size > self._size:
+                excess = excess * (self._size / size)
             self.load = excess
             self._since = 0
             return self.load

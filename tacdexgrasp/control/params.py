@@ -251,8 +251,9 @@ class RobustParams:
     mu_safety 1, gives the method as it was before them):
     reflex: per-pad slip from the taxel field within one frame (`slip_detector`) tightens
         the grip: every contact's grip floor rises to its measured normal force plus
-        reflex_step [N] (gross slip, a lost contact, a load's onset) or the slipping pad's
-        alone (incipient slip). shear_jump [-], cop_step [m], motion_step [m]: its thresholds.
+        reflex_gain times the weight estimate |G~| [N] (gross slip, a lost contact, a load's
+        onset) or the slipping pad's alone (incipient slip). shear_jump [-], cop_step [m],
+        motion_step [m]: the detector's thresholds.
     external_load: estimate the load beyond the weight (`external_load`), plan for it within
         the force caps, keep it out of G~. load_deadband: a residual beyond this share of
         m~ g is a load; load_absorb [ticks]: a load that lasts longer counts as weight.
@@ -288,7 +289,7 @@ class RobustParams:
     shear_jump: float = bounded(0.3, 0.01, 10.0)
     cop_step: float = bounded(0.0005, 1e-05, 0.01)
     motion_step: float = bounded(0.001, 1e-05, 0.02)
-    reflex_step: float = bounded(0.3, 0.0, GAMMA_UP_MAX)
+    reflex_gain: float = bounded(0.3, 0.0, 3.0)
     external_load: bool = True
     load_deadband: float = bounded(0.25, 0.0, 5.0)
     load_absorb: int = bounded(90, 1, 3000)

@@ -30,8 +30,10 @@ normal forces whose cones hold that torque's tangential forces too.
 
 The reflex (`slip_reflex`, from the estimate): the program supports (1 + load_margin)
 (G~ + L), L the external load; a pad that shows slip in its taxel field gets the grip floor
-f_n + reflex_step at once, and every contact does on gross slip, a lost contact or a load's
-onset (all within the caps). While the friction probe runs (estimate.mu_plan finite) the
+f_n + reflex_gain |G~| at once, and every contact does on gross slip, a lost contact or a load's
+onset (all within the caps), at most once per REFRACTORY ticks per contact (a squeeze that
+rises reshapes the shear field too: without the pause the reflex would feed itself). While
+the friction probe runs (estimate.mu_plan finite) the
 program plans with mu_plan and the grip floors are let go: the probe lowers the squeeze.
 """
 
@@ -59,6 +61,9 @@ from a net force too small to divide by)."""
 MIN_NET_FORCE = 0.05
 """[N] below this measured net force the lever is not updated (nothing is held yet)."""
 
+REFRACTORY = 8
+"""[ticks] after a reflex raised a contact's grip floor, that contact's next raise waits."""
+
 _NO_FORCE = np.zeros(3)
 """(3,) [N] the previous target of a finger that had none."""
 
@@ -79,10 +84,13 @@ class RobustAllocation:
         self.levers: list[np.ndarray] = []
         """The last moment_window levers [m] (world) of the load about the contacts' centroid."""
         self._lever_fingers: tuple[str, ...] = ()
+        self.refractory: dict[str, int] = {}
+        """Ticks until each contact's grip floor may be raised by the reflex again."""
 
     def adopt_state(self, old: RobustAllocation) -> None:
         self.f_prev, self.floor = dict(old.f_prev), dict(old.floor)
         self.levers, self._lever_fingers = list(old.levers), old._lever_fingers
+        self.refractory = dict(getattr(old, "refractory", {}))
 
     def _lever(self, contacts) -> tuple[np.ndarray, np.ndarray]:
         """(arms (m, 3) [m] about the contacts' centroid, mean lever (3,) [m]; module doc)."""
@@ -128,6 +136,9 @@ class RobustAllocation:
         probing = estimate is not None and math.isfinite(estimate.mu_plan)
         reflex = () if estimate is None else estimate.slipping
         every = estimate is not None and estimate.slip_all
+        step = 0.0
+        if estimate is not None and np.all(np.isfinite(estimate.gravity_support)):
+            step = r.reflex_gain * float(np.linalg.norm(estimate.gravity_support))
         for finger, fn, ft, cap in zip(fingers, normal, tangential, caps.tolist(), strict=True):
             floor = self.floor.get(finger, 0.0)
             if probing:
@@ -137,10 +148,13 @@ class RobustAllocation:
                 floor = max(floor, (1.0 + r.slip_gain) * fn)
             else:
                 floor = max(floor - r.grip_relax, 0.0)
-            if every or finger in reflex:
-                floor = max(floor, fn + r.reflex_step)
+            wait = self.refractory.get(finger, 0)
+            if (every or finger in reflex) and wait == 0:
+                floor = max(floor, fn + step)
+                wait = REFRACTORY
                 if finger not in slipping:
                     slipping.append(finger)
+            self.refractory[finger] = max(wait - 1, 0)
             self.floor[finger] = max(min(floor, cap - BOUND_GAP), 0.0)
         for finger in [f for f in self.floor if f not in fingers]:
             del self.floor[finger]

@@ -147,7 +147,7 @@ class RobustEstimator:
 
     def observe(self, obs: Observation) -> Estimate:
         r = self.robust
-        if r.reflex:
+        if r.reflex or r.friction_probe:  # the probe ends on the slip it sees
             reading = self.slip.observe(obs)
             self._slip_armed |= self.settled and self.mass > self.params.mass_init
             self.last_slip = reading if self._slip_armed else SlipReading(signals=reading.signals)
@@ -187,8 +187,9 @@ class RobustEstimator:
             mu_plan = self.probe.observe(obs.contacts.forces_local, self.mu, on_fingers,
                                          disturbed)
             ended = was and not self.probe.probing and self.probe.reason in ("slip", "stall")
-        slip_all = slip.any_gross or (load_on and self.load.onset) or ended
+        slip_all = r.reflex and (slip.any_gross or (load_on and self.load.onset))
         external = self.load.load.copy() if load_on else np.zeros(3)
         settled = self.settled and not self.probe.probing
-        return Estimate(self.mu, mass, support, settled, external, mu_plan, slip.fingers,
-                        bool(slip_all))
+        slipping = slip.fingers if r.reflex else ()
+        return Estimate(self.mu, mass, support, settled, external, mu_plan, slipping,
+                        bool(slip_all or ended))

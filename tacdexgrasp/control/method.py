@@ -31,7 +31,8 @@ class TickReport:
     held: True if the tick could not compute new targets and held the last good ones.
     note: why, when held. ready: the method's grip is ready for the motion to go on (its
     estimates have settled and no contact slips); methods that never wait say True.
-    slipping: the fingers whose contacts the method saw slip this tick (its own detector).
+    slipping: the fingers whose pads the method's own slip detector (the taxel field) saw
+    slip this tick; none for methods without one.
     """
 
     q_target: np.ndarray

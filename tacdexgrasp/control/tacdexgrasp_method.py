@@ -150,7 +150,7 @@ class GraspMethod:
         ready = estimate.settled and not slipping and not held
         return TickReport(
             q_cmd, targets, estimate.mu, estimate.mass, estimate.gravity_support, status,
-            solve_time, held, note, ready, slipping,
+            solve_time, held, note, ready, estimate.slipping,
         )
 
     # -- live tuning ---------------------------------------------------------------------

@@ -40,11 +40,15 @@ def test_side_load_is_averaged_over_its_window_and_forgotten_on_reset():
 def test_mu_at_the_top_quantile_is_numpys_quantile_exactly():
     rng = np.random.default_rng(3)
     for q in (1.0, 0.9, 0.5):
-        est = _estimator(mu_quantile=q, mu_floor=0.05)
+        est = _estimator(mu_quantile=q, mu_floor=0.05, mu_safety=1.0, friction_probe=False)
+        safe = _estimator(mu_quantile=q, mu_floor=0.05, mu_safety=0.9, friction_probe=False)
         for k in range(40):
-            est.observe(observe(frame(k + 1, fn=0.8, ft=tuple(rng.uniform(0.0, 0.4, 2)))))
+            obs = observe(frame(k + 1, fn=0.8, ft=tuple(rng.uniform(0.0, 0.4, 2))))
+            est.observe(obs)
+            safe.observe(obs)
         samples = est.friction.samples
         assert est.mu == max(0.05, float(np.quantile(samples, q)))
+        assert safe.mu == max(0.05, 0.9 * float(np.quantile(samples, q)))  # errs low
 
 
 def test_mean_is_numpys_mean_exactly():
@@ -58,7 +62,9 @@ def test_mean_is_numpys_mean_exactly():
 def test_mass_memory_keeps_the_largest_mass_seen_when_the_load_lifts_off():
     loaded = [observe(frame(k + 1, fn=0.8, ft=(0.4, 0.0))) for k in range(12)]  # 2.4 N up
     unloaded = [observe(frame(k + 13, fn=0.8, ft=(-0.4, 0.0))) for k in range(12)]  # down
-    forgetful, keeping = _estimator(mass_memory=0.0), _estimator(mass_memory=0.9)
+    # the external load estimate would read the sudden lift-off as a load (G~ stays): off here
+    forgetful = _estimator(mass_memory=0.0, external_load=False)
+    keeping = _estimator(mass_memory=0.9, external_load=False)
     for obs in loaded:
         heavy = forgetful.observe(obs).mass
         assert keeping.observe(obs).mass == heavy
@@ -68,7 +74,7 @@ def test_mass_memory_keeps_the_largest_mass_seen_when_the_load_lifts_off():
     assert light < 0.5 * heavy  # without memory m~ follows the load down
     assert kept >= 0.9 * heavy - 1e-12
     keeping.reset()
-    fresh = _estimator(mass_memory=0.0).observe(unloaded[0]).mass
+    fresh = _estimator(mass_memory=0.0, external_load=False).observe(unloaded[0]).mass
     assert keeping.observe(unloaded[0]).mass == fresh
 
 

@@ -3,7 +3,7 @@
 Each frame, for every pad in contact in this frame and the one before:
 
 - shear field change: sum over taxels of |s_k / f_n - s_k,prev / f_n,prev|, s_k each
-  taxel's shear (sensor x, y) [N] and f_n the pad's normal force [N]: the shear field per
+  taxel's shear (sensor x, y) [N] and f_n the taxels' summed normal force [N]: the shear field per
   unit of pressing force, so that a squeeze that scales the whole patch changes nothing. A
   contact that starts to slip, or a load that arrives at it, reshapes it. At `shear_jump` or
   more the pad shows *incipient* slip.
@@ -83,7 +83,7 @@ class SlipDetector:
             if reading is None:
                 continue
             f = c.finger
-            fn = max(reading.normal_force, MIN_NORMAL)
+            fn = max(-float(reading.taxel_sum[2]), MIN_NORMAL)  # the field's own press
             shear[f] = np.asarray(reading.taxel_forces[..., :2], float) / fn
             cops[f] = reading.center_of_pressure()
             points[f] = R.T @ (np.asarray(c.position, float) - p)

@@ -9,8 +9,9 @@ recorded tick, plus what the recorded controller answered (targets, mu~, G~) to 
 with. Recordings of layout version 4 hold all of it (see `recording.layout`); older ones
 raise `MissingObservations`, naming what they lack.
 
-Not consumed by these blocks, so not read: taxel fields (the contacts are derived from
-them on the rig), joint states, the wrist's pose. World frame, SI units, fingers in
+The improved method's slip detector (`control.slip_detector`) also reads the taxel fields,
+the measured joints and the wrist's pose: they are read back too (taxels and poses at float32
+precision). Not read: joint velocities and efforts. World frame, SI units, fingers in
 `types.FINGERS` order.
 """
 
@@ -29,7 +30,7 @@ from tacdexgrasp.control.tactile_contacts import ContactSet
 from tacdexgrasp.recording import layout as L
 from tacdexgrasp.recording.reader import RecordingError, read_recording
 from tacdexgrasp.safe_load import parse_text
-from tacdexgrasp.types import FINGERS, JointState, TactileFrame, WristState
+from tacdexgrasp.types import FINGERS, JointState, PadReading, TactileFrame, WristState
 
 OBSERVED: dict[str, tuple[str, tuple[str, ...]]] = {
     "in_contact": ("which fingers touch", tuple(L.contact_flags(f) for f in FINGERS)),
@@ -46,7 +47,7 @@ COMPARED = ("target_forces", "has_target", "mu_est", "mass_est", "gravity_est")
 """TickRecord fields of the recorded controller's answers (compared with the replay)."""
 
 CONTEXT = ("stage", "method", "contact_points", "mu_true", "mass_true", "q", "wrist_position",
-           "wrist_rotation")
+           "wrist_rotation", "taxels")
 """TickRecord fields read for context (the stage after the tick, the truth where simulated)
 and for the contacts' Jacobians (measured joints and hand pose)."""
 
@@ -157,6 +158,8 @@ class ObservationStream:
     episode: dict
     complete: bool = True
     problem: str = ""
+    taxels: np.ndarray | None = None
+    """(n, 4, rows, cols, 3) [N] the recorded taxel fields (None: not read)."""
     _observations: dict = field(default_factory=dict, compare=False, repr=False)
     """Observations built so far, by row (a second what-if on the stream reuses them)."""
 
@@ -203,13 +206,34 @@ class ObservationStream:
         t = float(self.times[k])
         J = _jacobians(self.q[k], self.wrist_position[k], self.wrist_rotation[k], contacts)
         obs = Observation(
-            TactileFrame(t, int(self.ticks[k]), {}),
-            JointState(t, _NAN16, _NAN16, _NAN16),
-            WristState(t, _NAN3, _NAN33, _NAN3, self.acceleration[k], _NAN3),
+            TactileFrame(t, int(self.ticks[k]), self._pads(k)),
+            JointState(t, np.asarray(self.q[k], float), _NAN16, _NAN16),
+            WristState(t, np.asarray(self.wrist_position[k], float),
+                       np.asarray(self.wrist_rotation[k], float), _NAN3, self.acceleration[k],
+                       _NAN3),
             ContactSet(tuple(contacts), J, {}),
         )
         self._observations[k] = obs
         return obs
+
+    def _pads(self, k: int) -> dict:
+        """Row k's recorded taxel fields as pad readings of the fingers in contact (their
+        resultant the taxels' sum); none where the recording holds no taxels."""
+        if self.taxels is None or self.taxels.ndim != 5 or len(self.taxels) <= k:
+            return {}
+        rows, cols = self.taxels.shape[2:4]
+        positions = _taxel_positions(int(rows), int(cols))
+        return {
+            FINGERS[i]: PadReading(FINGERS[i], np.asarray(self.taxels[k, i], float), positions)
+            for i in np.flatnonzero(self.in_contact[k])
+        }
+
+
+def _taxel_positions(rows: int, cols: int) -> np.ndarray:
+    """(rows, cols, 2) [m] taxel centres of a rows x cols pad (the sensor model's grid)."""
+    from tacdexgrasp.sim.tactile import TactileConfig
+
+    return TactileConfig(rows=rows, cols=cols).taxel_positions()
 
 
 def _missing(rec) -> list[tuple[str, str]]:
@@ -279,6 +303,7 @@ def load_stream(path) -> ObservationStream:
         q=col["q"],
         wrist_position=col["wrist_position"],
         wrist_rotation=col["wrist_rotation"],
+        taxels=col["taxels"],
         episode=dict(rec.episode),
         complete=bool(rec.complete) and not rec.problem,
         problem=str(rec.problem),

@@ -154,3 +154,28 @@ def test_the_probe_raises_mu_toward_but_not_above_the_truth():
     assert probed.success_public
     assert probed.mu_est_over_mu <= 1.0
     assert probed.mu_est_over_mu > floor.mu_est_over_mu + 0.2
+
+
+# -- the cone usage the console draws -----------------------------------------------------------
+def test_a_good_hold_is_not_drawn_as_sliding():
+    from app.console.geometry import ESTIMATE_CAP, cone_usage, ratio_colors
+
+    est = np.array([1.2, 1.2, 0.5, np.nan])  # mu~ errs low: past it, yet holding
+    true = np.array([0.8, np.nan, np.nan, np.nan])
+    slips = np.array([False, False, False, False])
+    usage = cone_usage(est, true, slips)
+    assert usage[0] == 0.8  # the truth where simulated
+    assert usage[1] == ESTIMATE_CAP < 1.0  # hardware: capped while the detector is quiet
+    assert usage[2] == 0.5 and np.isnan(usage[3])
+    red = ratio_colors(np.array([1.0]))[0]
+    assert not any(np.array_equal(c, red) for c in ratio_colors(usage[:3]))
+    assert cone_usage(est, np.full(4, np.nan), np.array([False, True, False, False]))[1] >= 1.0
+
+
+def test_the_recorded_cone_usage_tells_estimate_and_truth_apart():
+    _, records = _run("white_box", "lift_hold")
+    held = [r for r in records if r.stage == "transport" and r.in_contact.any()]
+    k = np.flatnonzero(held[-1].in_contact)
+    r = held[-1]
+    np.testing.assert_allclose(r.force_ratio_true[k] * r.mu_true, r.force_ratio[k] * r.mu_est)
+    assert np.all(r.force_ratio_true[k] < 1.0)  # a good hold, at the true mu

@@ -274,6 +274,15 @@ def test_callback_errors_are_shown(console, viewers):
     wait_until(lambda: notified(a, "load preset refused"), what="the job error")
 
 
+def test_a_slow_preset_listing_does_not_hide_a_newer_one(console):
+    """A listing started before a save but answered after it keeps the saved preset shown."""
+    session = console.loop.session
+    older, newer = session.listing_presets(), session.listing_presets()
+    newer(["p.json"])
+    older([])
+    assert session.preset_names == ["p.json"]
+
+
 def test_presets_and_rebuild(console, viewers, tmp_path):
     (a, ida), _ = viewers
     loop = console.loop

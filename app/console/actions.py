@@ -195,13 +195,14 @@ def _load_preset(session: ConsoleSession, cmd: c.LoadPreset) -> Outcome:
 def _save_preset(session: ConsoleSession, cmd: c.SavePreset) -> Outcome:
     store, params = session.presets, session.params  # the parameters of now, on this thread
     preset_name(cmd.name)
+    show_names = session.listing_presets()
 
     def work():
         return store.save(cmd.name, params), store.names()
 
     def done(result) -> str:
         path, names = result
-        session.preset_names[:] = names
+        show_names(names)
         session.episode.note_event(f"operator: saved preset {path.name}")
         return f"saved preset {path.name} in {store.folder}"
 
@@ -209,8 +210,10 @@ def _save_preset(session: ConsoleSession, cmd: c.SavePreset) -> Outcome:
 
 
 def _list_presets(session: ConsoleSession, cmd: c.ListPresets) -> Outcome:
+    show_names = session.listing_presets()
+
     def done(names) -> str:
-        session.preset_names[:] = names
+        show_names(names)
         return ""
 
     return JobRequest("list presets", session.presets.names, done)

@@ -32,6 +32,10 @@ class ConsoleSession:
         self.overlays: dict[str, bool] = dict.fromkeys(OVERLAYS, True)
         self.presets = PresetStore(presets)
         self.preset_names: list[str] = []
+        self.preset_listing = 0
+        """How many preset listings were started: a listing's result is shown only if no later
+        one has been shown (a slow listing must not overwrite a newer one with an old folder)."""
+        self._preset_listing_shown = 0
         self.recorder = recorder
         self.params_version = 0
         self.params_origin: int | None = None
@@ -40,6 +44,19 @@ class ConsoleSession:
         self.episode: Episode
         self.object_geometry: ObjectGeometry | None = None
         self.install(episode)
+
+    def listing_presets(self):
+        """A callback for the result of a preset listing started now: it sets preset_names
+        unless a later listing's result was already shown."""
+        self.preset_listing += 1
+        ticket = self.preset_listing
+
+        def show(names: list[str]) -> None:
+            if ticket > self._preset_listing_shown:
+                self._preset_listing_shown = ticket
+                self.preset_names[:] = names
+
+        return show
 
     # -- the episode -----------------------------------------------------------------------------
     @staticmethod

@@ -174,11 +174,13 @@ def test_an_off_centre_object_is_grasped_again_over_its_centre_of_mass():
 
 
 def test_a_probe_that_does_not_fire_changes_nothing():
+    """The probe alone: with the slip reflex on, its raise in the lift's first millimetres
+    tilts this pack 0.7 deg and the probe reads a pivot (docs/reflex.md, known limits)."""
     from tacdexgrasp.episode import Episode, EpisodeConfig
 
     def run(on: bool):
         config = EpisodeConfig(object="juice_pack", method="robust", seed=1, vary_object=True)
-        params = config.params.with_changes(com_probe=on)
+        params = config.params.with_changes(com_probe=on, reflex=False)
         return Episode(EpisodeConfig(object="juice_pack", method="robust", seed=1,
                                      vary_object=True, params=params)).run()
 

@@ -149,7 +149,7 @@ def test_a_push_down_does_not_leak_into_the_weight():
 def test_the_probe_raises_mu_toward_but_not_above_the_truth():
     """The soft toy (true mu about 1.04) stayed at the 0.4 floor: the probe lifts mu~ toward
     the truth and keeps it below; the toy is still held."""
-    probed, _ = _run("soft_toy", "lift_hold")
+    probed, _ = _run("soft_toy", "lift_hold", friction_probe=True)  # off by default
     floor, _ = _run("soft_toy", "lift_hold", friction_probe=False)
     assert probed.success_public
     assert probed.mu_est_over_mu <= 1.0

@@ -7,7 +7,9 @@ squeeze's internal forces do not cancel in the sum: a bias of 0.1-0.3 N that mov
 
 - While no load acts, the bias b follows r (exponential mean, BIAS_RATE per frame).
 - A *load event* starts when |r - b| exceeds the deadband, load_deadband * m~ g +
-  DEADBAND_N: then the load is L = r - b, b stays as it was, and the caller stops feeding
+  DEADBAND_N, and r jumped by at least JUMP times the deadband since the frame before (a
+  push arrives at once; rice poured in over half a second is weight, which the weight
+  estimate follows): then the load is L = r - b, b stays as it was, and the caller stops feeding
   the weight estimator (G~ stays the weight: neither the push nor the bias leaks into it).
 - A push arrives at once; what grows after its first ONSET frames is the pads' bias growing
   with the squeeze the load itself called for (a feedback that would wind the grip up to the
@@ -39,6 +41,9 @@ TAIL = 10
 """[frames] after a load event ends the object still rings (it slid a little and is caught):
 the weight estimate takes no samples for this long (`settling`)."""
 
+JUMP = 0.5
+"""A load event starts only on a jump of the residual of this share of the deadband."""
+
 HOLDOFF = 15
 """[frames] after a load is absorbed, no new event (the weight estimate takes it over)."""
 
@@ -69,12 +74,14 @@ class ExternalLoad:
         self._holdoff = 0
         self._since = TAIL
         self._size = 0.0
+        self._previous: np.ndarray | None = None
 
     def adopt_state(self, old: ExternalLoad) -> None:
         self.bias, self.load = old.bias.copy(), old.load.copy()
         self.active, self.onset, self.frames = old.active, old.onset, old.frames
         self._armed, self._seeded, self._holdoff = old._armed, old._seeded, old._holdoff
         self._since, self._size = old._since, old._size
+        self._previous = old._previous
 
     @property
     def settling(self) -> bool:
@@ -96,9 +103,11 @@ class ExternalLoad:
         excess = residual - self.bias
         band = self.deadband * mass * GRAVITY + DEADBAND_N
         self._holdoff = max(self._holdoff - 1, 0)
+        previous, self._previous = self._previous, residual
         outside = bool(self._armed and np.linalg.norm(excess) > band)
-        if self._holdoff and not self.active:
-            outside = False
+        if not self.active:
+            jumped = previous is not None and np.linalg.norm(residual - previous) > JUMP * band
+            outside = outside and jumped and not self._holdoff
         if outside and self.frames < self.absorb:
             self.onset = not self.active
             self.active = True

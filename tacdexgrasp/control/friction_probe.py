@@ -17,7 +17,9 @@ the fingers and nothing disturbs the grip for `wait` frames:
    MAX_FRAMES; the ratios of the last LAG frames before a disturbance are not kept (the slip
    may have begun in them).
 
-Then the learned value is handed to the estimator (which takes mu_safety of it) and mu_plan
+It waits for the hand to stand still (the lift's gate, which waits for it, or a hold), so
+that it does not weaken the grip while the centre-of-mass probe watches the moving lift. Then
+the learned value is handed to the estimator (which takes mu_safety of it) and mu_plan
 is NaN again: the allocation plans with mu~ and the squeeze comes back with that margin. One
 probe per grasp. The probe sees only measured forces, never the simulation's friction.
 """
@@ -83,17 +85,18 @@ class FrictionProbe:
         self.learned = self.best if self.best > 0.0 else None
 
     def observe(self, forces_local: np.ndarray, mu: float, settled: bool,
-                disturbed: bool) -> float:
+                disturbed: bool, still: bool = True) -> float:
         """One frame: the contacts' measured local forces (m, 3) [N] (f_n first), the estimate
         mu~, whether the weight has settled on the fingers, whether the grip is disturbed
-        this frame; the mu the allocation plans with (NaN: mu~)."""
+        this frame, whether the hand stands still; the mu the allocation plans with (NaN:
+        mu~)."""
         if self.state == "done":
             return self.mu_plan
         f = np.asarray(forces_local, float).reshape(-1, 3)
         loaded = f[:, 0] > self.threshold
         ratio = np.hypot(f[loaded, 1], f[loaded, 2]) / f[loaded, 0] if loaded.any() else None
         if self.state == "wait":
-            self.quiet = self.quiet + 1 if (settled and not disturbed) else 0
+            self.quiet = self.quiet + 1 if (settled and still and not disturbed) else 0
             if self.quiet >= self.wait and ratio is not None:
                 self.state, self.mu_plan, self.frames = "lower", float(mu), 0
             return self.mu_plan

@@ -314,7 +314,7 @@ class RobustParams:
     load_deadband: float = bounded(0.25, 0.0, 5.0)
     load_absorb: int = bounded(90, 1, 3000)
     mu_safety: float = bounded(0.9, 0.5, 1.0)
-    friction_probe: bool = True
+    friction_probe: bool = False
     probe_wait: int = bounded(10, 1, 300)
     probe_step: float = bounded(0.05, 0.005, 0.5)
     probe_step_ticks: int = bounded(2, 1, 30)

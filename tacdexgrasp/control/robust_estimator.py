@@ -18,9 +18,13 @@
   mass_init (the weight is on the fingers).
 - the reflex and the probe (`slip_reflex`): `reflex` runs the per-pad slip detector;
   `external_load` estimates the load beyond the weight and stops feeding the weight estimate
-  while one acts (G~ stays the weight); mu~ is mu_safety times the larger of the window
-  quantile and the friction probe's value; while the probe runs, the estimate is not settled
-  (a gated lift waits for it) and mu_plan tells the allocation the friction to plan with.
+  while one acts (G~ stays the weight). The slip verdicts count only while every pad that read
+  in the grasp's first frame still reads: with a pad out of use its finger holds still, and
+  raising the others' grip against it pushes the object, so the reflex stands down. mu~ is
+  mu_safety times the larger of the window quantile and the friction probe's value; until the
+  probe has run (the hand standing still), the estimate is not settled once the weight is on
+  the fingers (a gated lift waits for it), and mu_plan tells the allocation the friction to
+  plan with.
 """
 
 from __future__ import annotations
@@ -39,6 +43,9 @@ from tacdexgrasp.control.slip_detector import SlipDetector, SlipReading
 from tacdexgrasp.types import GRAVITY
 
 UP = np.array([0.0, 0.0, 1.0])
+
+STILL = 0.002
+"""[m/s] below this wrist speed the hand stands still (the friction probe may run)."""
 _HORIZONTAL = np.array([1.0, 1.0, 0.0])
 
 
@@ -71,6 +78,7 @@ class RobustEstimator:
         self.last_slip = SlipReading()
         """The slip detector's last reading (for traces)."""
         self._slip_armed = False
+        self._slip_pads: frozenset[str] | None = None
         """Slip counts once the weight has settled on the fingers (before, the contacts are
         still forming: a quiet hold's shear change stays below 0.1, a squeeze that is still
         rising reaches 0.5-1)."""
@@ -83,6 +91,7 @@ class RobustEstimator:
         self.probe.reset()
         self.last_slip = SlipReading()
         self._slip_armed = False
+        self._slip_pads: frozenset[str] | None = None
         self.side_loads.clear()
         self.largest_mass = 0.0
         self.mu_held = False
@@ -99,6 +108,7 @@ class RobustEstimator:
         for block in ("slip", "load", "probe"):
             getattr(self, block).adopt_state(getattr(old, block))
         self.last_slip, self._slip_armed = old.last_slip, old._slip_armed
+        self._slip_pads = old._slip_pads
 
     @property
     def mu(self) -> float:
@@ -149,8 +159,12 @@ class RobustEstimator:
         r = self.robust
         if r.reflex or r.friction_probe:  # the probe ends on the slip it sees
             reading = self.slip.observe(obs)
+            if self._slip_pads is None:
+                self._slip_pads = frozenset(obs.frame.pads)
             self._slip_armed |= self.settled and self.mass > self.params.mass_init
-            self.last_slip = reading if self._slip_armed else SlipReading(signals=reading.signals)
+            whole = self._slip_pads <= obs.frame.pads.keys()
+            quiet = SlipReading(signals=reading.signals)
+            self.last_slip = reading if whole and self._slip_armed else quiet
         if r.external_load and len(obs.contacts):  # before the weight takes this frame
             on_fingers = self.settled and self.mass > self.params.mass_init
             mass_before = max(self.mass, r.mass_memory * self.largest_mass)
@@ -184,12 +198,15 @@ class RobustEstimator:
         if r.friction_probe and len(obs.contacts):
             was = self.probe.probing
             on_fingers = self.settled and self.mass > self.params.mass_init
+            still = bool(np.linalg.norm(obs.wrist.velocity) < STILL)
             mu_plan = self.probe.observe(obs.contacts.forces_local, self.mu, on_fingers,
-                                         disturbed)
+                                         disturbed, still)
             ended = was and not self.probe.probing and self.probe.reason in ("slip", "stall")
         slip_all = r.reflex and (slip.any_gross or (load_on and self.load.onset))
         external = self.load.load.copy() if load_on else np.zeros(3)
-        settled = self.settled and not self.probe.probing
+        settled = self.settled
+        if r.friction_probe and self.probe.state != "done" and self.mass > self.params.mass_init:
+            settled = False  # a gated lift waits for the probe (up to its gate_timeout)
         slipping = slip.fingers if r.reflex else ()
         return Estimate(self.mu, mass, support, settled, external, mu_plan, slipping,
                         bool(slip_all or ended))

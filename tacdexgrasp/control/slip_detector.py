@@ -12,7 +12,9 @@ Each frame, for every pad in contact in this frame and the one before:
   joints): the object moving over the pad. At `cop_step` / `motion_step` or more the pad
   shows *gross* slip.
 - a pad that was in contact and is no longer, while another still is: the object leaves it
-  (gross slip of the grasp as a whole).
+  (gross slip of the grasp as a whole). Only a pad that reads this frame, and reads finite
+  forces, can be lost: a pad missing from the frame (a dropout) or reading NaN is a sensor
+  fault (`sensor_health`), not the object leaving it.
 
 Nothing here sees the simulation's truth: only the frame's taxels, the contacts built from it
 and the measured wrist pose.
@@ -102,6 +104,13 @@ class SlipDetector:
                 incipient.append(f)
             if cop_step >= self.cop_step or moved >= self.motion_step:
                 gross.append(f)
-        lost = tuple(f for f in self._shear if f not in shear) if shear else ()
+        lost = tuple(f for f in self._shear if f not in shear and _reads(obs, f)) if shear else ()
         self._shear, self._cop, self._point, self._q = shear, cops, points, q
         return SlipReading(tuple(incipient), tuple(gross), lost, signals)
+
+
+def _reads(obs: Observation, finger: str) -> bool:
+    """Whether the finger's pad is in this frame with finite forces (a dropped or NaN pad tells
+    nothing about the object)."""
+    reading = obs.frame.pads.get(finger)
+    return reading is not None and bool(np.isfinite(reading.taxel_sum).all())

@@ -20,11 +20,10 @@ from tacdexgrasp.whatif.stream import load_stream
 
 pytestmark = pytest.mark.xdist_group("whatif")  # module fixtures, tests in order
 
-REFLEX_OFF = {"reflex": False, "friction_probe": False}
-"""The improved method's slip detector reads the taxel field, the joints and the wrist pose:
-the replay rebuilds them from the recording, but its slip verdicts do not yet match the
-recorded run's (issue 24, open), so the faithfulness checks record the method without the
-blocks that read them (the external load estimate, which reads only the contacts, stays on)."""
+PUSH = (1.2, (0.0, 0.5, 0.0), 0.3)
+"""(time after the transport starts [s], force (3,) [N], duration [s]): the push the improved
+method's recording takes, so that its taxel slip reflex and external load estimate act in
+the recording the faithfulness checks replay (the `push` scenario's event)."""
 
 TRANSPORT_S = 2.5
 """[s] of the transport stage recorded (after the grasp): the lift's first part."""
@@ -33,11 +32,8 @@ TRANSPORT_S = 2.5
 def _record(directory, method: str) -> tuple:
     """A short episode (grasp, then TRANSPORT_S of lift) recorded to `directory`; the file and
     the TickRecords."""
-    params = ControllerParams()
-    if method == "robust":  # the taxel-field reflex does not replay exactly yet (REFLEX_OFF)
-        params = params.with_changes(**REFLEX_OFF)
     config = EpisodeConfig(object="white_box", method=method, scenario="lift_hold",
-                           params=params)
+                           params=ControllerParams())
     episode = Episode(config)
     records: list[TickRecord] = []
     with Recorder.for_episode(config, directory=directory) as rec:
@@ -54,8 +50,12 @@ def _record(directory, method: str) -> tuple:
             tick()
         assert episode.stage == Stage.GRASPED, episode.failure
         episode.transport()
-        end = episode.rig.time + TRANSPORT_S
-        while episode.stage == Stage.TRANSPORT and episode.rig.time < end:
+        start = episode.rig.time
+        pushed = method != "robust"
+        while episode.stage == Stage.TRANSPORT and episode.rig.time < start + TRANSPORT_S:
+            if not pushed and episode.rig.time >= start + PUSH[0]:
+                episode.push(np.array(PUSH[1]), PUSH[2])
+                pushed = True
             tick()
         path = rec.finish(episode.metrics.result())
     return path, records
@@ -68,12 +68,12 @@ def recordings(tmp_path_factory):
     return {m: _record(directory, m) for m in ("tacdexgrasp", "robust")}
 
 
-FAITHFUL = {"tacdexgrasp": 1e-6, "robust": 1e-4}
+FAITHFUL = {"tacdexgrasp": 1e-6, "robust": 1e-6}
 """[N] largest target difference of a replay with the recorded parameters. The paper's
-blocks read only what the recording keeps exactly; the improved method's force caps read the
-contacts' Jacobians, which the replay recomputes from the float32 hand pose and contact
-points of the recording (and the solver returns a perturbed problem's answer to its own
-tolerance, about 1e-5 N)."""
+blocks read only what the recording keeps exactly; the improved method's force caps, moment
+balance and slip detector read the contact points, the hand pose and the taxels, which the
+recording keeps as float32 (its slip verdicts and estimates come out the same; the targets
+within about 1e-7 N)."""
 
 
 @pytest.mark.parametrize("method", ["tacdexgrasp", "robust"])
@@ -88,12 +88,25 @@ def test_replay_with_the_recorded_parameters_reproduces_the_targets(recordings, 
     assert faithfulness(stream, trace) <= tolerance
     assert np.allclose(trace.mu[trace.stepped], stream.mu_est[trace.stepped], atol=1e-9)
     assert np.allclose(trace.gravity[trace.stepped], stream.gravity_est[trace.stepped], atol=1e-9)
-    reused = replay(stream)  # the recorded estimates stand in for the estimator
-    assert reused.reused_estimates and faithfulness(stream, reused) <= tolerance
+    # the recorded estimates stand in for the estimator where the recording keeps all of them:
+    # not the improved method's reflex parts (slip of the whole grip, the external load)
+    reused = replay(stream)
+    assert reused.reused_estimates == (method == "tacdexgrasp")
+    assert faithfulness(stream, reused) <= tolerance
     result = run_whatif(path, "recorded", check=True)
     assert result.faithfulness_n <= tolerance
     assert result.comparison.changed == {}
     assert result.comparison.max_target_change_n <= tolerance
+
+
+def test_the_reflex_acted_in_the_replayed_recording(recordings):
+    """The faithfulness check of the improved method covers its taxel slip reflex and its
+    external load estimate: both acted in the recording (the push), and their estimate parts,
+    which the recording does not keep, would change the targets if left out."""
+    path, records = recordings["robust"]
+    assert sum(bool(r.slipping.any()) for r in records) >= 2
+    stream = load_stream(path)
+    assert faithfulness(stream, replay(stream, reuse_estimates=True)) > 0.05
 
 
 def test_the_forked_estimator_pass_gives_the_same_numbers(recordings):
@@ -155,7 +168,7 @@ def test_a_preset_file_and_the_cli_output(recordings, tmp_path, capsys):
     from tacdexgrasp.control.params import ControllerParams
 
     path, _ = recordings["robust"]
-    preset = ControllerParams().with_changes(beta2=0.5, **REFLEX_OFF).save(tmp_path / "soft.json")
+    preset = ControllerParams().with_changes(beta2=0.5).save(tmp_path / "soft.json")
     out = tmp_path / "plots"
     assert main(["whatif", str(path), "--params", str(preset), "--out", str(out)]) == 0
     text = capsys.readouterr().out

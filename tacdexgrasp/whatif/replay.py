@@ -18,7 +18,8 @@ pass runs in a forked process while this one steps the allocator (`replay(parall
 what-if of an estimator parameter costs about what one of an allocator parameter does. When
 the what-if changes no parameter the estimator reads (and keeps the method), the estimator
 would see what it saw and answer what it answered: the recorded estimates (exact, float64)
-then stand in for it (`reuse_estimates`).
+then stand in for it (`reuse_estimates`), where the recording keeps every part of them the
+allocator reads (not the improved method's reflex parts: `UNRECORDED_ESTIMATES`).
 
 Open loop: the recorded contacts do not respond to the replayed targets. The tracker (force
 PID) is left out: what it would command depends on forces that would then have been
@@ -142,19 +143,39 @@ class BlockReplay:
         return estimate, allocation.targets, allocation.status, False
 
 
+UNRECORDED_ESTIMATES = ("reflex", "external_load", "friction_probe")
+"""`RobustParams` switches under which the improved method's estimate carries parts the
+recording does not keep (the slip reflex's slip_all, the external load, the probe's mu_plan;
+the allocator reads them): the recorded mu~, m~ and G~ cannot then stand in for the
+estimator."""
+
+
+def _estimate_recorded(name: str, params: ControllerParams) -> bool:
+    """Whether the recording keeps every part of method `name`'s estimate that its allocator
+    reads, with `params` (mu~, m~ and G~ are recorded; see UNRECORDED_ESTIMATES)."""
+    if "robust" not in COMPOSITIONS[name].reads["estimator"]:
+        return True
+    return not any(getattr(params.robust, switch) for switch in UNRECORDED_ESTIMATES)
+
+
 def estimates_unchanged(
     stream: ObservationStream, params: ControllerParams | None, method: str | None
 ) -> bool:
     """Whether the replayed estimator would see what the recorded one saw with the same
     parameters at every tick (the same method, no change to a block it reads): open loop,
-    it would then give the recorded estimates exactly, and those can stand in for it."""
+    it would then give the recorded estimates exactly, and those can stand in for it where
+    the recording keeps all of them (`_estimate_recorded`)."""
     if method is not None and any(m != method for m in stream.method):
         return False
+    recorded_params = {id(p): p for p in stream.params}.values()
+    for name in set(stream.method):
+        if not all(_estimate_recorded(name, p) for p in recorded_params):
+            return False
     if params is None:
         return True
     for name in set(stream.method):
         reads = COMPOSITIONS[name].reads["estimator"]
-        for recorded in {id(p): p for p in stream.params}.values():
+        for recorded in recorded_params:
             if any(getattr(recorded, b) != getattr(params, b) for b in reads):
                 return False
     return True

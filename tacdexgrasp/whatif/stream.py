@@ -11,7 +11,10 @@ raise `MissingObservations`, naming what they lack.
 
 The improved method's slip detector (`control.slip_detector`) also reads the taxel fields,
 the measured joints and the wrist's pose: they are read back too (taxels and poses at float32
-precision). Not read: joint velocities and efforts. World frame, SI units, fingers in
+precision; its slip verdicts come out as the recorded run's). The recording keeps the raw
+frame's taxels, the controller saw the checked frame (`sensor_health`): the two are the same
+while no pad is faulty; a pad taken out of use, a dropout filled or a stand-in is not
+rebuilt. Not read: joint velocities and efforts. World frame, SI units, fingers in
 `types.FINGERS` order.
 """
 
@@ -28,6 +31,7 @@ from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import ControllerParams, recorded_params
 from tacdexgrasp.control.tactile_contacts import ContactSet
 from tacdexgrasp.recording import layout as L
+from tacdexgrasp.recording.mapping import FIELDS
 from tacdexgrasp.recording.reader import RecordingError, read_recording
 from tacdexgrasp.safe_load import parse_text
 from tacdexgrasp.types import FINGERS, JointState, PadReading, TactileFrame, WristState
@@ -217,15 +221,16 @@ class ObservationStream:
         return obs
 
     def _pads(self, k: int) -> dict:
-        """Row k's recorded taxel fields as pad readings of the fingers in contact (their
-        resultant the taxels' sum); none where the recording holds no taxels."""
+        """Row k's recorded taxel fields as pad readings of every finger (their resultant the
+        taxels' sum), as the checked frame holds them when no pad is faulty; none where the
+        recording holds no taxels."""
         if self.taxels is None or self.taxels.ndim != 5 or len(self.taxels) <= k:
             return {}
         rows, cols = self.taxels.shape[2:4]
         positions = _taxel_positions(int(rows), int(cols))
         return {
-            FINGERS[i]: PadReading(FINGERS[i], np.asarray(self.taxels[k, i], float), positions)
-            for i in np.flatnonzero(self.in_contact[k])
+            f: PadReading(f, np.asarray(self.taxels[k, i], float), positions)
+            for i, f in enumerate(FINGERS)
         }
 
 
@@ -257,15 +262,21 @@ def _parse_params(texts: list[str], fallback: dict) -> tuple[ControllerParams, .
     return tuple(out)
 
 
+def _entities(names) -> set[str]:
+    """The recording entities that hold the TickRecord fields `names` (the joints, the hand
+    pose and the taxels included: a field read without its entities comes back as its
+    fill, NaN or zeros)."""
+    wanted = set(names)
+    return {e for f in FIELDS if f.name in wanted for e in f.codec.entities()}
+
+
 def load_stream(path) -> ObservationStream:
     """Read the observations of the recording at `path` (see module doc).
 
     Raises RecordingError for a file that is no readable recording, MissingObservations
     for one without the observation entities (an older layout, or another writer)."""
-    entities = {e for _, es in OBSERVED.values() for e in es}
-    entities |= {L.force_target(f) for f in FINGERS} | {L.MU, L.MASS, L.GRAVITY_EST}
-    entities |= {L.STAGE, L.METHOD, L.CONTACTS}
-    rec = read_recording(path, entities=entities)
+    names = (*OBSERVED, *COMPARED, *CONTEXT)
+    rec = read_recording(path, entities=_entities(names))
     if len(rec) == 0:
         raise RecordingError(f"{rec.path}: the recording holds no ticks")
     missing = _missing(rec)
@@ -278,7 +289,6 @@ def load_stream(path) -> ObservationStream:
             "hold them: record the episode again",
             tuple(e for e, _ in missing),
         )
-    names = (*OBSERVED, *COMPARED, *CONTEXT)
     col = rec.fields(names)
     return ObservationStream(
         path=rec.path,

@@ -3,11 +3,12 @@
     python3 examples/custom_object_and_method.py [--scenario lift_hold] [--seed 0]
 
 The object is an `ObjectSpec` (SI units; the same fields as an object file, docs/usage.md).
-The method is a `Composition`: a builder per block, each a function of (params, lower,
-upper) joint limits, and the parameter blocks each reads (a live change of those rebuilds
-it). Here the improved method's estimator (robust mu~ and G~) is combined with the paper's
-cone program and force PID; registering it under a name makes it a method like the built-in
-ones (`EpisodeConfig(method=...)`).
+The method is a `Composition`: a block class for each stage, each building itself from the
+parameters (`build(params, lower, upper)`, lower and upper the joint limits) and naming the
+parameter blocks it reads (`reads`: a live change of those rebuilds it). Here the improved
+method's estimator (robust mu~ and G~) is combined with the paper's cone program and force
+PID; registering it under a name makes it a method like the built-in ones
+(`EpisodeConfig(method=...)`).
 """
 
 from __future__ import annotations
@@ -15,8 +16,12 @@ from __future__ import annotations
 import argparse
 
 from tacdexgrasp.control import registry
+from tacdexgrasp.control.closing import ContactClosing
+from tacdexgrasp.control.cone_allocation import ConeAllocation
 from tacdexgrasp.control.params import ControllerParams
+from tacdexgrasp.control.robust_estimator import RobustEstimator
 from tacdexgrasp.control.tacdexgrasp_method import Composition
+from tacdexgrasp.control.trackers import PidTracker
 from tacdexgrasp.episode import Episode, EpisodeConfig
 from tacdexgrasp.sim.objects import ObjectSpec
 
@@ -34,12 +39,10 @@ MUG = ObjectSpec(
 
 ROBUST_ESTIMATE_PAPER_ALLOCATION = Composition(
     name="robust-estimate",
-    closing=registry.contact_closing,
-    estimator=registry.robust_estimator,
-    allocator=registry.cone_allocation,
-    tracker=registry.pid_tracker,
-    reads={"estimator": ("estimator", "robust"), "allocator": ("allocator",),
-           "tracker": ("tracker",)},
+    closing=ContactClosing,
+    estimator=RobustEstimator,
+    allocator=ConeAllocation,
+    tracker=PidTracker,
 )
 
 

@@ -28,6 +28,35 @@ def test_ablations_are_block_swaps():
     assert bodex.allocator is None and isinstance(bodex.estimator, BlindEstimator)
 
 
+class _Reading:
+    """ControllerParams that note the top-level fields read through them."""
+
+    def __init__(self, params: ControllerParams) -> None:
+        self._params, self.read = params, set()
+
+    def __getattr__(self, name):
+        self.read.add(name)
+        return getattr(self._params, name)
+
+
+@pytest.mark.parametrize("method", sorted(COMPOSITIONS))
+def test_each_block_reads_what_it_declares(method):
+    """A block's `reads` (the parameter blocks whose live change rebuilds it) are exactly the
+    fields its `build` takes from the parameters: a block that started reading another would
+    otherwise miss that block's live changes."""
+    composition = COMPOSITIONS[method]
+    for block in ("closing", "estimator", "allocator", "tracker"):
+        cls = getattr(composition, block)
+        if cls is None:
+            assert composition.reads(block) == ()
+            continue
+        params = _Reading(ControllerParams())
+        extra = (np.zeros(16), np.full(16, 0.1), FINGERS) if block == "closing" else ()
+        built = cls.build(params, KIN.lower, KIN.upper, *extra)
+        assert isinstance(built, cls)
+        assert params.read == set(composition.reads(block)), (method, block)
+
+
 def test_every_default_lives_in_the_params():
     """The blocks take their settings from ControllerParams, not from defaults of their own."""
     p = ControllerParams()

@@ -70,6 +70,48 @@ def test_solver_failure_falls_back_to_the_last_good_targets(monkeypatch):
     assert np.all(np.isfinite(report.q_target))
 
 
+def test_a_solver_status_with_per_contact_caps_reaches_the_tick():
+    """The improved method caps each contact on its own (gamma_up an array): a solve that
+    stops short (Clarabel's iteration limit) holds the last targets and the tick names
+    Clarabel's status and the caps, not a formatting error of the error path."""
+    from tacdexgrasp.control.socp import SocpAllocator
+
+    method = started("robust")
+    good = method.transport_step(observe(frame(1)))
+    assert not good.held and good.solver_status == "Solved"
+    method.allocator.solver = SocpAllocator(settings={"max_iter": 1})
+    report = method.transport_step(observe(frame(2)))
+    assert report.held and report.solver_status == "MaxIterations"
+    assert "Clarabel status MaxIterations" in report.note and "(max of 4)" in report.note
+    assert set(report.target_forces) == set(good.target_forces)
+
+
+def test_the_whatif_replay_steps_as_the_loop(monkeypatch):
+    """The replay's step is the loop's (`allocate_or_hold`): the same targets, and on a
+    failure the same held targets and status."""
+    from tacdexgrasp.whatif.replay import BlockReplay
+
+    method = started("tacdexgrasp")
+    blocks = BlockReplay("tacdexgrasp", method.params)
+    blocks.reset()
+
+    def fail(problem):
+        raise AllocationError("injected", problem, "NumericalError")
+
+    for k in (1, 2, 3):
+        if k == 3:
+            monkeypatch.setattr(method.allocator.solver, "solve", fail)
+            monkeypatch.setattr(blocks.allocator.solver, "solve", fail)
+        obs = observe(frame(k, ft=(0.05 * k, 0.1)))
+        report = method.transport_step(obs)
+        _, targets, status, held = blocks.step(obs, 1.0 / 30.0)
+        assert (status, held) == (report.solver_status, report.held)
+        assert targets.keys() == report.target_forces.keys()
+        for f, t in targets.items():
+            np.testing.assert_array_equal(t, report.target_forces[f])
+    assert held and status == "NumericalError"
+
+
 def test_nan_readings_are_rejected_and_never_reach_the_targets():
     method = started("tacdexgrasp")
     obs = observe(frame(1, nan_finger="index"))

@@ -4,12 +4,16 @@ Each transport tick: an `Estimator` turns the tactile contacts into estimates (m
 `Allocator` turns the estimates into target forces per finger, a `Tracker` turns the targets
 into joint targets. A method (`tacdexgrasp_method.GraspMethod`) composes one of each with a
 closing block for the grasping stage; the ablations and baselines are block swaps.
+
+Every block class says what it reads: `reads`, the `ControllerParams` blocks (field names)
+its `build(params, lower, upper)` takes (a live change of one of them rebuilds the block),
+`lower` / `upper` the joint limits [rad] (None where no tracker needs them).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -49,6 +53,12 @@ class Allocation:
 
 
 class Estimator(Protocol):
+    reads: ClassVar[tuple[str, ...]]
+
+    @classmethod
+    def build(cls, params, lower, upper) -> Estimator:
+        """The block with `params` (the blocks named in `reads`)."""
+
     def reset(self) -> None:
         """Forget every observation (a new grasp)."""
 
@@ -60,6 +70,12 @@ class Estimator(Protocol):
 
 
 class Allocator(Protocol):
+    reads: ClassVar[tuple[str, ...]]
+
+    @classmethod
+    def build(cls, params, lower, upper) -> Allocator:
+        """The block with `params` (the blocks named in `reads`)."""
+
     def reset(self) -> None:
         """Forget the previous targets (a new grasp)."""
 
@@ -74,6 +90,12 @@ class Allocator(Protocol):
 
 
 class Tracker(Protocol):
+    reads: ClassVar[tuple[str, ...]]
+
+    @classmethod
+    def build(cls, params, lower, upper) -> Tracker:
+        """The block with `params` (the blocks named in `reads`)."""
+
     def reset(self) -> None:
         """Forget integrators and references (a new grasp)."""
 
@@ -89,6 +111,12 @@ class Tracker(Protocol):
 
 class BlindEstimator:
     """No estimates (methods that do not estimate mu and G)."""
+
+    reads = ()
+
+    @classmethod
+    def build(cls, p, lower, upper) -> BlindEstimator:
+        return cls()
 
     def reset(self) -> None:
         return None

@@ -10,11 +10,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.leap_hand import finger_mask
 
 
 class SqueezeClosing:
     """Interpolate from the pregrasp to the squeeze pose in n1 steps, then hold it."""
+
+    reads = ("closing",)
+
+    @classmethod
+    def build(cls, p: ControllerParams, lower, upper, q_pregrasp, dq_grasp, fingers):
+        return cls(q_pregrasp, dq_grasp, fingers, p.closing.n1, p.closing.squeeze_eta,
+                   lower, upper)
 
     def __init__(self, q_pregrasp, dq_grasp, fingers, n1: int, eta: float, lower, upper):
         self.q_pregrasp = np.asarray(q_pregrasp, float).copy()

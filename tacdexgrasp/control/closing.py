@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.leap_hand import FINGER_JOINTS
 
 
@@ -19,6 +20,13 @@ class ContactClosing:
     stage ends when every used finger is in contact, or after n1 (1 + overshoot) steps, a
     finger being allowed to close up to (1 + overshoot) dq_grasp to find the surface.
     """
+
+    reads = ("closing",)
+
+    @classmethod
+    def build(cls, p: ControllerParams, lower, upper, q_pregrasp, dq_grasp, fingers):
+        return cls(q_pregrasp, dq_grasp, fingers, p.closing.n1, p.closing.closing_overshoot,
+                   lower, upper)
 
     def __init__(self, q_pregrasp, dq_grasp, fingers, n1: int, overshoot: float, lower, upper):
         self.q_pregrasp = np.asarray(q_pregrasp, float).copy()

@@ -12,13 +12,19 @@ import numpy as np
 from tacdexgrasp.control.allocation import AllocationProblem, tighten_lower_bounds
 from tacdexgrasp.control.blocks import Allocation, Estimate
 from tacdexgrasp.control.method import Observation
-from tacdexgrasp.control.params import AllocatorParams
+from tacdexgrasp.control.params import AllocatorParams, ControllerParams
 from tacdexgrasp.control.pyramid import PyramidAllocator
 from tacdexgrasp.control.socp import SocpAllocator
 
 
 class ConeAllocation:
     """Allocator block: min ||sum f - G~||^2 + beta1 ||f - f_prev||^2 + beta2 ||f||^2 in cones."""
+
+    reads = ("allocator",)
+
+    @classmethod
+    def build(cls, p: ControllerParams, lower, upper) -> ConeAllocation:
+        return cls(p.allocator)
 
     def __init__(self, params: AllocatorParams) -> None:
         self.params = params

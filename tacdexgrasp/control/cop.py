@@ -20,11 +20,17 @@ import numpy as np
 
 from tacdexgrasp.control.blocks import Allocation, Estimate
 from tacdexgrasp.control.method import Observation
-from tacdexgrasp.control.params import SlipGripParams
+from tacdexgrasp.control.params import ControllerParams, SlipGripParams
 
 
 class SlipGrip:
     """Allocator block of the COP baseline (see module doc)."""
+
+    reads = ("slip_grip", "allocator", "contact_threshold")
+
+    @classmethod
+    def build(cls, p: ControllerParams, lower, upper) -> SlipGrip:
+        return cls(p.slip_grip, p.allocator.gamma_up, p.contact_threshold)
 
     def __init__(self, params: SlipGripParams, gamma_up: float, contact_threshold: float):
         self.params = params

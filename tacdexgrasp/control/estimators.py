@@ -24,7 +24,7 @@ from ..types import GRAVITY
 from .blocks import Estimate
 from .contact import Contact
 from .method import Observation
-from .params import EstimatorParams
+from .params import ControllerParams, EstimatorParams
 
 UP = np.array([0.0, 0.0, 1.0])
 """World up (gravity is -GRAVITY * UP)."""
@@ -260,6 +260,12 @@ class GraspEstimator:
     `friction` and `weight` are the underlying estimators. As the controller's estimator
     block (`blocks.Estimator`) it takes a whole observation in `observe`.
     """
+
+    reads = ("estimator",)
+
+    @classmethod
+    def build(cls, p: ControllerParams, lower, upper) -> GraspEstimator:
+        return cls.from_params(p.estimator)
 
     def __init__(self, friction: FrictionEstimator, weight: WeightEstimator) -> None:
         self.friction = friction

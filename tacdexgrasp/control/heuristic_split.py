@@ -11,11 +11,17 @@ import numpy as np
 
 from tacdexgrasp.control.blocks import Allocation, Estimate
 from tacdexgrasp.control.method import Observation
-from tacdexgrasp.control.params import AllocatorParams
+from tacdexgrasp.control.params import AllocatorParams, ControllerParams
 
 
 class HeuristicSplit:
     """Allocator block of the w/o SOCP ablation (see module doc)."""
+
+    reads = ("allocator",)
+
+    @classmethod
+    def build(cls, p: ControllerParams, lower, upper) -> HeuristicSplit:
+        return cls(p.allocator)
 
     def __init__(self, params: AllocatorParams) -> None:
         self.params = params

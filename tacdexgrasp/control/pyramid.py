@@ -23,11 +23,13 @@ import numpy as np
 import qpsolvers
 import scipy.sparse as sp
 
-from .allocation import AllocationError, AllocationProblem, AllocationSolution
+from .allocation import AllocationError, AllocationProblem
+from .cone_program import ConeProgramAllocator, Solved
 
 
-class PyramidAllocator:
-    """Solves `AllocationProblem`s with the cone linearised as an inscribed k-sided pyramid.
+class PyramidAllocator(ConeProgramAllocator):
+    """Solves `AllocationProblem`s with the cone linearised as an inscribed k-sided pyramid
+    (`solve`: `cone_program`).
 
     k: number of facets (>= 3; 4 by default).
     phase: [rad] rotation of the pyramid about the normal, measured from the d axis.
@@ -38,6 +40,8 @@ class PyramidAllocator:
     solution or returns non-finite forces. Iterations are reported as -1 (qpsolvers does not
     pass them on).
     """
+
+    program = "pyramid QP"
 
     def __init__(
         self,
@@ -101,12 +105,7 @@ class PyramidAllocator:
         h[self.k + 1 :: self.k + 2] = problem.gamma_up
         return G, h
 
-    def solve(self, problem: AllocationProblem) -> AllocationSolution:
-        """Optimal pyramid-constrained targets; AllocationError if none is found."""
-        if not isinstance(problem, AllocationProblem):
-            raise TypeError(f"expected an AllocationProblem, got {type(problem).__name__}")
-        m = problem.n_contacts
-        t0 = time.perf_counter()
+    def _solve(self, problem: AllocationProblem) -> Solved:
         H, g, _ = problem.quadratic()
         G, h = self.inequalities(problem)
         qp = qpsolvers.Problem(sp.csc_matrix(H), g, G, h)
@@ -121,16 +120,6 @@ class PyramidAllocator:
             ) from exc
         t2 = time.perf_counter()
         status = str(result.extras.get("status", "Solved" if result.found else "NotSolved"))
-        if not result.found or result.x is None:
-            raise AllocationError(
-                f"pyramid QP not solved by {self.solver}: status {status} "
-                f"({problem.describe()})",
-                problem,
-                status,
-            )
-        x = np.asarray(result.x, dtype=float)
-        if x.shape != (3 * m,) or not np.all(np.isfinite(x)):
-            raise AllocationError("pyramid QP returned non-finite forces", problem, "non-finite")
-        return AllocationSolution.from_forces(
-            problem, x.reshape(m, 3), status, -1, t1 - t0, t2 - t1
-        )
+        found = bool(result.found) and result.x is not None
+        detail = f"{self.solver} status {status}"
+        return Solved(result.x, status, found, -1, detail, t1, t2)

@@ -47,7 +47,7 @@ from tacdexgrasp.control.allocation import AllocationProblem
 from tacdexgrasp.control.blocks import Allocation, Estimate
 from tacdexgrasp.control.force_caps import normal_force_caps
 from tacdexgrasp.control.method import Observation
-from tacdexgrasp.control.params import AllocatorParams, RobustParams
+from tacdexgrasp.control.params import AllocatorParams, ControllerParams, RobustParams
 from tacdexgrasp.control.pyramid import PyramidAllocator
 from tacdexgrasp.control.socp import SocpAllocator
 
@@ -71,6 +71,12 @@ _NO_FORCE = np.zeros(3)
 
 class RobustAllocation:
     """Allocator block of the improved method (see module doc)."""
+
+    reads = ("allocator", "robust")
+
+    @classmethod
+    def build(cls, p: ControllerParams, lower, upper) -> RobustAllocation:
+        return cls(p.allocator, p.robust)
 
     def __init__(self, params: AllocatorParams, robust: RobustParams) -> None:
         self.params, self.robust = params, robust

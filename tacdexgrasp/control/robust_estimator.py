@@ -38,7 +38,7 @@ from tacdexgrasp.control.estimators import FrictionEstimator, WeightEstimator, m
 from tacdexgrasp.control.external_load import ExternalLoad
 from tacdexgrasp.control.friction_probe import FrictionProbe
 from tacdexgrasp.control.method import Observation
-from tacdexgrasp.control.params import EstimatorParams, RobustParams
+from tacdexgrasp.control.params import ControllerParams, EstimatorParams, RobustParams
 from tacdexgrasp.control.slip_detector import SlipDetector, SlipReading
 from tacdexgrasp.types import GRAVITY
 
@@ -51,6 +51,12 @@ _HORIZONTAL = np.array([1.0, 1.0, 0.0])
 
 class RobustEstimator:
     """Estimator block of the improved method (see module doc)."""
+
+    reads = ("estimator", "robust")
+
+    @classmethod
+    def build(cls, p: ControllerParams, lower, upper) -> RobustEstimator:
+        return cls(p.estimator, p.robust)
 
     def __init__(self, est: EstimatorParams, robust: RobustParams) -> None:
         self.params, self.robust = est, robust

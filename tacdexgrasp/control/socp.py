@@ -27,7 +27,8 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from .allocation import MAX_CONTACTS, AllocationError, AllocationProblem, AllocationSolution
+from .allocation import MAX_CONTACTS, AllocationError, AllocationProblem
+from .cone_program import ConeProgramAllocator, Solved
 
 DEFAULT_SETTINGS: dict[str, Any] = {
     "verbose": False,
@@ -133,8 +134,8 @@ def _is_fatal(exc: BaseException) -> bool:
     return isinstance(exc, (KeyboardInterrupt, SystemExit, GeneratorExit))
 
 
-class SocpAllocator:
-    """Solves `AllocationProblem`s as exact SOCPs with Clarabel.
+class SocpAllocator(ConeProgramAllocator):
+    """Solves `AllocationProblem`s as exact SOCPs with Clarabel (`solve`: `cone_program`).
 
     reuse: keep one Clarabel solver per contact count and update its data each solve (fast);
         False builds a fresh solver every time (for comparison).
@@ -147,6 +148,8 @@ class SocpAllocator:
     solver failure, or on non-finite output. `rebuilds` counts solvers built after a refused
     data update (expected 0).
     """
+
+    program = "SOCP"
 
     def __init__(
         self,
@@ -176,14 +179,10 @@ class SocpAllocator:
         P, A = st.matrices(p_data, a_data)
         return clarabel.DefaultSolver(P, q, A, b, st.cones, self._settings)
 
-    def solve(self, problem: AllocationProblem) -> AllocationSolution:
-        """Optimal targets for `problem`; AllocationError if not solved or not finite."""
-        if not isinstance(problem, AllocationProblem):
-            raise TypeError(f"expected an AllocationProblem, got {type(problem).__name__}")
+    def _solve(self, problem: AllocationProblem) -> Solved:
         m = problem.n_contacts
         if not 1 <= m <= MAX_CONTACTS:  # guarded by AllocationProblem too
             raise AllocationError(f"unsupported contact count {m}", problem, "bad problem")
-        t0 = time.perf_counter()
         st = _structure(m)
         p_data, q, a_data, b = st.values(problem)
         try:
@@ -208,16 +207,6 @@ class SocpAllocator:
             self._solvers.pop(m, None)
             raise AllocationError(f"Clarabel failed: {exc!r}", problem, "solver failure") from exc
         status = str(result.status)
-        if status not in self._accepted:
-            raise AllocationError(
-                f"SOCP not solved: Clarabel status {status} after {result.iterations} "
-                f"iterations ({problem.describe()})",
-                problem,
-                status,
-            )
-        x = np.asarray(result.x, dtype=float)
-        if x.shape != (3 * m,) or not np.all(np.isfinite(x)):
-            raise AllocationError("SOCP returned non-finite forces", problem, "non-finite output")
-        return AllocationSolution.from_forces(
-            problem, x.reshape(m, 3), status, result.iterations, t1 - t0, t2 - t1
-        )
+        detail = f"Clarabel status {status} after {result.iterations} iterations"
+        return Solved(result.x, status, status in self._accepted, result.iterations, detail,
+                      t1, t2)

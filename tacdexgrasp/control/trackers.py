@@ -12,7 +12,7 @@ import numpy as np
 
 from tacdexgrasp.control.force_pid import ForcePID
 from tacdexgrasp.control.method import Observation
-from tacdexgrasp.control.params import TrackerParams
+from tacdexgrasp.control.params import ControllerParams, TrackerParams
 from tacdexgrasp.leap_hand import FINGER_JOINTS
 from tacdexgrasp.types import FINGERS
 
@@ -25,6 +25,12 @@ FLEXION_MASK[[FINGER_JOINTS[f][0] for f in ("index", "middle", "ring")]] = 0.0
 class PidTracker:
     """tau = J^T (f~ - f) on the measured forces, q_cmd from the force PID (see force_pid);
     `internal_only`: drive only the squeeze part of the errors (`force_pid` module doc)."""
+
+    reads = ("tracker",)
+
+    @classmethod
+    def build(cls, p: ControllerParams, lower, upper) -> PidTracker:
+        return cls(p.tracker, lower, upper)
 
     def __init__(self, params: TrackerParams, lower, upper, internal_only: bool = False) -> None:
         self.params = params
@@ -55,9 +61,26 @@ class PidTracker:
         return self.pid.step(obs.joints.q, J, ft, fr, nrm, active, dt=dt).q_cmd
 
 
+class SqueezePidTracker(PidTracker):
+    """The improved method's force PID: the squeeze part of the errors only while
+    `robust.track_squeeze_only` is on."""
+
+    reads = ("tracker", "robust")
+
+    @classmethod
+    def build(cls, p: ControllerParams, lower, upper) -> SqueezePidTracker:
+        return cls(p.tracker, lower, upper, internal_only=p.robust.track_squeeze_only)
+
+
 class OpenLoopTracker:
     """w/o PID: q = q_touch + K^-1 J^T f~, with K the nominal servo stiffness and q_touch the
     joint targets at the first transport tick; step- and joint-limited like the PID."""
+
+    reads = ("tracker",)
+
+    @classmethod
+    def build(cls, p: ControllerParams, lower, upper) -> OpenLoopTracker:
+        return cls(p.tracker, lower, upper)
 
     def __init__(self, params: TrackerParams, lower, upper) -> None:
         self.params = params

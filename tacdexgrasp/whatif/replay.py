@@ -1,7 +1,8 @@
 """Rerun a method's estimator and allocator blocks, tick by tick, on a recorded stream.
 
 The loop is the estimate-and-allocate half of `GraspMethod.transport_step`, on the recorded
-observations (`stream.ObservationStream`):
+observations (`stream.ObservationStream`), through the loop's own `allocate_or_hold` and
+`rebuilt`:
 
     new grasp (approach / closing)  -> every block resets, the held targets are forgotten
     transport tick (a good frame)   -> estimate = estimator.observe(obs)
@@ -36,11 +37,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tacdexgrasp.control.allocation import AllocationError
 from tacdexgrasp.control.blocks import Estimate
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import COMPOSITIONS, METHODS
-from tacdexgrasp.control.tacdexgrasp_method import DEFAULT_DT
+from tacdexgrasp.control.tacdexgrasp_method import DEFAULT_DT, allocate_or_hold, rebuilt
 from tacdexgrasp.types import FINGERS
 from tacdexgrasp.whatif.stream import GRASP_STAGES, TRANSPORT_STAGES, ObservationStream
 
@@ -100,11 +100,14 @@ class ReplayTrace:
 class BlockReplay:
     """One method's estimator and allocator, stepped by hand (see module doc)."""
 
+    BLOCKS = ("estimator", "allocator")
+    """The blocks replayed (the tracker is left out: module doc)."""
+
     def __init__(self, method: str, params: ControllerParams):
         self.composition = COMPOSITIONS[check_method(method)]
         self.params = params
-        self.estimator = self.composition.estimator(params, None, None)
-        self.allocator = self.composition.allocator(params, None, None)
+        self.estimator = self.composition.build("estimator", params, None, None)
+        self.allocator = self.composition.build("allocator", params, None, None)
         self.last_targets: dict[str, np.ndarray] = {}
 
     def reset(self) -> None:
@@ -117,30 +120,20 @@ class BlockReplay:
         """As `GraspMethod.update_params`, for the two blocks replayed."""
         changed = params.changed_blocks(self.params)
         self.params = params
-        for block in ("estimator", "allocator"):
-            if not changed & set(self.composition.reads[block]):
-                continue
-            new = getattr(self.composition, block)(params, None, None)
-            new.adopt_state(getattr(self, block))
-            setattr(self, block, new)
+        for block in self.BLOCKS:
+            old = getattr(self, block)
+            setattr(self, block, rebuilt(self.composition, block, old, changed, params,
+                                         None, None))
 
     def step(self, obs, dt: float, estimate: Estimate | None = None):
         """(estimate, targets {finger: (3,) N}, status, held) for one transport tick;
         `estimate` given: the estimator is not stepped and this estimate is used."""
         if estimate is None:
             estimate = self.estimator.observe(obs)
-        self.allocator.observe(obs, dt)
-        if len(obs.contacts) == 0:
-            return estimate, {}, "", False
-        try:
-            allocation = self.allocator.allocate(obs, estimate, dt)
-        except Exception as exc:  # as the loop: any failure holds the last good targets
-            fingers = obs.contacts.fingers
-            held = {f: t for f, t in self.last_targets.items() if f in fingers}
-            status = (exc.status or "failed") if isinstance(exc, AllocationError) else "error"
-            return estimate, held, status, True
-        self.last_targets = allocation.targets
-        return estimate, allocation.targets, allocation.status, False
+        step = allocate_or_hold(self.allocator, obs, estimate, dt, self.last_targets)
+        if step.fresh:
+            self.last_targets = step.targets
+        return estimate, step.targets, step.status, step.held
 
 
 UNRECORDED_ESTIMATES = ("reflex", "external_load", "friction_probe")
@@ -153,7 +146,7 @@ estimator."""
 def _estimate_recorded(name: str, params: ControllerParams) -> bool:
     """Whether the recording keeps every part of method `name`'s estimate that its allocator
     reads, with `params` (mu~, m~ and G~ are recorded; see UNRECORDED_ESTIMATES)."""
-    if "robust" not in COMPOSITIONS[name].reads["estimator"]:
+    if "robust" not in COMPOSITIONS[name].reads("estimator"):
         return True
     return not any(getattr(params.robust, switch) for switch in UNRECORDED_ESTIMATES)
 
@@ -174,7 +167,7 @@ def estimates_unchanged(
     if params is None:
         return True
     for name in set(stream.method):
-        reads = COMPOSITIONS[name].reads["estimator"]
+        reads = COMPOSITIONS[name].reads("estimator")
         for recorded in recorded_params:
             if any(getattr(recorded, b) != getattr(params, b) for b in reads):
                 return False

@@ -21,7 +21,7 @@ rebuilt. Not read: joint velocities and efforts. World frame, SI units, fingers 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -234,11 +234,15 @@ class ObservationStream:
         }
 
 
+@lru_cache(maxsize=4)
 def _taxel_positions(rows: int, cols: int) -> np.ndarray:
-    """(rows, cols, 2) [m] taxel centres of a rows x cols pad (the sensor model's grid)."""
+    """(rows, cols, 2) [m] taxel centres of a rows x cols pad (the sensor model's grid; one
+    read-only array per grid, shared by every replayed pad)."""
     from tacdexgrasp.sim.tactile import TactileConfig
 
-    return TactileConfig(rows=rows, cols=cols).taxel_positions()
+    positions = TactileConfig(rows=rows, cols=cols).taxel_positions()
+    positions.flags.writeable = False
+    return positions
 
 
 def _missing(rec) -> list[tuple[str, str]]:

@@ -18,7 +18,7 @@ from tacdexgrasp.control import registry
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.tacdexgrasp_method import Composition
 from tacdexgrasp.episode import Episode, EpisodeConfig
-from tacdexgrasp.sim.objects import ObjectSpec
+from tacdexgrasp.objects import ObjectSpec
 
 MUG = ObjectSpec(
     name="mug",

@@ -30,8 +30,8 @@ from tacdexgrasp import strict_json
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import BENCH_ORDER, DEFAULT_METHOD, METHODS, PAPER_ORDER
 from tacdexgrasp.metrics import EpisodeResult
+from tacdexgrasp.objects import BUILTIN_OBJECTS, CATEGORIES, PAPER_OBJECTS, get_object
 from tacdexgrasp.scenarios import DISTURB_SCENARIOS, SCENARIOS
-from tacdexgrasp.sim.objects import BUILTIN_OBJECTS, CATEGORIES, PAPER_OBJECTS, get_object
 from tacdexgrasp.validation import check_choice, one_line, resolve_objects, rig_kinds, split_names
 
 METHOD_TITLES = {

@@ -75,7 +75,7 @@ from tacdexgrasp.types import FINGERS, GRAVITY
 from tacdexgrasp.workspace import check_wrist_position
 
 if TYPE_CHECKING:
-    from tacdexgrasp.sim.objects import ObjectSpec
+    from tacdexgrasp.objects import ObjectSpec
     from tacdexgrasp.sim.servo import ServoConfig
     from tacdexgrasp.sim.tactile import TactileConfig
     from tacdexgrasp.sim.xc330 import XC330Config

@@ -140,7 +140,7 @@ class Rig(Protocol):
     camera: DepthCamera
     truth: GroundTruth | None
     object_spec: object | None
-    """The object's description (sim.objects.ObjectSpec) when known, for the metrics."""
+    """The object's description (`tacdexgrasp.objects.ObjectSpec`) when known, for the metrics."""
     tactile_rate_hz: float
     taxel_grid: tuple[int, int]
     """Taxel rows and columns of each pad."""

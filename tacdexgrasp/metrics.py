@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from tacdexgrasp.sim.objects import ObjectSpec
+from tacdexgrasp.objects import ObjectSpec
 from tacdexgrasp.tick_record import TickRecord
 from tacdexgrasp.types import FINGERS, GRAVITY, WristState
 

@@ -7,14 +7,10 @@ built.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from tacdexgrasp.hardware import Rig
-
-if TYPE_CHECKING:
-    from tacdexgrasp.sim.objects import ObjectSpec
+from tacdexgrasp.objects import BUILTIN_OBJECTS, PAPER_OBJECTS, ObjectSpec, get_object, vary
 
 SIM_RIG_KINDS = ("realistic", "ideal")
 """Simulated rigs: `realistic` (the real hand's and sensors' imperfections, varied per episode,
@@ -29,8 +25,6 @@ POSE_OFFSET_RANGE = 0.005
 
 def resolve_object(obj) -> ObjectSpec:
     """An ObjectSpec from a spec, a built-in name or an object file (ValueError lists names)."""
-    from tacdexgrasp.sim.objects import ObjectSpec, get_object
-
     return obj if isinstance(obj, ObjectSpec) else get_object(obj)
 
 
@@ -57,7 +51,6 @@ def build_rig(
     if kind not in SIM_RIG_KINDS:
         raise ValueError(f"unknown rig {kind!r}; valid rigs: {', '.join(SIM_RIG_KINDS)}")
     from tacdexgrasp.sim.factory import make_sim_rig
-    from tacdexgrasp.sim.objects import vary
 
     spec = resolve_object(obj) if obj is not None else None
     rng = np.random.default_rng(seed)
@@ -99,15 +92,11 @@ def _check_sim_kind(kind: str) -> None:
 
 def object_names() -> tuple[str, ...]:
     """Keys of the built-in objects (the paper's twelve and "cup"), in catalogue order."""
-    from tacdexgrasp.sim.objects import BUILTIN_OBJECTS
-
     return tuple(BUILTIN_OBJECTS)
 
 
 def paper_object_names() -> tuple[str, ...]:
     """Keys of the paper's twelve objects, in its tables' order."""
-    from tacdexgrasp.sim.objects import PAPER_OBJECTS
-
     return tuple(PAPER_OBJECTS)
 
 

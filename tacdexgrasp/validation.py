@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from pathlib import Path
 
-from tacdexgrasp.sim.objects import BUILTIN_OBJECTS, get_object
+from tacdexgrasp.objects import BUILTIN_OBJECTS, get_object
 
 
 def rig_kinds() -> tuple[str, ...]:

@@ -4,10 +4,10 @@ box pads on slide joints squeezing it across its y axis (force actuators: ctrl =
 
 import mujoco
 
+from tacdexgrasp.objects import ObjectSpec
 from tacdexgrasp.sim import physics
 from tacdexgrasp.sim.object_builder import add_object
 from tacdexgrasp.sim.object_state import ObjectHandle
-from tacdexgrasp.sim.objects import ObjectSpec
 
 PAD_HALF = (0.01, 0.0025, 0.01)
 """Pad half sizes [m]: 20 mm along x and z, 5 mm thick along y (the squeeze axis)."""

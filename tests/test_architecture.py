@@ -3,7 +3,8 @@ imported or executed): no import circles, the library knows nothing of the conso
 Episode does not import the simulator, and the console reaches the simulator only through
 the rig factory (`tacdexgrasp.rigs`) and the Episode. The transitive rules (at the end) follow
 every chain of imports: the controller and the recorder load no simulator, the library no
-GUI, and the Episode none but through the known exceptions (KNOWN_SIMULATOR_IMPORTS).
+GUI, the object types and the metrics no simulator, and the Episode none but through the rig
+factory's `build_rig`.
 
 Each import is classified by where it stands: "module" (runs at import time), "typing"
 (inside `if TYPE_CHECKING:`, never runs) or "deferred" (inside a function, runs when called).
@@ -196,12 +197,6 @@ def test_listed_deferred_imports_still_exist():
     assert not stale, f"DEFERRED_IMPORTS lists imports that are gone: {sorted(stale)}"
 
 
-def test_sim_objects_and_object_builder_do_not_import_each_other():
-    _, imports = graph()
-    circle = frozenset({"tacdexgrasp.sim.objects", "tacdexgrasp.sim.object_builder"})
-    assert circle not in _all_circles(), _circle_text(circle, imports)
-
-
 def test_the_library_imports_neither_the_console_nor_viser():
     _, imports = graph()
     bad = [
@@ -279,14 +274,6 @@ SIMULATOR = ("tacdexgrasp.sim", "mujoco")
 GUI = ("app", "viser")
 
 KNOWN_SIMULATOR_IMPORTS: dict[tuple[str, str], str] = {
-    ("tacdexgrasp.metrics", "tacdexgrasp.sim.objects"): (
-        "ObjectSpec and the object catalogue live in sim/ (their checks use the simulation's "
-        "friction floor and flex step limit), so the Episode loads MuJoCo through its metrics; "
-        "issue 28 item 4 moves them out"
-    ),
-    ("tacdexgrasp.recording.recorder", "tacdexgrasp.sim.objects"): (
-        "deferred, in Recorder.for_episode: the object's name from its ObjectSpec (as above)"
-    ),
     ("tacdexgrasp.recording.mapping", "tacdexgrasp.sim.tactile"): (
         "deferred: the default taxel grid of a recording without one is the simulated pad's"
     ),
@@ -349,19 +336,43 @@ def test_the_recorder_and_the_reader_load_no_simulator_when_imported():
     assert not unlisted, f"the recorder reaches into the simulator: {sorted(unlisted)}"
 
 
-def test_the_episode_loads_no_simulator_but_through_the_known_objectspec_home():
-    known = frozenset(KNOWN_SIMULATOR_IMPORTS)
-    bad = _reached(["tacdexgrasp.episode"], ("module",), SIMULATOR, skip=known)
+RIG_FACTORY = "tacdexgrasp.rigs"
+"""The one module through which the runtime reaches the simulator: `build_rig` imports the
+MuJoCo rig (deferred) when a simulated rig is asked for."""
+
+
+def _factory_edges() -> frozenset[tuple[str, str]]:
+    """The rig factory's deferred imports into the simulator (the one legitimate path)."""
+    _, imports = graph()
+    return frozenset(
+        (i.importer, i.target) for i in imports
+        if i.importer == RIG_FACTORY and i.kind == "deferred"
+        and any(_within(i.target, s) for s in SIMULATOR)
+    )
+
+
+def test_the_episode_loads_no_simulator_when_imported():
+    bad = _reached(["tacdexgrasp.episode"], ("module",), SIMULATOR)
     assert not bad, "\n".join(bad)
 
 
-def test_the_known_simulator_imports_still_exist():
-    _, imports = graph()
-    present = {(i.importer, i.target) for i in imports}
-    stale = set(KNOWN_SIMULATOR_IMPORTS) - present
-    assert not stale, f"KNOWN_SIMULATOR_IMPORTS lists imports that are gone: {sorted(stale)}"
-    # and the Episode does load MuJoCo through them today (remove the entry when it stops)
-    assert _reached(["tacdexgrasp.episode"], ("module",), ("mujoco",))
+def test_the_episode_reaches_the_simulator_only_through_the_rig_factory():
+    """Everything the Episode may load at any time (deferred imports included): the simulator
+    only through `rigs.build_rig` (its deferred import of the MuJoCo rig), nowhere else."""
+    edges = _factory_edges()
+    assert edges, "the rig factory no longer imports the simulator: update this rule"
+    bad = _reached(["tacdexgrasp.episode"], ("module", "deferred"), SIMULATOR, skip=edges)
+    assert not bad, "\n".join(bad)
+
+
+def test_the_domain_types_and_metrics_load_no_simulator_even_when_they_run():
+    """The object descriptions and catalogue (`tacdexgrasp.objects`), the physics numbers
+    they check against and the metrics: no MuJoCo, through any chain of imports."""
+    starts = [*_package("tacdexgrasp.objects"), "tacdexgrasp.physics_settings",
+              "tacdexgrasp.metrics"]
+    bad = _reached(starts, ("module", "deferred"), SIMULATOR)
+    assert not bad, "\n".join(bad)
+    assert not [m for m in _package("tacdexgrasp.sim") if m.endswith(".objects")]
 
 
 def test_the_library_loads_no_gui_even_when_it_runs():

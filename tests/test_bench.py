@@ -14,7 +14,7 @@ from tacdexgrasp import bench
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import PAPER_ORDER
 from tacdexgrasp.metrics import HAND_PARTS, PUBLIC_CRITERIA, MetricsTracker, SuccessCriteria
-from tacdexgrasp.sim.objects import PAPER_OBJECTS, get_object
+from tacdexgrasp.objects import PAPER_OBJECTS, get_object
 from tacdexgrasp.tick_record import TickRecord
 from tacdexgrasp.types import GRAVITY, WristState
 

@@ -170,7 +170,7 @@ def test_the_docs_custom_object_example_loads(tmp_path):
     """The object file of docs/usage.md, as written there (its `mesh_path` field included)."""
     import trimesh
 
-    from tacdexgrasp.sim.objects import load_object_file
+    from tacdexgrasp.objects import load_object_file
 
     usage = (ROOT / "docs" / "usage.md").read_text()
     section = usage.split("## Custom objects", 1)[1]

@@ -9,7 +9,7 @@ import pytest
 
 from tacdexgrasp.control.registry import METHODS
 from tacdexgrasp.episode import Episode, EpisodeConfig, Stage, StageError
-from tacdexgrasp.sim.objects import ObjectSpec
+from tacdexgrasp.objects import ObjectSpec
 
 pytestmark = pytest.mark.xdist_group("episode")  # module fixtures, tests in order
 

@@ -27,7 +27,7 @@ import pytest
 
 from app.cli import main
 from tacdexgrasp import bench, fault_bench, strict_json
-from tacdexgrasp.sim.objects import get_object
+from tacdexgrasp.objects import get_object
 
 ROOT = Path(__file__).resolve().parents[1]
 GRASP = ROOT / "tests" / "data" / "backends_white_box_grasp.json"

@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 from pinch_scene import PAD_HALF, table_scene
 
-from tacdexgrasp.sim.object_builder import add_object
-from tacdexgrasp.sim.objects import (
+from tacdexgrasp.objects import (
     BUILTIN_OBJECTS,
     PAPER_OBJECTS,
     ObjectSpec,
@@ -20,6 +19,7 @@ from tacdexgrasp.sim.objects import (
     load_object_file,
     vary,
 )
+from tacdexgrasp.sim.object_builder import add_object
 
 G = 9.81
 POSITION = (0.01, -0.02, 0.0)

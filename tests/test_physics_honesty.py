@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from pinch_scene import PAD_HALF, table_scene
 
+from tacdexgrasp.objects import BUILTIN_OBJECTS, ObjectSpec
 from tacdexgrasp.sim import physics
-from tacdexgrasp.sim.objects import BUILTIN_OBJECTS, ObjectSpec
 
 G = 9.81
 T_LIFT = 0.4

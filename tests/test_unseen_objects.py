@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tacdexgrasp.sim.objects import BUILTIN_OBJECTS, PAPER_OBJECTS, get_object, load_object_file
+from tacdexgrasp.objects import BUILTIN_OBJECTS, PAPER_OBJECTS, get_object, load_object_file
 
 UNSEEN = Path(__file__).resolve().parent / "unseen_objects"
 FILES = sorted(UNSEEN.glob("*.toml"))

@@ -177,7 +177,7 @@ class HardwareRig(RigCapabilities):
 def object_spec_of(config: RigConfig):
     """The ObjectSpec of the config's object, or a placeholder for an unknown object (its mass
     and friction are not known: metrics that use them are not meaningful)."""
-    from tacdexgrasp.sim.objects import ObjectSpec, get_object
+    from tacdexgrasp.objects import ObjectSpec, get_object
 
     if config.object is not None:
         return get_object(config.object)

@@ -26,7 +26,7 @@ UNSEEN_DIR = Path(__file__).resolve().parents[2] / "tests" / "unseen_objects"
 
 def bench_objects() -> list[str]:
     """Built-in object names, then the unseen-object files."""
-    from tacdexgrasp.sim.objects import BUILTIN_OBJECTS
+    from tacdexgrasp.objects import BUILTIN_OBJECTS
 
     unseen = sorted(str(p) for p in UNSEEN_DIR.glob("*.toml")) if UNSEEN_DIR.is_dir() else []
     return list(BUILTIN_OBJECTS) + unseen

@@ -33,6 +33,7 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 
+from tacdexgrasp.objects import ObjectSpec, get_object
 from tacdexgrasp.recording import layout as L
 from tacdexgrasp.recording.compact import compact_recording
 from tacdexgrasp.recording.encoding import TENSOR_DTYPES, Block, _any_value, _Encoder, _encoder
@@ -161,7 +162,6 @@ class Recorder:
         software version. Options go to `Recorder`.
         """
         from tacdexgrasp import __version__
-        from tacdexgrasp.sim.objects import ObjectSpec, get_object
 
         spec = config.object if isinstance(config.object, ObjectSpec) else None
         if spec is None:

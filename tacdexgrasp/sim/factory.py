@@ -7,8 +7,8 @@ the rig before the realistic one existed, kept for debugging.
 
 from __future__ import annotations
 
+from tacdexgrasp.objects import ObjectSpec
 from tacdexgrasp.sim.bus import BusConfig
-from tacdexgrasp.sim.objects import ObjectSpec
 from tacdexgrasp.sim.realistic_rig import RealisticRig
 from tacdexgrasp.sim.rig import DEFAULT_WRIST_POSE, SimRig
 from tacdexgrasp.sim.scene import TABLE_TOP_Z

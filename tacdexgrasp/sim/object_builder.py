@@ -17,9 +17,9 @@ import math
 import mujoco
 import numpy as np
 
+from tacdexgrasp.objects import ObjectSpec
+from tacdexgrasp.objects.mesh_file import MeshProps, mesh_props, mesh_scale
 from tacdexgrasp.sim import physics
-from tacdexgrasp.sim.mesh_file import MeshProps, mesh_props, mesh_scale
-from tacdexgrasp.sim.objects import ObjectSpec
 
 OBJECT_NAME = "object"
 """Name of the rigid object's body and of the deformable object's flex."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from tacdexgrasp.objects import ObjectSpec
 from tacdexgrasp.sim import physics
 from tacdexgrasp.sim.object_builder import (
     OBJECT_BASE_NAME,
@@ -17,7 +18,6 @@ from tacdexgrasp.sim.object_builder import (
     mesh_geometry,
     trilinear_weights,
 )
-from tacdexgrasp.sim.objects import ObjectSpec
 
 
 def _kabsch(ref: np.ndarray, cur: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -1,32 +1,32 @@
 """Physics settings shared by every scene, method and object.
 
 One place for the solver options and the contact parameters, so that a test of the contact
-model checks exactly what the rig runs.
+model checks exactly what the rig runs. The numbers live in `tacdexgrasp.physics_settings`
+(no MuJoCo there: the object descriptions check objects against them); this module puts them
+on a MuJoCo scene.
 """
 
 from __future__ import annotations
 
 import mujoco
 
+from tacdexgrasp.physics_settings import (
+    CONTACT_CONDIM,
+    HAND_FRICTION,
+    IMPRATIO,
+    NOSLIP_ITERATIONS,
+    TIMESTEP,
+)
 from tacdexgrasp.types import GRAVITY
 
-TIMESTEP = 1e-3
-"""Physics step [s] (1 kHz)."""
-
-IMPRATIO = 10.0
-"""Ratio of frictional to normal constraint impedance; reduces creep of held objects."""
-
-NOSLIP_ITERATIONS = 30
-"""Post-solve no-slip iterations: a held object stays put, too small a squeeze still slips.
-10 iterations still let a bar pinched off its centre of mass turn about 1.7 deg/s; 30 cut
-that to about 0.1 deg/s (tests/test_physics_honesty.py)."""
-
-HAND_FRICTION = 0.1
-"""Friction of hand, pad and table geoms. MuJoCo takes the larger friction of the two
-geoms in contact, so every contact with an object uses the object's own coefficient."""
-
-CONTACT_CONDIM = 3
-"""Point contacts with a Coulomb (elliptic) cone: slip starts when |f_t| / f_n reaches mu."""
+__all__ = [
+    "CONTACT_CONDIM",
+    "HAND_FRICTION",
+    "IMPRATIO",
+    "NOSLIP_ITERATIONS",
+    "TIMESTEP",
+    "apply_options",
+]
 
 
 def apply_options(spec: mujoco.MjSpec) -> None:

@@ -10,9 +10,9 @@ ideal rig's.
 
 from __future__ import annotations
 
+from tacdexgrasp.objects import ObjectSpec, get_object
 from tacdexgrasp.sim.bus import BusConfig
 from tacdexgrasp.sim.bus_hand import BusHand
-from tacdexgrasp.sim.objects import ObjectSpec, get_object
 from tacdexgrasp.sim.rig import DEFAULT_WRIST_POSE, SimRig
 from tacdexgrasp.sim.scene import TABLE_TOP_Z, build_scene
 from tacdexgrasp.sim.servo import ServoConfig

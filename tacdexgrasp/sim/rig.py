@@ -14,10 +14,10 @@ import numpy as np
 
 from tacdexgrasp.hardware import RigCapabilities
 from tacdexgrasp.leap_hand import JOINT_NAMES, N_JOINTS
+from tacdexgrasp.objects import ObjectSpec, get_object
 from tacdexgrasp.sim.camera import SimCamera
 from tacdexgrasp.sim.object_builder import add_object
 from tacdexgrasp.sim.object_state import ObjectHandle
-from tacdexgrasp.sim.objects import ObjectSpec, get_object
 from tacdexgrasp.sim.scene import ACCEL_SENSOR, TABLE_TOP_Z, build_scene
 from tacdexgrasp.sim.servo import ServoConfig
 from tacdexgrasp.sim.tactile import TactileConfig, TactileStream

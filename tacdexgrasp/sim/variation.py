@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tacdexgrasp.leap_hand import N_JOINTS
-from tacdexgrasp.sim.objects import FRICTION_RANGE, ObjectSpec
+from tacdexgrasp.objects import FRICTION_RANGE, ObjectSpec
 from tacdexgrasp.sim.xc330 import ServoDraw, XC330Config
 from tacdexgrasp.types import FINGERS
 

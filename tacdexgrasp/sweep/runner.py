@@ -152,7 +152,7 @@ class _SigtermWatch:
 
 
 def _cost(spec: SweepSpec) -> dict[str, float]:
-    from tacdexgrasp.sim.objects import get_object
+    from tacdexgrasp.objects import get_object
 
     return {name: _COST.get(get_object(src).category, 1.0) for name, src in spec.objects.items()}
 

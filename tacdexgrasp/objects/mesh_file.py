@@ -1,6 +1,6 @@
 """Mesh files of custom objects: read once with trimesh, scaled, centred, mass properties.
 
-Both the object descriptions (`sim.objects`: a mesh object's extents and size checks) and the
+Both the object descriptions (`objects.spec`: a mesh object's extents and size checks) and the
 scene builder (`sim.object_builder`: the mesh geom and its inertia) read meshes here, so that
 neither imports the other. Every problem with a file (missing, unreadable, no triangles,
 degenerate) is a ValueError naming the file.

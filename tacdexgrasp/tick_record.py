@@ -3,8 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from tacdexgrasp.types import FINGERS
+
+if TYPE_CHECKING:
+    from tacdexgrasp.control.method import Observation, TickReport
+    from tacdexgrasp.hardware import GroundTruth, Rig
+
+NAN3 = np.full(3, np.nan)
 
 
 @dataclass(frozen=True)
@@ -82,3 +91,96 @@ class TickRecord:
     def total_force(self) -> float:
         """Sum over fingers of |measured force| [N]."""
         return float(np.linalg.norm(self.measured_forces, axis=1).sum())
+
+    @classmethod
+    def from_tick(
+        cls,
+        rig: Rig,
+        truth: GroundTruth | None,
+        obs: Observation | None,
+        report: TickReport,
+        *,
+        tick: int,
+        stage: str,
+        method: str,
+        tick_time: float,
+        raw_frame,
+        mu_init: float,
+        gamma_up: float,
+        events: tuple[str, ...],
+        faults: tuple[str, ...],
+        control_stage: str,
+        controller_params: str,
+    ) -> TickRecord:
+        """The record of one tick: what `rig` measures now, what the controller saw (`obs`,
+        None when no good new frame reached it) and answered (`report`), and the truth when
+        there is one (analysis only). raw_frame: the frame the sensors sent, faulty pads too
+        (their taxels, non-finite as 0); mu_init: the mu~ of the force ratios before the
+        method has an estimate; gamma_up [N]: the cap `at_limit` compares with."""
+        in_contact = np.zeros(4, bool)
+        points, normals = np.zeros((4, 3)), np.zeros((4, 3))
+        measured, targets = np.zeros((4, 3)), np.zeros((4, 3))
+        has_target, at_limit = np.zeros(4, bool), np.zeros(4, bool)
+        ratio, ratio_true = np.full(4, np.nan), np.full(4, np.nan)
+        taxels = np.zeros((4, *rig.taxel_grid, 3))
+        mu = report.mu if np.isfinite(report.mu) else mu_init
+        mu_true = truth.object_friction() if truth else np.nan  # analysis only
+        if raw_frame is not None:
+            for k, f in enumerate(FINGERS):
+                pad = raw_frame.pads.get(f)
+                if pad is not None and pad.taxel_forces.shape == taxels[k].shape:
+                    taxels[k] = np.nan_to_num(pad.taxel_forces, nan=0.0, posinf=0.0, neginf=0.0)
+        if obs is not None:
+            for c in obs.contacts.contacts:
+                k = FINGERS.index(c.finger)
+                in_contact[k] = True
+                points[k], normals[k], measured[k] = c.position, c.normal, c.force_world
+                fn = c.force_local[0]
+                ratio[k] = c.tangential_magnitude / (mu * fn) if fn > 1e-9 else np.nan
+                ratio_true[k] = ratio[k] * mu / mu_true  # NaN without the truth
+        for f, t in report.target_forces.items():
+            k = FINGERS.index(f)
+            targets[k], has_target[k] = t, True
+            n = normals[k] if in_contact[k] else t / max(np.linalg.norm(t), 1e-9)
+            at_limit[k] = float(t @ n) >= gamma_up - 0.02
+        wrist = rig.wrist.state()
+        obj_p, obj_R = truth.object_pose() if truth else (NAN3, np.full((3, 3), np.nan))
+        return cls(
+            time=rig.time,
+            tick=tick,
+            stage=stage,
+            method=method,
+            q=rig.hand.joint_state().q,
+            q_target=rig.hand.target,
+            wrist_position=wrist.position,
+            wrist_rotation=wrist.rotation,
+            wrist_target=rig.wrist.commanded_pose().position,
+            object_position=obj_p,
+            object_rotation=obj_R,
+            in_contact=in_contact,
+            contact_points=points,
+            normals=normals,
+            measured_forces=measured,
+            target_forces=targets,
+            has_target=has_target,
+            force_ratio=ratio,
+            at_limit=at_limit,
+            taxels=taxels,
+            mu_est=report.mu,
+            mass_est=report.mass,
+            gravity_est=np.asarray(report.gravity_support, float),
+            mu_true=truth.object_friction() if truth else np.nan,
+            mass_true=truth.object_mass() if truth else np.nan,
+            solver_status=report.solver_status,
+            solve_time_s=report.solve_time_s,
+            tick_time_s=tick_time,
+            held=report.held,
+            note=report.note,
+            events=events,
+            faults=faults,
+            wrist_acceleration=(obs.wrist if obs is not None else wrist).acceleration,
+            control_stage=control_stage if obs is not None else "",
+            controller_params=controller_params,
+            force_ratio_true=ratio_true,
+            slipping=np.array([f in report.slipping for f in FINGERS]),
+        )

@@ -171,7 +171,7 @@ def _all_circles() -> list[frozenset[str]]:
 def test_the_walker_sees_the_tree():
     modules, imports = graph()
     assert {"tacdexgrasp.episode", "app.console.loop", "tacdexgrasp.sim.rig"} <= set(modules)
-    kinds = {i.kind for i in imports if i.importer == "tacdexgrasp.episode"}
+    kinds = {i.kind for i in imports if i.importer == "tacdexgrasp.episode.runner"}
     assert kinds >= {"module", "typing"}
     # `from app.console import actions` is an import of the module app.console.actions
     dispatch = {(i.target, i.kind) for i in imports if i.importer == "app.console.dispatch"}
@@ -211,9 +211,9 @@ def test_the_library_imports_neither_the_console_nor_viser():
 def test_the_episode_does_not_import_the_simulator():
     _, imports = graph()
     bad = [
-        f"tacdexgrasp/episode.py:{i.line} imports {i.target} ({i.kind})"
+        f"{i.importer}:{i.line} imports {i.target} ({i.kind})"
         for i in imports
-        if i.importer == "tacdexgrasp.episode"
+        if _within(i.importer, "tacdexgrasp.episode")
         and i.kind != "typing"
         and (_within(i.target, "tacdexgrasp.sim") or _within(i.target, "mujoco"))
     ]
@@ -352,7 +352,7 @@ def _factory_edges() -> frozenset[tuple[str, str]]:
 
 
 def test_the_episode_loads_no_simulator_when_imported():
-    bad = _reached(["tacdexgrasp.episode"], ("module",), SIMULATOR)
+    bad = _reached(_package("tacdexgrasp.episode"), ("module",), SIMULATOR)
     assert not bad, "\n".join(bad)
 
 
@@ -361,7 +361,7 @@ def test_the_episode_reaches_the_simulator_only_through_the_rig_factory():
     only through `rigs.build_rig` (its deferred import of the MuJoCo rig), nowhere else."""
     edges = _factory_edges()
     assert edges, "the rig factory no longer imports the simulator: update this rule"
-    bad = _reached(["tacdexgrasp.episode"], ("module", "deferred"), SIMULATOR, skip=edges)
+    bad = _reached(_package("tacdexgrasp.episode"), ("module", "deferred"), SIMULATOR, skip=edges)
     assert not bad, "\n".join(bad)
 
 

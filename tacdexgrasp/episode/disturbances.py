@@ -67,18 +67,21 @@ class Disturbances:
         """The scenario's events (`scenarios.Event`) to run from now on, by time."""
         self.pending = sorted(events, key=lambda e: e.time)
 
-    def run_due(self, elapsed: float, force_scale: float) -> None:
+    def run_due(self, elapsed: float, force_scale: float, by=None) -> None:
         """Run the events due `elapsed` [s] after the lift; a `push_weight` pushes with
-        `force_scale` times the object's weight."""
+        `force_scale` times the object's weight. by: what applies them (its `add_mass`,
+        `pour` and `push`: the Episode's own, so that they are what an operator's are;
+        None: these)."""
+        by = self if by is None else by
         while self.pending and self.pending[0].time <= elapsed:
             event = self.pending.pop(0)
             if event.kind == "add_mass" and event.duration > 0:
-                self.pour(float(event.value), event.duration)
+                by.pour(float(event.value), event.duration)
             elif event.kind == "add_mass":
-                self.add_mass(float(event.value))
+                by.add_mass(float(event.value))
             elif event.kind == "push_weight":
                 weight = self.require_truth("push").object_mass() * GRAVITY
                 force = force_scale * weight * np.asarray(event.value, float)
-                self.push(force, event.duration)
+                by.push(force, event.duration)
             elif event.kind == "push":
-                self.push(np.asarray(event.value, float), event.duration)
+                by.push(np.asarray(event.value, float), event.duration)

@@ -269,7 +269,7 @@ class Episode(OperatorActions, GraspStages, TransportStage):
         """The scenario's disturbances due at this point of the lift and motion."""
         t = self.rig.time - self._transport_t0
         elapsed = self._trajectory.local_time(t) - self.scenario.lift_time
-        self.disturbances.run_due(elapsed, self.config.force_scale)
+        self.disturbances.run_due(elapsed, self.config.force_scale, self)
 
     def _record(self, obs: Observation | None, report: TickReport, tick_time: float) -> TickRecord:
         """This tick's record (`TickRecord.from_tick`), with the events noted since the last."""

@@ -23,7 +23,7 @@ from tacdexgrasp.control.robust_estimator import RobustEstimator
 from tacdexgrasp.control.tacdexgrasp_method import Composition
 from tacdexgrasp.control.trackers import PidTracker
 from tacdexgrasp.episode import Episode, EpisodeConfig
-from tacdexgrasp.sim.objects import ObjectSpec
+from tacdexgrasp.objects import ObjectSpec
 
 MUG = ObjectSpec(
     name="mug",

@@ -1,5 +1,6 @@
 """The paper's evaluation, and a tool to rerun any cell of it: methods x objects x scenarios x K
-seeds on a chosen rig and controller preset; Tables I and II (markdown, CSV) and plots.
+seeds on a chosen rig and controller preset; Tables I and II (markdown, CSV: `bench_tables`)
+and plots (`bench_plots`); the rows kept for a resume in `bench_rows`.
 
 Episodes run in parallel worker processes. Seeds vary the object's pose (yaw, a few mm) and
 its mass and friction by a few percent (and, on the realistic rig, the rig's imperfections);
@@ -13,10 +14,6 @@ protocol's thresholds (5 cm, 15 deg).
 
 from __future__ import annotations
 
-import csv
-import dataclasses
-import hashlib
-import json
 import multiprocessing as mp
 import sys
 import time
@@ -26,22 +23,36 @@ from pathlib import Path
 
 import numpy as np
 
-from tacdexgrasp import strict_json
+from tacdexgrasp.bench_plots import plot_results
+from tacdexgrasp.bench_rows import (
+    EPISODES_FILE,
+    append_row,
+    episode_key,
+    params_digest,
+    read_rows,
+    result_from_row,
+    write_rows,
+)
+from tacdexgrasp.bench_tables import (
+    EPISODE_CSV_FIELDS,
+    METHOD_TITLES,
+    TABLE_ONE_CSV_HEAD,
+    TABLE_TWO_CSV_HEAD,
+    _holdable_counts,
+    family_counts,
+    markdown,
+    table_one,
+    table_one_csv,
+    table_two,
+    table_two_csv,
+    write_csv,
+)
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import BENCH_ORDER, DEFAULT_METHOD, METHODS, PAPER_ORDER
 from tacdexgrasp.metrics import EpisodeResult
-from tacdexgrasp.objects import BUILTIN_OBJECTS, CATEGORIES, PAPER_OBJECTS, get_object
+from tacdexgrasp.objects import PAPER_OBJECTS, get_object
 from tacdexgrasp.scenarios import DISTURB_SCENARIOS, SCENARIOS
 from tacdexgrasp.validation import check_choice, one_line, resolve_objects, rig_kinds, split_names
-
-METHOD_TITLES = {
-    "robust": "TacDexGrasp-R (improved)",
-    "cop": "COP",
-    "bodex": "BODex",
-    "no-pid": "w/o PID",
-    "no-socp": "w/o SOCP",
-    "tacdexgrasp": "TacDexGrasp",
-}
 
 PAPER_SCENARIOS: tuple[str, ...] = ("transport",)
 """The scenario of the paper's Tables I and II."""
@@ -232,359 +243,6 @@ def ignore_sigint() -> None:
 def _indexed(item):
     group, jobs = item
     return group, run_group(jobs)
-
-
-def _display_name(name: str) -> str:
-    spec = BUILTIN_OBJECTS.get(name)
-    return spec.display_name if spec is not None else name
-
-
-def _stats(results: list[EpisodeResult]) -> dict[str, float]:
-    """Means of both F/G readings, of F_max over its floor (where known) and both success
-    rates (NaN without results)."""
-    if not results:
-        nan = float("nan")
-        return {"n": 0, "f_max": nan, "f_peak": nan, "f_floor": nan, "success": nan,
-                "success_public": nan}
-    return {
-        "n": len(results),
-        "f_max": float(np.mean([r.f_max_over_g for r in results])),
-        "f_peak": float(np.mean([r.f_peak_contact_over_g for r in results])),
-        "f_floor": _finite_mean([r.f_max_over_floor for r in results]),
-        "success": float(np.mean([r.success for r in results])),
-        "success_public": float(np.mean([r.success_public for r in results])),
-    }
-
-
-def _mean_cell(values, fmt: str = "{:.2f}", none: str = "-") -> str:
-    """The mean of the finite values, formatted; `none` when there is none (a method that
-    makes no such estimate, e.g. COP's mu~)."""
-    mean = _finite_mean(values)
-    return fmt.format(mean) if np.isfinite(mean) else none
-
-
-def _finite_mean(values) -> float:
-    """The mean of the finite values (NaN when there is none)."""
-    finite = [v for v in values if np.isfinite(v)]
-    return float(np.mean(finite)) if finite else float("nan")
-
-
-def _categories(results: list[EpisodeResult]) -> list[str]:
-    present = {r.category for r in results}
-    return [c for c in CATEGORIES if c in present] + sorted(present - set(CATEGORIES))
-
-
-def table_one(results: list[EpisodeResult], methods) -> list[list[str]]:
-    """Rows: categories present and total; columns: methods; cells
-    'F_max/G (F_peak/G) [F_max/floor] / success % (public success %)'."""
-    rows = [["Object"] + [METHOD_TITLES.get(m, m) for m in methods]]
-    for cat in (*_categories(results), "total"):
-        row = [cat.capitalize()]
-        for m in methods:
-            sel = [r for r in results if r.method == m and (cat == "total" or r.category == cat)]
-            st = _stats(sel)
-            row.append(
-                f"{st['f_max']:.2f} ({st['f_peak']:.2f}) [{st['f_floor']:.2f}] / "
-                f"{st['success'] * 100:.0f}% ({st['success_public'] * 100:.0f}%)"
-            )
-        rows.append(row)
-    return rows
-
-
-def table_one_csv(results: list[EpisodeResult], methods, scenario: str) -> list[list]:
-    """Table I as numbers: one row per category (and total) and method."""
-    rows: list[list] = []
-    for cat in (*_categories(results), "total"):
-        for m in methods:
-            sel = [r for r in results if r.method == m and (cat == "total" or r.category == cat)]
-            st = _stats(sel)
-            rows.append([scenario, cat, m, st["n"], f"{st['f_max']:.4f}", f"{st['f_peak']:.4f}",
-                         f"{st['success']:.4f}", f"{st['success_public']:.4f}",
-                         f"{st['f_floor']:.4f}"])
-    return rows
-
-
-TABLE_ONE_CSV_HEAD = ["scenario", "category", "method", "episodes", "f_max_over_g",
-                      "f_peak_contact_over_g", "success_rate", "success_public_rate",
-                      "f_max_over_floor"]
-
-
-def _objects_in(results: list[EpisodeResult], objects: Sequence[str] | None) -> list[str]:
-    present = list(dict.fromkeys(r.object for r in results))
-    order = list(objects) if objects is not None else list(PAPER_OBJECTS)
-    return [o for o in order if o in present] + [o for o in present if o not in order]
-
-
-def table_two(results: list[EpisodeResult], method: str = "tacdexgrasp",
-              objects: Sequence[str] | None = None) -> list[list[str]]:
-    """Per object for one method: G~/G, mu~/mu, F_max/G, F_peak/G (means), successes under
-    ours and the public thresholds, and the smallest grip capacity of the object's planned
-    grasps over its weight (`EpisodeResult.grip_capacity_over_g`: below 1 no controller holds
-    it with that grasp), how many episodes were holdable (`EpisodeResult.holdable`) and the
-    successes among those (a failure there is the controller's), and the centre-of-mass
-    probe's mean |error| against the truth with the regrasps it made in all (`com_cell`).
-    objects: the row order (default the paper's)."""
-    rows = [["Category", "Object", "G~/G", "mu~/mu", "F_max/G", "F_peak/G", "F_max/floor",
-             "Success (#/K)", "Public (#/K)", "Capacity/G (min)", "Holdable (#/K)",
-             "Success if holdable", "COM err [mm] (regrasps)", "Grasp families"]]
-    for name in _objects_in([r for r in results if r.method == method], objects):
-        sel = [r for r in results if r.method == method and r.object == name]
-        rows.append([
-            sel[0].category,
-            _display_name(name),
-            _mean_cell([r.g_est_over_g for r in sel]),
-            _mean_cell([r.mu_est_over_mu for r in sel]),
-            f"{np.mean([r.f_max_over_g for r in sel]):.2f}",
-            f"{np.mean([r.f_peak_contact_over_g for r in sel]):.2f}",
-            _mean_cell([r.f_max_over_floor for r in sel]),
-            f"{sum(r.success for r in sel)}/{len(sel)}",
-            f"{sum(r.success_public for r in sel)}/{len(sel)}",
-            _least([r.grip_capacity_over_g for r in sel], "{:.2f}"),
-            *_holdable_cells(sel),
-            com_cell(sel),
-            family_cell(sel),
-        ])
-    return rows
-
-
-def family_counts(results: list[EpisodeResult]) -> dict[str, int]:
-    """How many episodes planned each grasp family (`EpisodeResult.grasp_family`; "none"
-    where no grasp was planned)."""
-    counts: dict[str, int] = {}
-    for r in results:
-        key = r.grasp_family or "none"
-        counts[key] = counts.get(key, 0) + 1
-    return counts
-
-
-def family_cell(results: list[EpisodeResult]) -> str:
-    """Table II's family cell: e.g. "top 4, lateral 1"."""
-    return ", ".join(f"{f} {n}" for f, n in family_counts(results).items())
-
-
-def _com_numbers(results: list[EpisodeResult]) -> tuple[float, int, int]:
-    """(mean |com_error| [m] over the episodes whose probe concluded (NaN when none), how
-    many those are, the regrasps of all episodes together)."""
-    errors = [abs(r.com_error) for r in results if np.isfinite(r.com_error)]
-    mean = float(np.mean(errors)) if errors else float("nan")
-    return mean, len(errors), sum(int(r.regrasps) for r in results)
-
-
-def com_cell(results: list[EpisodeResult]) -> str:
-    """Table II's centre-of-mass cell: mean |error| [mm] (regrasps in all); "-" when no
-    probe concluded (a method or object that is not probed)."""
-    mean, n, regrasps = _com_numbers(results)
-    return "-" if n == 0 else f"{mean * 1000:.1f} ({regrasps})"
-
-
-def _holdable_counts(results: list[EpisodeResult]) -> tuple[int, int, int]:
-    """(episodes with a known capacity, holdable ones, successes among the holdable)."""
-    known = [r for r in results if r.holdable is not None]
-    held = [r for r in known if r.holdable]
-    return len(known), len(held), sum(r.success for r in held)
-
-
-def _holdable_cells(results: list[EpisodeResult]) -> list[str]:
-    known, held, won = _holdable_counts(results)
-    if not known:
-        return ["-", "-"]
-    return [f"{held}/{known}", f"{won}/{held}" if held else "-"]
-
-
-def _least(values, fmt: str, none: str = "-") -> str:
-    """The smallest finite value, formatted; `none` when there is none."""
-    finite = [v for v in values if np.isfinite(v)]
-    return fmt.format(min(finite)) if finite else none
-
-
-TABLE_TWO_CSV_HEAD = ["scenario", "method", "category", "object", "g_est_over_g",
-                      "mu_est_over_mu", "f_max_over_g", "f_peak_contact_over_g", "successes",
-                      "successes_public", "episodes", "grip_capacity_over_g_min",
-                      "capacity_known", "holdable", "successes_holdable", "f_max_over_floor",
-                      "com_abs_error_mean", "com_probed", "regrasps", "grasp_families"]
-
-
-def table_two_csv(results: list[EpisodeResult], method: str, scenario: str,
-                  objects: Sequence[str] | None = None) -> list[list]:
-    """Table II as numbers: one row per object for `method`."""
-    rows: list[list] = []
-    for name in _objects_in([r for r in results if r.method == method], objects):
-        sel = [r for r in results if r.method == method and r.object == name]
-        rows.append([
-            scenario, method, sel[0].category, name,
-            _mean_cell([r.g_est_over_g for r in sel], "{:.4f}", ""),
-            _mean_cell([r.mu_est_over_mu for r in sel], "{:.4f}", ""),
-            f"{np.mean([r.f_max_over_g for r in sel]):.4f}",
-            f"{np.mean([r.f_peak_contact_over_g for r in sel]):.4f}",
-            sum(r.success for r in sel), sum(r.success_public for r in sel), len(sel),
-            _least([r.grip_capacity_over_g for r in sel], "{:.4f}", none=""),
-            *_holdable_counts(sel),
-            _mean_cell([r.f_max_over_floor for r in sel], "{:.4f}", ""),
-            *_com_csv(sel),
-            " ".join(f"{f}:{n}" for f, n in family_counts(sel).items()),
-        ])
-    return rows
-
-
-def _com_csv(results: list[EpisodeResult]) -> list:
-    mean, n, regrasps = _com_numbers(results)
-    return [f"{mean:.5f}" if n else "", n, regrasps]
-
-
-EPISODE_CSV_FIELDS = ("scenario", "seed", "object", "category", "method", "rig", "success",
-                      "success_public", "f_max_over_g", "f_peak_contact_over_g", "g_est_over_g",
-                      "mu_est_over_mu", "max_slip", "max_rotation_deg", "lifted", "mass",
-                      "friction", "failure_reason", "failure_reason_public",
-                      "grip_capacity_over_g", "force_floor_over_g", "f_max_over_floor",
-                      "com_estimate", "com_error", "regrasps")
-"""Columns of episodes.csv: one row per episode (max_slip [m], max_rotation_deg [deg],
-mass [kg], com_estimate and com_error [m])."""
-
-
-def markdown(rows: list[list[str]]) -> str:
-    """A markdown table; the first row is the header."""
-    head, *body = rows
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join(r) + " |" for r in body]
-    return "\n".join(lines)
-
-
-def write_csv(path: Path, rows: list[list]) -> None:
-    """Write rows (the first one the header) to a CSV file."""
-    with path.open("w", newline="") as fh:
-        csv.writer(fh).writerows(rows)
-
-
-def force_tracking_title(name: str, res: EpisodeResult) -> str:
-    """A force-tracking panel's title: the object, the method that ran it, the outcome."""
-    return f"{_display_name(name)} with {res.method} ({'ok' if res.success else 'fail'})"
-
-
-def plot_results(
-    out: Path, force_runs: dict[str, EpisodeResult], mass_run, shake_run
-) -> list[Path]:
-    """Force tracking, mass adaptation and shaking plots as PNG files."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    paths = []
-    fig, axes = plt.subplots(1, len(force_runs), figsize=(4 * len(force_runs), 3.2), squeeze=False)
-    for ax, (name, res) in zip(axes[0], force_runs.items(), strict=True):
-        tr = res.traces
-        t = tr["time"] - tr["time"][0]
-        for k, finger in enumerate(tr["fingers"]):
-            line = ax.plot(t, tr["target_normal"][:, k], "--", lw=1, label=f"{finger} target")
-            color = line[0].get_color()
-            ax.plot(t, tr["measured_normal"][:, k], "-", lw=1, color=color,
-                    label=f"{finger} measured")
-        ax.set_title(force_tracking_title(name, res), fontsize=9)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("normal force [N]")
-    axes[0][0].legend(fontsize=6, ncol=2)
-    methods = sorted({res.method for res in force_runs.values()})
-    fig.suptitle(
-        f"Normal force tracking with {', '.join(methods)}: target (dashed) vs measured",
-        fontsize=10,
-    )
-    fig.tight_layout()
-    paths.append(out / "force_tracking.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
-    robustness = (
-        (mass_run, "Mass adaptation (cup, two 30 g steps)", "mass_adaptation.png"),
-        (shake_run, "Rapid shaking (bottle)", "shaking.png"),
-    )
-    for res, title, fname in robustness:
-        if res is None:
-            continue
-        tr = res.traces
-        t = tr["time"] - tr["time"][0]
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-        a1.plot(t, tr["mass_est"] * 9.81, label="G~ estimate")
-        a1.plot(t, tr["mass_true"] * 9.81, "k--", label="true weight")
-        a1.set_ylabel("weight [N]")
-        a1.legend(fontsize=8)
-        a1.set_title(title)
-        for k, finger in enumerate(tr["fingers"]):
-            a2.plot(t, tr["target_normal"][:, k], lw=1, label=f"{finger} target")
-        a2.set_ylabel("target normal force [N]")
-        a2.set_xlabel("time [s]")
-        ax3 = a2.twinx()
-        ax3.plot(t, tr["wrist_z"], color="0.6", lw=0.8)
-        ax3.set_ylabel("wrist z [m]", color="0.5")
-        a2.legend(fontsize=7, ncol=4)
-        fig.tight_layout()
-        paths.append(out / fname)
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
-    return paths
-
-
-
-EPISODES_FILE = "episodes.jsonl"
-"""The bench's rows, one JSON object per episode: appended as episodes finish (a group of
-jobs sharing their approach at a time), rewritten in table order at the end. A bench on a
-folder that holds some reruns only the episodes missing there (`episode_key`)."""
-
-
-def params_digest(params: ControllerParams | None) -> str:
-    """A short digest of the controller parameters (None: the defaults)."""
-    text = json.dumps((params or ControllerParams()).to_dict(), sort_keys=True)
-    return hashlib.sha1(text.encode()).hexdigest()[:12]
-
-
-def episode_key(row: dict) -> tuple:
-    """What identifies a bench episode in its row: scenario, seed, object, method, rig,
-    controller parameters (digest) and goal current."""
-    return (row.get("scenario"), row.get("seed"), row.get("object"), row.get("method"),
-            row.get("rig"), row.get("params_key"), row.get("goal_current_ma"))
-
-
-def read_rows(path: Path) -> list[dict]:
-    """The complete rows of a JSONL file (a line cut by a kill, or not JSON, is left out)."""
-    rows = []
-    try:
-        text = Path(path).read_text(encoding="utf-8", errors="replace")
-    except FileNotFoundError:
-        return rows
-    for line in text.splitlines():
-        try:
-            row = json.loads(line)
-        except (ValueError, RecursionError):  # a torn or foreign line: left out
-            continue
-        if isinstance(row, dict):
-            rows.append(row)
-    return rows
-
-
-def write_rows(path: Path, rows: Iterable[dict]) -> None:
-    """Write JSONL rows (strict JSON) atomically: a kill leaves the old file or the new one."""
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("w") as fh:
-        for row in rows:
-            fh.write(strict_json.dumps(row) + "\n")
-    tmp.replace(path)
-
-
-def append_row(path: Path, row: dict) -> None:
-    """Append one row and flush it to the file at once (a SIGKILL keeps it)."""
-    with path.open("a") as fh:
-        fh.write(strict_json.dumps(row) + "\n")
-
-
-_FLOAT_FIELDS = tuple(f.name for f in dataclasses.fields(EpisodeResult) if f.type == "float")
-
-
-def result_from_row(row: dict) -> EpisodeResult:
-    """An EpisodeResult (without traces) from its row; null numbers are NaN again."""
-    names = {f.name for f in dataclasses.fields(EpisodeResult)} - {"traces"}
-    data = {k: row[k] for k in names if k in row}
-    for k in _FLOAT_FIELDS:
-        if k in data and data[k] is None:
-            data[k] = float("nan")
-    return EpisodeResult(**data)
 
 
 def run_bench(

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from app.cli import build_parser, main
-from tacdexgrasp import bench
+from tacdexgrasp import bench, bench_tables
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import PAPER_ORDER
 from tacdexgrasp.metrics import HAND_PARTS, PUBLIC_CRITERIA, MetricsTracker, SuccessCriteria
@@ -287,9 +287,11 @@ def test_one_cell_runs_exactly_one_episode(monkeypatch, tmp_path, capsys):
     assert "| Elongated |" in tables and "| Rigid |" not in tables  # only what ran
     assert "F_peak/G" in tables and "Public (#/K)" in tables
     t1 = (out / "table1.csv").read_text().splitlines()
-    assert t1[0] == ",".join(bench.TABLE_ONE_CSV_HEAD) and len(t1) == 3  # elongated and total
+    assert t1[0] == ",".join(bench_tables.TABLE_ONE_CSV_HEAD)
+    assert len(t1) == 3  # elongated and total
     t2 = (out / "table2.csv").read_text().splitlines()
-    assert t2[0] == ",".join(bench.TABLE_TWO_CSV_HEAD) and t2[1].startswith("transport,tacdex")
+    assert t2[0] == ",".join(bench_tables.TABLE_TWO_CSV_HEAD)
+    assert t2[1].startswith("transport,tacdex")
     episodes = (out / "episodes.csv").read_text().splitlines()
     assert len(episodes) == 2 and "f_peak_contact_over_g" in episodes[0]
     (line,) = (out / "episodes.jsonl").read_text().splitlines()

@@ -289,7 +289,7 @@ def _check_grasp_workspace(grasp, path) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from tacdexgrasp.bench import run_bench, select
+    from tacdexgrasp.evaluation.bench import run_bench, select
 
     if args.faults is not None:
         if args.goal_current is not None:
@@ -334,7 +334,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_fault_bench(args: argparse.Namespace) -> int:
     """`bench --faults`: rigid objects, the default method and 1 seed unless told."""
     from tacdexgrasp.control.registry import BENCH_ORDER, DEFAULT_METHOD
-    from tacdexgrasp.fault_bench import RIGID_OBJECTS, run_fault_bench
+    from tacdexgrasp.evaluation.fault_bench import RIGID_OBJECTS, run_fault_bench
 
     methods = list(args.methods)
     if len(methods) > 1 and methods != list(BENCH_ORDER):
@@ -376,8 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="tacdexgrasp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     from app.console import add_arguments
-    from tacdexgrasp.bench import DEFAULT_RIG, PAPER_SCENARIOS
     from tacdexgrasp.control.registry import BENCH_ORDER, DEFAULT_METHOD, METHODS
+    from tacdexgrasp.evaluation.bench import DEFAULT_RIG, PAPER_SCENARIOS
     from tacdexgrasp.faults import FAULTS
     from tacdexgrasp.scenarios import DISTURB_DIRECTIONS, SCENARIOS
 

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from app.cli import build_parser, main
-from tacdexgrasp import bench, bench_tables
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import PAPER_ORDER
+from tacdexgrasp.evaluation import bench
+from tacdexgrasp.evaluation import tables as bench_tables
 from tacdexgrasp.metrics import HAND_PARTS, PUBLIC_CRITERIA, MetricsTracker, SuccessCriteria
 from tacdexgrasp.objects import PAPER_OBJECTS, get_object
 from tacdexgrasp.tick_record import TickRecord

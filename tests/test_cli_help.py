@@ -73,7 +73,7 @@ def test_run_prints_a_short_summary_with_units():
 def test_the_force_tracking_plot_names_its_method():
     from types import SimpleNamespace
 
-    from tacdexgrasp.bench_plots import force_tracking_title
+    from tacdexgrasp.evaluation.plots import force_tracking_title
 
     title = force_tracking_title("bottle", SimpleNamespace(method="robust", success=True))
     assert "robust" in title and "ok" in title

@@ -2,7 +2,7 @@
 
 import pytest
 
-from tacdexgrasp.bench import select
+from tacdexgrasp.evaluation.bench import select
 from tacdexgrasp.scenarios import DISTURB_SCENARIOS, disturb_scenario, get_scenario
 
 

@@ -9,12 +9,12 @@ import pytest
 
 from app.console.options import config_from_args
 from tacdexgrasp import episode as episode_module
-from tacdexgrasp.bench import Job
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.episode import EpisodeConfig, episode_config
+from tacdexgrasp.evaluation.bench import Job
+from tacdexgrasp.evaluation.shared_approach import episode_config as bench_config
 from tacdexgrasp.perf import episode_bench
 from tacdexgrasp.rigs import servo_at_current
-from tacdexgrasp.shared_approach import episode_config as bench_config
 
 
 def test_a_seed_above_zero_varies_the_object_and_defaults_fill_the_rest():

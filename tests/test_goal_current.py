@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from tacdexgrasp.bench import Job, select
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.episode import Episode, EpisodeConfig
+from tacdexgrasp.evaluation.bench import Job, select
 from tacdexgrasp.leap_hand import FULL_HAND_CURRENT, LITE_HAND_CURRENT, joint_torque_limit
 from tacdexgrasp.rigs import servo_at_current
 from tacdexgrasp.sim.servo import ServoConfig

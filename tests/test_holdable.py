@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from tacdexgrasp.bench_tables import TABLE_TWO_CSV_HEAD, table_two, table_two_csv
+from tacdexgrasp.evaluation.tables import TABLE_TWO_CSV_HEAD, table_two, table_two_csv
 from tacdexgrasp.metrics import HOLDABLE_CAPACITY, EpisodeResult
 
 

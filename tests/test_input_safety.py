@@ -26,7 +26,8 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from tacdexgrasp import bench, fault_bench, strict_json
+from tacdexgrasp import strict_json
+from tacdexgrasp.evaluation import bench, fault_bench
 from tacdexgrasp.objects import get_object
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -302,7 +303,7 @@ def test_the_fault_bench_resumes_and_its_outcomes_sum_to_the_episodes(monkeypatc
 CHILD_BENCH = textwrap.dedent("""
     import sys, time
     sys.path.insert(0, sys.argv[1])
-    from tacdexgrasp import bench
+    from tacdexgrasp.evaluation import bench
     from test_input_safety import _fake_group
     fake = _fake_group([])
     def slow(jobs):

@@ -14,7 +14,7 @@ from app.cli import main
 from tacdexgrasp.control.registry import DEFAULT_METHOD
 from tacdexgrasp.control.sensor_health import SensorHealth, SensorHealthParams
 from tacdexgrasp.episode import EpisodeConfig, Stage
-from tacdexgrasp.fault_bench import expand_faults, run_fault_bench
+from tacdexgrasp.evaluation.fault_bench import expand_faults, run_fault_bench
 from tacdexgrasp.faults import FaultSpec, faulty_episode, run_with_faults
 from tacdexgrasp.leap_hand import FINGER_JOINTS
 from tacdexgrasp.planning.grasp_file import load_grasp

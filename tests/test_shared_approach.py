@@ -1,4 +1,4 @@
-"""Bench episodes that share their approach (tacdexgrasp.shared_approach).
+"""Bench episodes that share their approach (tacdexgrasp.evaluation.shared_approach).
 
 A group of jobs that differ in method and scenario gives, bit for bit, the results each job
 gives on its own (short disturbance episodes on the realistic rig: one job forked after the
@@ -14,10 +14,15 @@ import os
 
 import pytest
 
-from tacdexgrasp.bench import Job, run_job
 from tacdexgrasp.episode import Episode, StageError
+from tacdexgrasp.evaluation.bench import Job, run_job
+from tacdexgrasp.evaluation.shared_approach import (
+    episode_config,
+    group_jobs,
+    run_group,
+    split_groups,
+)
 from tacdexgrasp.perf.episode_bench import _digest
-from tacdexgrasp.shared_approach import episode_config, group_jobs, run_group, split_groups
 
 pytestmark = [
     pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork"),

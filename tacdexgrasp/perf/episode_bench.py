@@ -1,6 +1,6 @@
 """CPU cost of whole bench episodes, in one process, with a fingerprint of each result.
 
-A fixed small set of bench episodes (`tacdexgrasp.bench.Job`, run as `run_job` runs them):
+A fixed small set of bench episodes (`evaluation.bench.Job`, run as `run_job` runs them):
 objects of each kind x seeds, one method, on the realistic and the ideal rig. It prints the
 CPU seconds per episode (`time.process_time`, so another process on the machine costs this
 one little), the simulated seconds per CPU second, and a fingerprint of every result
@@ -61,7 +61,7 @@ def run_episode(job, repeat: int = 1) -> tuple[dict, float, float]:
     segment (up to each tick), the least CPU time of the runs: the cost without what other
     processes on a loaded machine add (they only ever add)."""
     from tacdexgrasp.episode import Episode
-    from tacdexgrasp.shared_approach import episode_config
+    from tacdexgrasp.evaluation.shared_approach import episode_config
 
     config = episode_config(job)  # the bench's own config, its servo included
     best: list[float] | None = None
@@ -96,7 +96,7 @@ def run(objects=OBJECTS, seeds=SEEDS, rigs=RIGS, method: str = "robust",
         scenario: str = "transport", stream=sys.stdout, repeat: int = 1) -> dict:  # fmt: skip
     """Run every (rig, object, seed) episode (`repeat` times each, see `run_episode`);
     print and return the costs and fingerprints."""
-    from tacdexgrasp.bench import Job
+    from tacdexgrasp.evaluation.bench import Job
 
     out: dict = {"rigs": {}, "fingerprints": []}
     for rig in rigs:

@@ -108,7 +108,7 @@ def measure(workers: int, episodes: int, object_: str, scenario: str, rig: str,
 def measure_pool(workers: int, episodes: int, object_: str, scenario: str, rig: str,
                  method: str) -> dict:
     """The same episodes without Ray: the bench's process pool (`bench.run_jobs`)."""
-    from tacdexgrasp.bench import run_jobs
+    from tacdexgrasp.evaluation.bench import run_jobs
     from tacdexgrasp.sweep.spec import parse_sweep
 
     spec = parse_sweep({"objects": [object_], "methods": [method], "scenarios": [scenario],
@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
                     "changes: the medians compare like with like)")
     ap.add_argument("--baseline", action="store_true",
                     help="also run the same episodes without Ray, in the bench's process pool "
-                    "(tacdexgrasp.bench.run_jobs; worker start-up included), after each Ray run")
+                    "(evaluation.bench.run_jobs; worker start-up included), after each Ray run")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--out", help="also write the JSON to this file")
     args = ap.parse_args(argv)

@@ -4,7 +4,7 @@ success against F_max/G and the best preset.
 
 - `spec`: the sweep file (TOML): `load_sweep(path)` checks it whole before anything runs.
 - `runner`: `run_sweep(spec, out, workers=...)` runs each episode as one Ray task
-  (`tacdexgrasp.bench.run_job`, the same episode as `tacdexgrasp run`), appends the rows to
+  (`evaluation.bench.run_job`, the same episode as `tacdexgrasp run`), appends the rows to
   `out/results.parquet` as they finish and resumes from it.
 - `results`: the Parquet schema and file.
 - `report`: `write_report(results, out)`: summary.md, the Pareto plots, best_preset.json.

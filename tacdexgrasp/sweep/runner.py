@@ -1,6 +1,6 @@
 """Run a sweep on Ray: one task per episode, the rows appended as tasks finish, resumable.
 
-Each episode is one `ray.remote` task (num_cpus=1) that calls `tacdexgrasp.bench.run_job`,
+Each episode is one `ray.remote` task (num_cpus=1) that calls `evaluation.bench.run_job`,
 the episode `tacdexgrasp run` and the bench run. An exception inside the episode becomes a
 row with `error` set (and a worker that dies, a row naming Ray's error); the sweep goes on.
 At most `workers` tasks are in flight at once, each new one submitted as one finishes, so a
@@ -47,7 +47,7 @@ def import_ray():
 
 def run_task(task: Task) -> dict:
     """One episode in a Ray worker: its row (with `error` set when the episode raised)."""
-    from tacdexgrasp.bench import run_job
+    from tacdexgrasp.evaluation.bench import run_job
 
     t0, c0 = time.perf_counter(), time.process_time()
     result, error = None, None

@@ -38,9 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
-from tacdexgrasp.bench import DEFAULT_RIG, Job
 from tacdexgrasp.control.params import BLOCKS, OWNER, ControllerParams
 from tacdexgrasp.control.registry import DEFAULT_METHOD, METHODS
+from tacdexgrasp.evaluation.bench import DEFAULT_RIG, Job
 from tacdexgrasp.objects import BUILTIN_OBJECTS
 from tacdexgrasp.safe_load import read_document
 from tacdexgrasp.scenarios import DISTURB_SCENARIOS, SCENARIOS

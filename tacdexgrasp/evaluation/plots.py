@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from tacdexgrasp.bench_tables import display_name
+from tacdexgrasp.evaluation.tables import display_name
 from tacdexgrasp.metrics import EpisodeResult
 from tacdexgrasp.types import GRAVITY
 

@@ -1,6 +1,6 @@
 """The paper's evaluation, and a tool to rerun any cell of it: methods x objects x scenarios x K
-seeds on a chosen rig and controller preset; Tables I and II (markdown, CSV: `bench_tables`)
-and plots (`bench_plots`); the rows kept for a resume in `bench_rows`.
+seeds on a chosen rig and controller preset; Tables I and II (markdown, CSV: `tables`)
+and plots (`plots`); the rows kept for a resume in `rows`.
 
 Episodes run in parallel worker processes. Seeds vary the object's pose (yaw, a few mm) and
 its mass and friction by a few percent (and, on the realistic rig, the rig's imperfections);
@@ -23,8 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from tacdexgrasp.bench_plots import plot_results
-from tacdexgrasp.bench_rows import (
+from tacdexgrasp.control.params import ControllerParams
+from tacdexgrasp.control.registry import BENCH_ORDER, DEFAULT_METHOD, METHODS, PAPER_ORDER
+from tacdexgrasp.evaluation.plots import plot_results
+from tacdexgrasp.evaluation.rows import (
     EPISODES_FILE,
     append_row,
     episode_key,
@@ -33,7 +35,7 @@ from tacdexgrasp.bench_rows import (
     result_from_row,
     write_rows,
 )
-from tacdexgrasp.bench_tables import (
+from tacdexgrasp.evaluation.tables import (
     EPISODE_CSV_FIELDS,
     METHOD_TITLES,
     TABLE_ONE_CSV_HEAD,
@@ -47,8 +49,6 @@ from tacdexgrasp.bench_tables import (
     table_two_csv,
     write_csv,
 )
-from tacdexgrasp.control.params import ControllerParams
-from tacdexgrasp.control.registry import BENCH_ORDER, DEFAULT_METHOD, METHODS, PAPER_ORDER
 from tacdexgrasp.metrics import EpisodeResult
 from tacdexgrasp.objects import PAPER_OBJECTS, get_object
 from tacdexgrasp.scenarios import DISTURB_SCENARIOS, SCENARIOS
@@ -153,7 +153,7 @@ class Job:
 def run_job(job: Job) -> EpisodeResult:
     """Run one episode (in a worker process)."""
     from tacdexgrasp.episode import Episode
-    from tacdexgrasp.shared_approach import episode_config
+    from tacdexgrasp.evaluation.shared_approach import episode_config
 
     config = episode_config(job)
     if job.record_dir is None:
@@ -169,7 +169,7 @@ def run_job(job: Job) -> EpisodeResult:
 def run_group(jobs: list[Job]) -> list[EpisodeResult]:
     """Run jobs that share their start (`shared_approach.group_jobs`) in one worker: the
     approach once, then each method and scenario from it (`shared_approach`)."""
-    from tacdexgrasp.shared_approach import run_group as run_shared
+    from tacdexgrasp.evaluation.shared_approach import run_group as run_shared
 
     return run_shared(jobs, run_job)
 
@@ -194,7 +194,7 @@ def run_jobs(jobs: list[Job], workers: int, progress: bool = True,
     are fewer groups than workers. cost: relative run times; costly groups start first so
     that the last worker does not finish long after the others. on_done(i, result) is
     called for each job as its group finishes (the bench streams its rows with it)."""
-    from tacdexgrasp.shared_approach import group_jobs, split_groups
+    from tacdexgrasp.evaluation.shared_approach import group_jobs, split_groups
 
     t0 = time.perf_counter()
     results: list[EpisodeResult | None] = [None] * len(jobs)

@@ -105,7 +105,7 @@ def _run_all(jobs: list[FaultJob], workers: int, progress: bool, on_done=None) -
     """Run `jobs`; on_done(i, row) for each as it finishes (in finishing order)."""
     if not jobs:
         return
-    from tacdexgrasp.bench import ignore_sigint
+    from tacdexgrasp.evaluation.bench import ignore_sigint
 
     t0 = time.perf_counter()
     workers = max(1, min(int(workers), len(jobs)))
@@ -186,7 +186,7 @@ ROWS_FILE = "fault_episodes.jsonl"
 def _write_table(out: Path, rows: list[dict], labels, total: int, names, rig, method,
                  scenario, seeds, onset, wall: float, resumed: int) -> str:
     """Write faults.md and faults.csv for `rows` (of `total` episodes); the markdown."""
-    from tacdexgrasp.bench_tables import markdown
+    from tacdexgrasp.evaluation.tables import markdown
 
     rows_table = table(rows, labels)
     cut = "" if len(rows) == total else (
@@ -223,8 +223,8 @@ def run_fault_bench(out, faults=None, objects=RIGID_OBJECTS, seeds: int = 1, wor
     Rows stream to fault_episodes.partial.jsonl; the episodes already in the folder (that
     file, or fault_episodes.jsonl) are not run again unless `fresh`; an interruption writes
     the table of what ran and leaves the partial file for the rerun."""
-    from tacdexgrasp.bench_rows import append_row, read_rows, write_rows
     from tacdexgrasp.control.registry import DEFAULT_METHOD, METHODS
+    from tacdexgrasp.evaluation.rows import append_row, read_rows, write_rows
     from tacdexgrasp.validation import resolve_objects
 
     method = method or DEFAULT_METHOD

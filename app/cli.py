@@ -100,7 +100,8 @@ PERF_BENCHES = {
     "sim": "simulation speed with the hand holding an object: simulated s per wall s, full "
     "loop and physics alone (--seconds)",
     "socp": "force allocation: SOCP solve times [ms] over --n solves, reused vs fresh solver "
-    "and the pyramid QP, then one full controller tick [ms]",
+    "and the pyramid QP, then one full controller tick [ms] of the improved method (robust) "
+    "and of the paper's (tacdexgrasp)",
     "console": "the console without a browser: frame rate [Hz] and command-to-effect "
     "latency [ms] (--seconds)",
     "record": "recording overhead: wall and CPU time with and without a recorder, file size "

@@ -12,5 +12,6 @@ def test_perf_socp_prints_json():
     )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
-    for key in ("socp_reused_p50_ms", "socp_fresh_p99_ms", "pyramid_p50_ms", "tick_p50_ms"):
+    for key in ("socp_reused_p50_ms", "socp_fresh_p99_ms", "pyramid_p50_ms",
+                "tick_robust_p50_ms", "tick_robust_p99_ms", "tick_tacdexgrasp_p50_ms"):
         assert data[key] > 0

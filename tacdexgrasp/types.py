@@ -56,7 +56,7 @@ class PadReading:
 
     def center_of_pressure(self, threshold: float = 1e-3) -> np.ndarray | None:
         """Centre of pressure in the pad plane [m], or None below `threshold` [N]."""
-        press = np.clip(-self.taxel_forces[..., 2], 0.0, None)
+        press = np.maximum(-self.taxel_forces[..., 2], 0.0)  # np.clip(.., 0, None), cheaper
         total = press.sum()
         if total < threshold:
             return None

@@ -81,6 +81,14 @@ def _vector(value, n: int, name: str) -> np.ndarray:
     return arr
 
 
+def _all_finite(arr: np.ndarray) -> bool:
+    """np.all(np.isfinite(arr)), the ufuncs called directly (cheaper for small arrays)."""
+    return bool(_AND(_ISFINITE(arr), axis=None))
+
+
+_ISFINITE, _AND = np.isfinite, np.logical_and.reduce
+
+
 NET_FORCE_RCOND = 0.1
 """Directions in which the contacts' projections sum to less than this fraction of the
 largest are left out of the net force (a pinch has no normal component along its faces)."""
@@ -300,23 +308,30 @@ class ForcePID:
         dt = self.dt if dt is None else float(dt)
         if not (math.isfinite(dt) and dt > 0.0):
             return self._hold(q, f"bad dt {dt!r}")
-        used = [q, J[np.repeat(act, 3)], ft[act], fr[act]]
-        if nrm is not None:
-            used.append(nrm[act])
-        if not all(np.all(np.isfinite(x)) for x in used):
+        every = bool(act.all())
+        if every:  # the usual tick: every contact active, nothing to select
+            used = [q, J, ft, fr] if nrm is None else [q, J, ft, fr, nrm]
+        else:
+            used = [q, J[np.repeat(act, 3)], ft[act], fr[act]]
+            if nrm is not None:
+                used.append(nrm[act])
+        if not all(_all_finite(x) for x in used):
             return self._hold(q, "non-finite input")
 
         if self.q_cmd_prev is None:
             self.q_cmd_prev = np.clip(q, self.q_min, self.q_max)
-        err = np.where(act[:, None], ft - fr, 0.0)
+        err = ft - fr if every else np.where(act[:, None], ft - fr, 0.0)
         unit = None
         if nrm is not None:
             unit = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
             err = np.sum(err * unit, axis=1, keepdims=True) * unit
-            err[~act] = 0.0
+            if not every:
+                err[~act] = 0.0
         if self.internal_only and _closed_squeeze(nrm, fr, act):
             err = _internal_part(err, unit, act)
-        Jm = np.where(np.repeat(act, 3)[:, None], J, 0.0)
+        # J^T e over the active contacts' rows (J itself when all are: the same C-ordered
+        # values, so the same product)
+        Jm = np.ascontiguousarray(J) if every else np.where(np.repeat(act, 3)[:, None], J, 0.0)
         tau = Jm.T @ err.reshape(-1)
 
         joints_on = self._joint_mask(act)

@@ -137,22 +137,28 @@ class RobustEstimator:
     @property
     def mass(self) -> float:
         """m~ [kg]: the larger of the long and the rise-window means, at least mass_init."""
-        samples = self.weight.samples
-        if samples.size == 0:
-            return self.params.mass_init
-        long = mean(samples[-self.params.weight_window :])
-        rise = mean(samples[-self.robust.weight_rise_window :])
-        return max(self.params.mass_init, long, rise)
+        return self._weighed(self.weight.samples)[0]
 
     @property
     def settled(self) -> bool:
         """Whether the last settle_window mass samples agree within the tolerance."""
-        samples = self.weight.samples[-self.robust.settle_window :]
-        if samples.size < self.robust.settle_window:
-            return False
-        average = mean(samples)
-        level = max(average, self.params.mass_init)
-        return float(np.abs(samples - average).max()) <= self.robust.settle_tolerance * level
+        return self._weighed(self.weight.samples)[1]
+
+    def _weighed(self, samples: np.ndarray) -> tuple[float, bool]:
+        """(m~ [kg], settled) from the weight estimator's samples (`mass`, `settled`): a tick
+        takes its samples once and asks this for both."""
+        init = self.params.mass_init
+        if samples.size == 0:
+            return init, False
+        mass = max(init, mean(samples[-self.params.weight_window :]),
+                   mean(samples[-self.robust.weight_rise_window :]))
+        window = self.robust.settle_window
+        if samples.size < window:
+            return mass, False
+        last = samples[-window:]
+        average = mean(last)
+        level = max(average, init)
+        return mass, float(np.abs(last - average).max()) <= self.robust.settle_tolerance * level
 
     def _remembered(self, mass: float) -> float:
         """m~ with mass_memory applied (and the largest m~ kept up to date)."""
@@ -163,19 +169,20 @@ class RobustEstimator:
 
     def observe(self, obs: Observation) -> Estimate:
         r = self.robust
+        mass_before, settled = self._weighed(self.weight.samples)
+        on_fingers = settled and mass_before > self.params.mass_init
         if r.reflex or r.friction_probe:  # the probe ends on the slip it sees
             reading = self.slip.observe(obs)
             if self._slip_pads is None:
                 self._slip_pads = frozenset(obs.frame.pads)
-            self._slip_armed |= self.settled and self.mass > self.params.mass_init
+            self._slip_armed |= on_fingers
             whole = self._slip_pads <= obs.frame.pads.keys()
             quiet = SlipReading(signals=reading.signals)
             self.last_slip = reading if whole and self._slip_armed else quiet
         if r.external_load and len(obs.contacts):  # before the weight takes this frame
-            on_fingers = self.settled and self.mass > self.params.mass_init
-            mass_before = max(self.mass, r.mass_memory * self.largest_mass)
             self.load.observe(
-                obs.contacts.forces_world.sum(axis=0), mass_before, obs.wrist.acceleration,
+                obs.contacts.forces_world.sum(axis=0),
+                max(mass_before, r.mass_memory * self.largest_mass), obs.wrist.acceleration,
                 on_fingers,
             )
         if not self.mu_held:
@@ -184,35 +191,40 @@ class RobustEstimator:
             weighed = False  # a load acts (or just ended): G~ stays the weight
         else:
             weighed = self.weight.update(obs.contacts, obs.wrist.acceleration)
-        if self.robust.mu_hold_settled and self.settled and self.mass > self.params.mass_init:
+        weight = self._weighed(self.weight.samples) if weighed else (mass_before, settled)
+        if r.mu_hold_settled and weight[1] and weight[0] > self.params.mass_init:
             self.mu_held = True  # settled with a load on the fingers, not at the empty floor
-        mass = self._remembered(self.mass)
+        mass = self._remembered(weight[0])
         support = mass * GRAVITY * UP
-        if self.robust.side_load_window > 0:
+        if r.side_load_window > 0:
             if weighed:
                 self.side_loads.append(obs.contacts.forces_world.sum(axis=0) * _HORIZONTAL)
             if self.side_loads:
                 support = support + np.mean(self.side_loads, axis=0)
-        return self._reflex_estimate(obs, mass, support)
+        return self._reflex_estimate(obs, mass, support, weight)
 
-    def _reflex_estimate(self, obs: Observation, mass: float, support) -> Estimate:
-        """The estimate with the reflex's and the probe's parts (module doc)."""
+    def _reflex_estimate(self, obs: Observation, mass: float, support,
+                         weight: tuple[float, bool]) -> Estimate:
+        """The estimate with the reflex's and the probe's parts (module doc); `weight`:
+        (m~, settled) after this tick's sample (`_weighed`)."""
         r, slip = self.robust, self.last_slip
+        raw_mass, settled = weight
         load_on = r.external_load and self.load.active
         disturbed = bool(slip.fingers) or load_on
         mu_plan, ended = float("nan"), False
+        mu = self.mu
         if r.friction_probe and len(obs.contacts):
             was = self.probe.probing
-            on_fingers = self.settled and self.mass > self.params.mass_init
+            on_fingers = settled and raw_mass > self.params.mass_init
             still = bool(np.linalg.norm(obs.wrist.velocity) < STILL)
-            mu_plan = self.probe.observe(obs.contacts.forces_local, self.mu, on_fingers,
+            mu_plan = self.probe.observe(obs.contacts.forces_local, mu, on_fingers,
                                          disturbed, still)
             ended = was and not self.probe.probing and self.probe.reason in ("slip", "stall")
+            mu = self.mu  # the probe may have learned a value
         slip_all = r.reflex and (slip.any_gross or (load_on and self.load.onset))
         external = self.load.load.copy() if load_on else np.zeros(3)
-        settled = self.settled
-        if r.friction_probe and self.probe.state != "done" and self.mass > self.params.mass_init:
+        if r.friction_probe and self.probe.state != "done" and raw_mass > self.params.mass_init:
             settled = False  # a gated lift waits for the probe (up to its gate_timeout)
         slipping = slip.fingers if r.reflex else ()
-        return Estimate(self.mu, mass, support, settled, external, mu_plan, slipping,
+        return Estimate(mu, mass, support, settled, external, mu_plan, slipping,
                         bool(slip_all or ended))

@@ -22,6 +22,7 @@ and the measured wrist pose.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,20 +86,20 @@ class SlipDetector:
             if reading is None:
                 continue
             f = c.finger
-            fn = max(-float(reading.taxel_sum[2]), MIN_NORMAL)  # the field's own press
+            total, cops[f] = obs.contacts.pad_sums(f, reading)  # computed once per tick
+            fn = max(-float(total[2]), MIN_NORMAL)  # the field's own press
             shear[f] = np.asarray(reading.taxel_forces[..., :2], float) / fn
-            cops[f] = reading.center_of_pressure()
             points[f] = R.T @ (np.asarray(c.position, float) - p)
             if f not in self._shear or shear[f].shape != self._shear[f].shape:
                 continue
             change = float(np.abs(shear[f] - self._shear[f]).sum())
             cop_step = 0.0
             if cops[f] is not None and self._cop.get(f) is not None:
-                cop_step = float(np.linalg.norm(cops[f] - self._cop[f]))
+                cop_step = _norm(cops[f] - self._cop[f])
             carried = R.T @ (obs.contacts.jacobians[k] @ dq)
-            moved = float(np.linalg.norm(points[f] - self._point[f] - carried))
+            moved = _norm(points[f] - self._point[f] - carried)
             signals[f] = (change, cop_step, moved)
-            if not np.isfinite(change + cop_step + moved):
+            if not math.isfinite(change + cop_step + moved):
                 continue
             if change >= self.shear_jump:
                 incipient.append(f)
@@ -107,6 +108,11 @@ class SlipDetector:
         lost = tuple(f for f in self._shear if f not in shear and _reads(obs, f)) if shear else ()
         self._shear, self._cop, self._point, self._q = shear, cops, points, q
         return SlipReading(tuple(incipient), tuple(gross), lost, signals)
+
+
+def _norm(v: np.ndarray) -> float:
+    """np.linalg.norm of a 1-D float vector, exactly (its sqrt of v . v), without its cost."""
+    return math.sqrt(v.dot(v))
 
 
 def _reads(obs: Observation, finger: str) -> bool:

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+import pinocchio as pin
 
 from tacdexgrasp.control.contact import Contact, tangent_basis
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.types import FINGERS, TactileFrame, WristState
+from tacdexgrasp.kinematics import HandKinematics, _skew_t
+from tacdexgrasp.types import FINGERS, PadReading, TactileFrame, WristState
 
 
 @dataclass(frozen=True)
@@ -20,11 +21,26 @@ class ContactSet:
     contacts: one Contact per finger in contact, in FINGERS order.
     jacobians: (m, 3, 16) world-frame Jacobians of each contact point [m/rad].
     rejected: fingers whose reading was unusable (non-finite), with the reason.
+    pad_values: per finger in contact, (the PadReading it was built from, its taxel sum (3,)
+        [N] or None where not computed, its centre of pressure (2,) [m] or None), so that
+        the blocks reading the same pads this tick (the slip detector) need not compute
+        them again (`pad_sums`).
     """
 
     contacts: tuple[Contact, ...]
     jacobians: np.ndarray
     rejected: dict[str, str]
+    pad_values: dict[str, tuple] = field(default_factory=dict)
+
+    def pad_sums(self, finger: str, reading: PadReading):
+        """(taxel sum (3,) [N], centre of pressure (2,) [m] or None) of `reading`, `finger`'s
+        pad: the values computed when the contacts were built if they came from this very
+        reading, else computed now (the same operations, so the same numbers)."""
+        cached = self.pad_values.get(finger)
+        if cached is not None and cached[0] is reading:
+            _, total, cop = cached
+            return (reading.taxel_sum if total is None else total), cop
+        return reading.taxel_sum, reading.center_of_pressure()
 
     @property
     def fingers(self) -> tuple[str, ...]:
@@ -67,38 +83,50 @@ def contacts_from_frame(
     `kin` must already be updated at the measured joint angles. Readings with non-finite
     values are rejected (listed in `rejected`), never passed on.
     """
-    contacts, jacobians, rejected = [], [], {}
+    contacts, jacobians, rejected, pad_values = [], [], {}, {}
     R_wp, p_wp = wrist.rotation, wrist.position
+    kin._require_update()
+    model, data, frames, v_index = kin.model, kin.data, kin._pad_frames, kin._v_index
     for finger in FINGERS:
         reading = frame.pads.get(finger)
         if reading is None:
             continue
-        resultant = reading.resultant
+        total = None
+        resultant = reading.resultant_force
+        if resultant is None:
+            resultant = total = reading.taxel_sum
         if not _finite(resultant):
             rejected[finger] = "non-finite taxel forces"
             continue
-        if reading.normal_force < threshold:
+        if float(-resultant[2]) < threshold:  # reading.normal_force
             continue
-        pad = kin.pad_pose(finger)
+        fid = frames[finger]
+        M = data.oMf[fid]  # kin.pad_pose(finger): C-ordered copies, as there (the matrix
+        R_ps, p_ps = M.rotation.copy(), M.translation.copy()  # products' bits depend on it)
         cop = reading.center_of_pressure()
+        pad_values[finger] = (reading, total, cop)
         point = np.zeros(3)
         if cop is not None:
             point[:2] = cop
-        point_palm = pad.to_palm(point)
+        point_palm = R_ps @ point + p_ps  # PadPose.to_palm
         normal_sensor = reading.normal
         if normal_sensor is None or not _finite(normal_sensor):
             normal_sensor = _Z
-        R_ws = R_wp @ pad.rotation
+        R_ws = R_wp @ R_ps
         normal = R_ws @ normal_sensor
         normal /= math.sqrt(normal.dot(normal))  # np.linalg.norm, exactly
         d, c = tangent_basis(normal)
         force = -(R_ws @ resultant)  # the finger's force on the object
         contacts.append(Contact(finger, R_wp @ point_palm + p_wp, normal, d, c, force))
-        jacobians.append(R_wp @ kin.point_jacobian(finger, point_palm))
+        # kin.point_jacobian(finger, point_palm), the same operations
+        J6 = pin.getFrameJacobian(model, data, fid, _LOCAL_WORLD_ALIGNED)
+        Jv = J6[:3] + _skew_t(point_palm - p_ps) @ J6[3:]
+        jacobians.append(R_wp @ Jv[:, v_index])
     J = np.array(jacobians) if jacobians else np.zeros((0, 3, 16))
-    return ContactSet(tuple(contacts), J, rejected)
+    return ContactSet(tuple(contacts), J, rejected, pad_values)
 
 
+_LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _Z = np.array([0.0, 0.0, 1.0])
 _Z.flags.writeable = False
 

@@ -20,6 +20,8 @@ FINGER_GROUPS = [list(FINGER_JOINTS[f]) for f in FINGERS]
 FLEXION_MASK = np.ones(16)
 FLEXION_MASK[[FINGER_JOINTS[f][0] for f in ("index", "middle", "ring")]] = 0.0
 """Joints the force PID moves when abduction is held: all but the fingers' side joints."""
+_UP4 = np.tile([0.0, 0.0, 1.0], (4, 1))
+"""(4, 3) the normals of fingers without a contact (unused: their errors are masked)."""
 
 
 class PidTracker:
@@ -49,7 +51,7 @@ class PidTracker:
         cs = obs.contacts
         by_finger = {c.finger: (c, cs.jacobians[i]) for i, c in enumerate(cs.contacts)}
         J = np.zeros((12, 16))
-        ft, fr, nrm = np.zeros((4, 3)), np.zeros((4, 3)), np.tile([0.0, 0.0, 1.0], (4, 1))
+        ft, fr, nrm = np.zeros((4, 3)), np.zeros((4, 3)), _UP4.copy()
         active = np.zeros(4, dtype=bool)
         for k, f in enumerate(FINGERS):
             if f in by_finger and f in targets:

@@ -84,5 +84,5 @@ class HandKinematics:
 
 def _skew_t(r: np.ndarray) -> np.ndarray:
     """Matrix S with S @ w = w x r (velocity of an offset point from angular velocity w)."""
-    x, y, z = r
+    x, y, z = r.tolist() if isinstance(r, np.ndarray) else r  # floats: the same values
     return np.array([[0.0, z, -y], [-z, 0.0, x], [y, -x, 0.0]])

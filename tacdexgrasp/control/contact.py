@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
+
+from tacdexgrasp.control.once import once
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -46,14 +47,14 @@ class Contact:
     c: np.ndarray
     force_world: np.ndarray
 
-    @cached_property
+    @once
     def basis(self) -> np.ndarray:
         """(3, 3) world-from-local matrix [n d c] (the paper's J_i^T)."""
         basis = np.empty((3, 3))  # np.column_stack((n, d, c)), without its overhead
         basis[:, 0], basis[:, 1], basis[:, 2] = self.normal, self.d, self.c
         return basis
 
-    @cached_property
+    @once
     def force_local(self) -> np.ndarray:
         """Measured force as (f_n, f_d, f_c) [N]."""
         return self.basis.T @ self.force_world

@@ -51,15 +51,16 @@ def _screen(contacts: Sequence[Contact], force_threshold: float):
     if contacts is None or len(contacts) == 0:
         return "empty"
     try:
-        if hasattr(contacts, "forces_local"):  # a ContactSet
-            bases, world, local = contacts.bases, contacts.forces_world, contacts.forces_local
+        if hasattr(contacts, "forces_local"):  # a ContactSet: its arrays and check, once a tick
+            finite, world, local = contacts.finite, contacts.forces_world, contacts.forces_local
         else:
             bases = np.array([c.basis for c in contacts], dtype=float)
             world = np.array([c.force_world for c in contacts], dtype=float).reshape(-1, 3)
             local = np.einsum("kji,kj->ki", bases, world)  # B^T f per contact
+            finite = bool(np.isfinite(bases).all() and np.isfinite(world).all())
     except (TypeError, ValueError, AttributeError):
         return "invalid"
-    if not (np.isfinite(bases).all() and np.isfinite(world).all()):
+    if not finite:
         return "invalid"
     fn = local[:, 0]
     if fn.min() < -force_threshold:

@@ -25,6 +25,8 @@ weight would read as a load). Forces [N], accelerations [m/s^2].
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from tacdexgrasp.types import GRAVITY
@@ -49,6 +51,11 @@ HOLDOFF = 15
 
 BIAS_RATE = 0.1
 """Share of the residual's change the bias takes per frame while no load acts."""
+
+
+def _norm(v: np.ndarray) -> float:
+    """np.linalg.norm of a (3,) float vector, exactly (its sqrt of v . v), without its cost."""
+    return math.sqrt(v.dot(v))
 
 
 class ExternalLoad:
@@ -104,15 +111,15 @@ class ExternalLoad:
         band = self.deadband * mass * GRAVITY + DEADBAND_N
         self._holdoff = max(self._holdoff - 1, 0)
         previous, self._previous = self._previous, residual
-        outside = bool(self._armed and np.linalg.norm(excess) > band)
+        outside = bool(self._armed and _norm(excess) > band)
         if not self.active:
-            jumped = previous is not None and np.linalg.norm(residual - previous) > JUMP * band
+            jumped = previous is not None and _norm(residual - previous) > JUMP * band
             outside = outside and jumped and not self._holdoff
         if outside and self.frames < self.absorb:
             self.onset = not self.active
             self.active = True
             self.frames += 1
-            size = float(np.linalg.norm(excess))
+            size = float(_norm(excess))
             if self.frames <= ONSET:
                 self._size = max(self._size if self.frames > 1 else 0.0, size)
             elif size > self._size:

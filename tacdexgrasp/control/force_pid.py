@@ -89,6 +89,17 @@ def _all_finite(arr: np.ndarray) -> bool:
 _ISFINITE, _AND = np.isfinite, np.logical_and.reduce
 
 
+def _row_norms(x: np.ndarray) -> np.ndarray:
+    """(m, 1) np.linalg.norm(x, axis=1, keepdims=True) of a real (m, k) array, exactly (the
+    operations it runs for a real array), without its overhead."""
+    return np.sqrt(np.add.reduce(x * x, axis=1, keepdims=True))
+
+
+def _norm(v: np.ndarray) -> float:
+    """np.linalg.norm of a real 1-D vector, exactly (its sqrt of v . v)."""
+    return math.sqrt(v.dot(v))
+
+
 NET_FORCE_RCOND = 0.1
 """Directions in which the contacts' projections sum to less than this fraction of the
 largest are left out of the net force (a pinch has no normal component along its faces)."""
@@ -107,12 +118,12 @@ def _closed_squeeze(normals: np.ndarray | None, measured: np.ndarray, act: np.nd
     if normals is None:
         parts = f
     else:
-        n = normals[act] / np.linalg.norm(normals[act], axis=1, keepdims=True)
+        n = normals[act] / _row_norms(normals[act])
         if not np.any(n @ n.T < 0.0):
             return False
         parts = np.sum(f * n, axis=1, keepdims=True) * n
-    total = float(np.linalg.norm(parts, axis=1).sum())
-    return total > 0.0 and float(np.linalg.norm(parts.sum(axis=0))) <= SQUEEZE_CLOSED * total
+    total = float(_row_norms(parts).sum())
+    return total > 0.0 and _norm(parts.sum(axis=0)) <= SQUEEZE_CLOSED * total
 
 
 def _internal_part(err: np.ndarray, unit: np.ndarray | None, act: np.ndarray) -> np.ndarray:
@@ -323,7 +334,7 @@ class ForcePID:
         err = ft - fr if every else np.where(act[:, None], ft - fr, 0.0)
         unit = None
         if nrm is not None:
-            unit = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+            unit = nrm / np.maximum(_row_norms(nrm), 1e-12)
             err = np.sum(err * unit, axis=1, keepdims=True) * unit
             if not every:
                 err[~act] = 0.0

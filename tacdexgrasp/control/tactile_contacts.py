@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
 
 from tacdexgrasp.control.contact import Contact, tangent_basis
+from tacdexgrasp.control.once import once
 from tacdexgrasp.kinematics import HandKinematics, _skew_t
 from tacdexgrasp.types import FINGERS, PadReading, TactileFrame, WristState
 
@@ -51,22 +51,27 @@ class ContactSet:
 
     # The contacts as arrays, computed once per tick for every block that reads them.
 
-    @cached_property
+    @once
     def bases(self) -> np.ndarray:
         """(m, 3, 3) world-from-local matrices [n d c] (each contact's `basis`)."""
         return np.array([c.basis for c in self.contacts], dtype=float).reshape(-1, 3, 3)
 
-    @cached_property
+    @once
     def normals(self) -> np.ndarray:
         """(m, 3) unit inward normals, world."""
         return np.array([c.normal for c in self.contacts], dtype=float).reshape(-1, 3)
 
-    @cached_property
+    @once
     def forces_world(self) -> np.ndarray:
         """(m, 3) [N] measured world forces the fingers apply to the object."""
         return np.array([c.force_world for c in self.contacts], dtype=float).reshape(-1, 3)
 
-    @cached_property
+    @once
+    def finite(self) -> bool:
+        """Whether every basis and measured force is finite (the estimators' screening)."""
+        return _all_finite(self.bases) and _all_finite(self.forces_world)
+
+    @once
     def forces_local(self) -> np.ndarray:
         """(m, 3) [N] the measured forces in each contact's frame, (f_n, f_d, f_c) = B^T f."""
         return np.einsum("kji,kj->ki", self.bases, self.forces_world)
@@ -129,6 +134,14 @@ def contacts_from_frame(
 _LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _Z = np.array([0.0, 0.0, 1.0])
 _Z.flags.writeable = False
+
+
+def _all_finite(arr: np.ndarray) -> bool:
+    """np.isfinite(arr).all() of a float array, the ufuncs called directly."""
+    return bool(_AND(_ISFINITE(arr), axis=None))
+
+
+_ISFINITE, _AND = np.isfinite, np.logical_and.reduce
 
 
 def _finite(value) -> bool:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from tacdexgrasp.control.exact_ops import clip
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.leap_hand import FINGER_JOINTS
 
@@ -57,7 +58,7 @@ class ContactClosing:
         for f, s in self.progress.items():
             idx = list(FINGER_JOINTS[f])
             q[idx] += s * self.dq_grasp[idx]
-        return np.clip(q, self.lower, self.upper)
+        return clip(q, self.lower, self.upper)
 
     def keep_closing(self, q_cmd: np.ndarray, tracked: set[str]) -> np.ndarray:
         """Fingers of the grasp without a target keep closing slowly to find the object, up to
@@ -75,4 +76,4 @@ class ContactClosing:
                 np.minimum(moved, np.maximum(limit, q[idx])),
                 np.maximum(moved, np.minimum(limit, q[idx])),
             )
-        return np.clip(q, self.lower, self.upper)
+        return clip(q, self.lower, self.upper)  # np.clip, exactly

@@ -25,10 +25,9 @@ weight would read as a load). Forces [N], accelerations [m/s^2].
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from tacdexgrasp.control.exact_ops import norm as _norm
 from tacdexgrasp.types import GRAVITY
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -51,11 +50,6 @@ HOLDOFF = 15
 
 BIAS_RATE = 0.1
 """Share of the residual's change the bias takes per frame while no load acts."""
-
-
-def _norm(v: np.ndarray) -> float:
-    """np.linalg.norm of a (3,) float vector, exactly (its sqrt of v . v), without its cost."""
-    return math.sqrt(v.dot(v))
 
 
 class ExternalLoad:

@@ -54,6 +54,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tacdexgrasp.control.exact_ops import all_finite as _all_finite
+from tacdexgrasp.control.exact_ops import clip
+from tacdexgrasp.control.exact_ops import norm as _norm
+from tacdexgrasp.control.exact_ops import row_norms as _row_norms
+
 
 @dataclass(frozen=True, eq=False)
 class PIDCommand:
@@ -79,25 +84,6 @@ def _vector(value, n: int, name: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {value!r}")
     return arr
-
-
-def _all_finite(arr: np.ndarray) -> bool:
-    """np.all(np.isfinite(arr)), the ufuncs called directly (cheaper for small arrays)."""
-    return bool(_AND(_ISFINITE(arr), axis=None))
-
-
-_ISFINITE, _AND = np.isfinite, np.logical_and.reduce
-
-
-def _row_norms(x: np.ndarray) -> np.ndarray:
-    """(m, 1) np.linalg.norm(x, axis=1, keepdims=True) of a real (m, k) array, exactly (the
-    operations it runs for a real array), without its overhead."""
-    return np.sqrt(np.add.reduce(x * x, axis=1, keepdims=True))
-
-
-def _norm(v: np.ndarray) -> float:
-    """np.linalg.norm of a real 1-D vector, exactly (its sqrt of v . v)."""
-    return math.sqrt(v.dot(v))
 
 
 NET_FORCE_RCOND = 0.1
@@ -354,7 +340,7 @@ class ForcePID:
         self._tau_prev = tau.copy()
         self._have_prev = joints_on.copy()
 
-        integral = np.clip(self.integral + tau * dt, -self.integral_limit, self.integral_limit)
+        integral = clip(self.integral + tau * dt, -self.integral_limit, self.integral_limit)
         integral = np.where(joints_on, integral, 0.0)
         q_base = q if self.base == "measured" else self.q_cmd_prev
         q_raw = q_base + self.kp * tau + self.ki * integral + self.kd * self._dtau
@@ -362,7 +348,7 @@ class ForcePID:
 
         lo = np.maximum(self.q_cmd_prev - self.max_step, self.q_min)
         hi = np.minimum(self.q_cmd_prev + self.max_step, self.q_max)
-        q_cmd = np.clip(q_raw, lo, hi)
+        q_cmd = clip(q_raw, lo, hi)
         clipped_up, clipped_down = q_raw > hi, q_raw < lo
         at_limit = (clipped_up & (hi >= self.q_max)) | (clipped_down & (lo <= self.q_min))
         step_limited = (clipped_up | clipped_down) & ~at_limit

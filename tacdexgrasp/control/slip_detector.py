@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tacdexgrasp.control.exact_ops import norm as _norm
 from tacdexgrasp.control.method import Observation
 
 MIN_NORMAL = 0.05
@@ -108,11 +109,6 @@ class SlipDetector:
         lost = tuple(f for f in self._shear if f not in shear and _reads(obs, f)) if shear else ()
         self._shear, self._cop, self._point, self._q = shear, cops, points, q
         return SlipReading(tuple(incipient), tuple(gross), lost, signals)
-
-
-def _norm(v: np.ndarray) -> float:
-    """np.linalg.norm of a 1-D float vector, exactly (its sqrt of v . v), without its cost."""
-    return math.sqrt(v.dot(v))
 
 
 def _reads(obs: Observation, finger: str) -> bool:

@@ -9,6 +9,7 @@ import numpy as np
 import pinocchio as pin
 
 from tacdexgrasp.control.contact import Contact, tangent_basis
+from tacdexgrasp.control.exact_ops import all_finite as _all_finite
 from tacdexgrasp.control.once import once
 from tacdexgrasp.kinematics import HandKinematics, _skew_t
 from tacdexgrasp.types import FINGERS, PadReading, TactileFrame, WristState
@@ -134,14 +135,6 @@ def contacts_from_frame(
 _LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _Z = np.array([0.0, 0.0, 1.0])
 _Z.flags.writeable = False
-
-
-def _all_finite(arr: np.ndarray) -> bool:
-    """np.isfinite(arr).all() of a float array, the ufuncs called directly."""
-    return bool(_AND(_ISFINITE(arr), axis=None))
-
-
-_ISFINITE, _AND = np.isfinite, np.logical_and.reduce
 
 
 def _finite(value) -> bool:

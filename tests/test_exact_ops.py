@@ -3,7 +3,7 @@ its per-tick caches give the values computed afresh."""
 
 import numpy as np
 
-from tacdexgrasp.control.exact_ops import all_finite, clip, norm, row_norms
+from tacdexgrasp.control.exact_ops import all_finite, clip, norm, pinv, row_norms
 from tacdexgrasp.control.once import once
 from tacdexgrasp.control.tactile_contacts import contacts_from_frame
 from tacdexgrasp.kinematics import HandKinematics
@@ -36,6 +36,18 @@ def test_norms_are_np_linalg_norm_bit_for_bit():
         x = rng.normal(size=(4, 3))
         assert bits(row_norms(x)) == bits(np.linalg.norm(x, axis=1, keepdims=True))
     assert np.isnan(norm(np.array([np.nan, 0.0, 1.0])))
+
+
+def test_pinv_is_np_linalg_pinv_bit_for_bit():
+    rng = np.random.default_rng(2)
+    for k in range(300):
+        n = rng.normal(size=(k % 4 + 1, 3))
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        a = (n[:, :, None] * n[:, None, :]).sum(axis=0)  # the PID's summed projections
+        if k % 5 == 0:
+            a = rng.normal(size=(3, 3))
+        for rcond in (0.1, 1e-15):
+            assert bits(pinv(a, rcond)) == bits(np.linalg.pinv(a, rcond=rcond))
 
 
 def test_all_finite():

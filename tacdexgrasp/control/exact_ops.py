@@ -7,6 +7,8 @@ very same bits as the call it replaces (the same operations, without its Python 
 - `clip(x, lo, hi)`: np.clip (its definition, min(max(x, lo), hi), NaN kept; checked over
   signed zeros, infinities and NaN in tests/test_exact_ops.py).
 - `all_finite(a)`: np.isfinite(a).all().
+- `pinv(a, rcond)`: np.linalg.pinv(a, rcond=rcond) of a real 2-D array (its SVD, cutoff
+  and products, without its argument handling).
 """
 
 from __future__ import annotations
@@ -32,6 +34,15 @@ def row_norms(x: np.ndarray) -> np.ndarray:
 def clip(x, lo, hi) -> np.ndarray:
     """np.clip(x, lo, hi) for float arrays or scalars (broadcast as np.clip does)."""
     return _MIN(_MAX(x, lo), hi)
+
+
+def pinv(a: np.ndarray, rcond: float) -> np.ndarray:
+    """np.linalg.pinv(a, rcond=rcond) of a real, non-empty 2-D float array."""
+    u, s, vt = np.linalg.svd(a.conjugate(), full_matrices=False)  # pinv's own steps
+    large = s > rcond * s.max()
+    s = np.divide(1, s, where=large, out=s)
+    s[~large] = 0
+    return np.matmul(vt.T, np.multiply(s[:, None], u.T))
 
 
 def all_finite(a: np.ndarray) -> bool:

@@ -57,6 +57,7 @@ import numpy as np
 from tacdexgrasp.control.exact_ops import all_finite as _all_finite
 from tacdexgrasp.control.exact_ops import clip
 from tacdexgrasp.control.exact_ops import norm as _norm
+from tacdexgrasp.control.exact_ops import pinv as _pinv
 from tacdexgrasp.control.exact_ops import row_norms as _row_norms
 
 
@@ -119,7 +120,7 @@ def _internal_part(err: np.ndarray, unit: np.ndarray | None, act: np.ndarray) ->
     else:
         proj = unit[:, :, None] * unit[:, None, :]
     proj = proj * act[:, None, None]
-    net = np.linalg.pinv(proj.sum(axis=0), rcond=NET_FORCE_RCOND) @ err.sum(axis=0)
+    net = _pinv(proj.sum(axis=0), NET_FORCE_RCOND) @ err.sum(axis=0)  # np.linalg.pinv
     return np.einsum("mij,mj->mi", proj, err - net)
 
 

@@ -45,6 +45,7 @@ import numpy as np
 
 from tacdexgrasp.control.allocation import AllocationProblem
 from tacdexgrasp.control.blocks import Allocation, Estimate
+from tacdexgrasp.control.exact_ops import all_finite, norm
 from tacdexgrasp.control.force_caps import normal_force_caps
 from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import AllocatorParams, ControllerParams, RobustParams
@@ -143,8 +144,9 @@ class RobustAllocation:
         reflex = () if estimate is None else estimate.slipping
         every = estimate is not None and estimate.slip_all
         step = 0.0
-        if estimate is not None and np.all(np.isfinite(estimate.gravity_support)):
-            step = r.reflex_gain * float(np.linalg.norm(estimate.gravity_support))
+        support = None if estimate is None else np.asarray(estimate.gravity_support, float)
+        if support is not None and all_finite(support):
+            step = r.reflex_gain * norm(support.ravel())  # np.linalg.norm, exactly
         for finger, fn, ft, cap in zip(fingers, normal, tangential, caps.tolist(), strict=True):
             floor = self.floor.get(finger, 0.0)
             if probing:

@@ -35,6 +35,7 @@ import numpy as np
 
 from tacdexgrasp.control.blocks import Estimate
 from tacdexgrasp.control.estimators import FrictionEstimator, WeightEstimator, mean
+from tacdexgrasp.control.exact_ops import norm
 from tacdexgrasp.control.external_load import ExternalLoad
 from tacdexgrasp.control.friction_probe import FrictionProbe
 from tacdexgrasp.control.method import Observation
@@ -216,7 +217,7 @@ class RobustEstimator:
         if r.friction_probe and len(obs.contacts):
             was = self.probe.probing
             on_fingers = settled and raw_mass > self.params.mass_init
-            still = bool(np.linalg.norm(obs.wrist.velocity) < STILL)
+            still = norm(np.asarray(obs.wrist.velocity, float).ravel()) < STILL
             mu_plan = self.probe.observe(obs.contacts.forces_local, mu, on_fingers,
                                          disturbed, still)
             ended = was and not self.probe.probing and self.probe.reason in ("slip", "stall")

@@ -99,16 +99,17 @@ normals) for which they count as squeezing each other (module doc)."""
 
 def _closed_squeeze(normals: np.ndarray | None, measured: np.ndarray, act: np.ndarray) -> bool:
     """Whether the active contacts squeeze each other (module doc)."""
-    if act.sum() < 2:
+    if np.count_nonzero(act) < 2:
         return False
     f = measured[act]
     if normals is None:
         parts = f
     else:
-        n = normals[act] / _row_norms(normals[act])
-        if not np.any(n @ n.T < 0.0):
+        na = normals[act]
+        n = na / _row_norms(na)
+        if not (n @ n.T < 0.0).any():
             return False
-        parts = np.sum(f * n, axis=1, keepdims=True) * n
+        parts = np.add.reduce(f * n, axis=1, keepdims=True) * n  # np.sum's own reduction
     total = float(_row_norms(parts).sum())
     return total > 0.0 and _norm(parts.sum(axis=0)) <= SQUEEZE_CLOSED * total
 

@@ -31,7 +31,7 @@ class ContactSet:
     contacts: tuple[Contact, ...]
     jacobians: np.ndarray
     rejected: dict[str, str]
-    pad_values: dict[str, tuple] = field(default_factory=dict)
+    pad_values: dict[str, tuple] = field(default_factory=dict, repr=False, compare=False)
 
     def pad_sums(self, finger: str, reading: PadReading):
         """(taxel sum (3,) [N], centre of pressure (2,) [m] or None) of `reading`, `finger`'s

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from tacdexgrasp.control.exact_ops import norm as _norm
 from tacdexgrasp.types import GRAVITY
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -104,15 +105,15 @@ class ExternalLoad:
         band = self.deadband * mass * GRAVITY + DEADBAND_N
         self._holdoff = max(self._holdoff - 1, 0)
         previous, self._previous = self._previous, residual
-        outside = bool(self._armed and np.linalg.norm(excess) > band)
+        outside = bool(self._armed and _norm(excess) > band)
         if not self.active:
-            jumped = previous is not None and np.linalg.norm(residual - previous) > JUMP * band
+            jumped = previous is not None and _norm(residual - previous) > JUMP * band
             outside = outside and jumped and not self._holdoff
         if outside and self.frames < self.absorb:
             self.onset = not self.active
             self.active = True
             self.frames += 1
-            size = float(np.linalg.norm(excess))
+            size = float(_norm(excess))
             if self.frames <= ONSET:
                 self._size = max(self._size if self.frames > 1 else 0.0, size)
             elif size > self._size:

@@ -54,6 +54,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tacdexgrasp.control.exact_ops import all_finite as _all_finite
+from tacdexgrasp.control.exact_ops import clip
+from tacdexgrasp.control.exact_ops import norm as _norm
+from tacdexgrasp.control.exact_ops import pinv as _pinv
+from tacdexgrasp.control.exact_ops import row_norms as _row_norms
+
 
 @dataclass(frozen=True, eq=False)
 class PIDCommand:
@@ -93,18 +99,19 @@ normals) for which they count as squeezing each other (module doc)."""
 
 def _closed_squeeze(normals: np.ndarray | None, measured: np.ndarray, act: np.ndarray) -> bool:
     """Whether the active contacts squeeze each other (module doc)."""
-    if act.sum() < 2:
+    if np.count_nonzero(act) < 2:
         return False
     f = measured[act]
     if normals is None:
         parts = f
     else:
-        n = normals[act] / np.linalg.norm(normals[act], axis=1, keepdims=True)
-        if not np.any(n @ n.T < 0.0):
+        na = normals[act]
+        n = na / _row_norms(na)
+        if not (n @ n.T < 0.0).any():
             return False
-        parts = np.sum(f * n, axis=1, keepdims=True) * n
-    total = float(np.linalg.norm(parts, axis=1).sum())
-    return total > 0.0 and float(np.linalg.norm(parts.sum(axis=0))) <= SQUEEZE_CLOSED * total
+        parts = np.add.reduce(f * n, axis=1, keepdims=True) * n  # np.sum's own reduction
+    total = float(_row_norms(parts).sum())
+    return total > 0.0 and _norm(parts.sum(axis=0)) <= SQUEEZE_CLOSED * total
 
 
 def _internal_part(err: np.ndarray, unit: np.ndarray | None, act: np.ndarray) -> np.ndarray:
@@ -114,7 +121,7 @@ def _internal_part(err: np.ndarray, unit: np.ndarray | None, act: np.ndarray) ->
     else:
         proj = unit[:, :, None] * unit[:, None, :]
     proj = proj * act[:, None, None]
-    net = np.linalg.pinv(proj.sum(axis=0), rcond=NET_FORCE_RCOND) @ err.sum(axis=0)
+    net = _pinv(proj.sum(axis=0), NET_FORCE_RCOND) @ err.sum(axis=0)  # np.linalg.pinv
     return np.einsum("mij,mj->mi", proj, err - net)
 
 
@@ -300,23 +307,30 @@ class ForcePID:
         dt = self.dt if dt is None else float(dt)
         if not (math.isfinite(dt) and dt > 0.0):
             return self._hold(q, f"bad dt {dt!r}")
-        used = [q, J[np.repeat(act, 3)], ft[act], fr[act]]
-        if nrm is not None:
-            used.append(nrm[act])
-        if not all(np.all(np.isfinite(x)) for x in used):
+        every = bool(act.all())
+        if every:  # the usual tick: every contact active, nothing to select
+            used = [q, J, ft, fr] if nrm is None else [q, J, ft, fr, nrm]
+        else:
+            used = [q, J[np.repeat(act, 3)], ft[act], fr[act]]
+            if nrm is not None:
+                used.append(nrm[act])
+        if not all(_all_finite(x) for x in used):
             return self._hold(q, "non-finite input")
 
         if self.q_cmd_prev is None:
             self.q_cmd_prev = np.clip(q, self.q_min, self.q_max)
-        err = np.where(act[:, None], ft - fr, 0.0)
+        err = ft - fr if every else np.where(act[:, None], ft - fr, 0.0)
         unit = None
         if nrm is not None:
-            unit = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+            unit = nrm / np.maximum(_row_norms(nrm), 1e-12)
             err = np.sum(err * unit, axis=1, keepdims=True) * unit
-            err[~act] = 0.0
+            if not every:
+                err[~act] = 0.0
         if self.internal_only and _closed_squeeze(nrm, fr, act):
             err = _internal_part(err, unit, act)
-        Jm = np.where(np.repeat(act, 3)[:, None], J, 0.0)
+        # J^T e over the active contacts' rows (J itself when all are: the same C-ordered
+        # values, so the same product)
+        Jm = np.ascontiguousarray(J) if every else np.where(np.repeat(act, 3)[:, None], J, 0.0)
         tau = Jm.T @ err.reshape(-1)
 
         joints_on = self._joint_mask(act)
@@ -328,7 +342,7 @@ class ForcePID:
         self._tau_prev = tau.copy()
         self._have_prev = joints_on.copy()
 
-        integral = np.clip(self.integral + tau * dt, -self.integral_limit, self.integral_limit)
+        integral = clip(self.integral + tau * dt, -self.integral_limit, self.integral_limit)
         integral = np.where(joints_on, integral, 0.0)
         q_base = q if self.base == "measured" else self.q_cmd_prev
         q_raw = q_base + self.kp * tau + self.ki * integral + self.kd * self._dtau
@@ -336,7 +350,7 @@ class ForcePID:
 
         lo = np.maximum(self.q_cmd_prev - self.max_step, self.q_min)
         hi = np.minimum(self.q_cmd_prev + self.max_step, self.q_max)
-        q_cmd = np.clip(q_raw, lo, hi)
+        q_cmd = clip(q_raw, lo, hi)
         clipped_up, clipped_down = q_raw > hi, q_raw < lo
         at_limit = (clipped_up & (hi >= self.q_max)) | (clipped_down & (lo <= self.q_min))
         step_limited = (clipped_up | clipped_down) & ~at_limit

@@ -22,10 +22,12 @@ and the measured wrist pose.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from tacdexgrasp.control.exact_ops import norm as _norm
 from tacdexgrasp.control.method import Observation
 
 MIN_NORMAL = 0.05
@@ -85,20 +87,20 @@ class SlipDetector:
             if reading is None:
                 continue
             f = c.finger
-            fn = max(-float(reading.taxel_sum[2]), MIN_NORMAL)  # the field's own press
+            total, cops[f] = obs.contacts.pad_sums(f, reading)  # computed once per tick
+            fn = max(-float(total[2]), MIN_NORMAL)  # the field's own press
             shear[f] = np.asarray(reading.taxel_forces[..., :2], float) / fn
-            cops[f] = reading.center_of_pressure()
             points[f] = R.T @ (np.asarray(c.position, float) - p)
             if f not in self._shear or shear[f].shape != self._shear[f].shape:
                 continue
             change = float(np.abs(shear[f] - self._shear[f]).sum())
             cop_step = 0.0
             if cops[f] is not None and self._cop.get(f) is not None:
-                cop_step = float(np.linalg.norm(cops[f] - self._cop[f]))
+                cop_step = _norm(cops[f] - self._cop[f])
             carried = R.T @ (obs.contacts.jacobians[k] @ dq)
-            moved = float(np.linalg.norm(points[f] - self._point[f] - carried))
+            moved = _norm(points[f] - self._point[f] - carried)
             signals[f] = (change, cop_step, moved)
-            if not np.isfinite(change + cop_step + moved):
+            if not math.isfinite(change + cop_step + moved):
                 continue
             if change >= self.shear_jump:
                 incipient.append(f)

@@ -7,7 +7,13 @@ is curved, else the middle of the flat top, an edge no side face confirms moved 
 the sampling pitch; or, for a round footprint, a circle through the outline. The hidden side
 is then completed by mirroring: objects are taken to be symmetric about the two vertical
 planes through their centre (boxes, lying or standing cylinders, capsules, spheres are),
-round and square ones also under a quarter turn. Lengths [m], angles [rad].
+round and square ones also under a quarter turn. Along the long axis the mirror is checked
+against what was seen: the camera above sees an object's top to both of its ends, so when
+the mirror about the top's centre would put the object's far end well beyond the seen span
+(`ASYMMETRY_MARGIN`: a tapered object, whose highest point lies at its big end, or an
+egg-like one), the top's centre is not the object's; the centre along that axis is then the
+seen span's middle and the cloud is mirrored across the long axis only. Lengths [m], angles
+[rad].
 """
 
 from __future__ import annotations
@@ -21,6 +27,11 @@ from tacdexgrasp.planning.options import GraspPlanningError, PlannerOptions
 
 ROUND_RATIO = 1.15
 """Footprints whose long/narrow extent ratio is below this are completed as 4-fold symmetric."""
+
+ASYMMETRY_MARGIN = (0.010, 0.20)
+"""(absolute [m], fraction of the seen span) by both of which the mirror's long extent must
+exceed the cloud's seen span along the long axis for the object to be taken as not
+symmetric along it (a box or a lying cylinder: under 5 mm; a tapered frustum: 80-100 mm)."""
 
 
 @dataclass(frozen=True)
@@ -104,12 +115,16 @@ def estimate_object(cloud: np.ndarray, options: PlannerOptions | None = None) ->
         extents[:2] = 2 * radius
     else:
         mirrored, extents = _mirror(local, centre_su, top)
+        mirrored, extents, centre_su = _check_long_mirror(local, centre_su, top, mirrored, extents)
         if extents[1] > extents[0]:  # the mirror made the other axis the longer: turn 90 deg
             angle += np.pi / 2
             axes = _axes_from_angle(angle)
             local = pts @ axes
             centre_su, _ = _top_centre(local, top)
             mirrored, extents = _mirror(local, centre_su, top)
+            mirrored, extents, centre_su = _check_long_mirror(
+                local, centre_su, top, mirrored, extents
+            )
         if extents[0] < ROUND_RATIO * extents[1]:  # square-ish: complete a quarter turn away
             mirrored = np.concatenate([mirrored, mirrored[:, [1, 0, 2]]])
             extents[:2] = extents[:2].max()
@@ -121,19 +136,35 @@ def estimate_object(cloud: np.ndarray, options: PlannerOptions | None = None) ->
 
 def _horizontal_angle(pts: np.ndarray, top: float) -> float:
     """Direction of the long horizontal axis [rad]: from the top cap when it is elongated
-    (a box's top face, a lying cylinder's ridge: seen whole from any view above), else from
-    all points; PCA refined to the minimum-area rectangle."""
+    (a box's top face, a lying cylinder's ridge: seen whole from any view above) and spans
+    the cloud along its direction (`_cap_spans_cloud`), else from all points; PCA refined to
+    the minimum-area rectangle."""
     cap = pts[pts[:, 2] >= top - 0.005, :2]
     for xy, ratio in ((cap, 2.0), (pts[:, :2], 1.2)):
         if xy.shape[0] < 10:
             continue
         w, v = np.linalg.eigh(np.cov((xy - xy.mean(axis=0)).T))
+        if xy is cap and not _cap_spans_cloud(cap, pts[:, :2], v[:, 1]):
+            continue  # a sloped top's highest strip (a tapered object's big end): not its axis
         if w[1] > ratio * w[0]:
             rect = _min_area_angle(xy)
             return float(np.arctan2(v[1, 1], v[0, 1])) if rect is None else rect
     xy = pts[:, :2]
     w, v = np.linalg.eigh(np.cov((xy - xy.mean(axis=0)).T))
     return float(np.arctan2(v[1, 1], v[0, 1]))
+
+
+CAP_SPAN = 0.6
+"""Least fraction of the whole cloud's extent along the top cap's long direction that the cap
+must span for its direction to be taken as the object's long axis."""
+
+
+def _cap_spans_cloud(cap: np.ndarray, xy: np.ndarray, direction: np.ndarray) -> bool:
+    """Whether the top cap's points (N, 2) span at least `CAP_SPAN` of all points' (M, 2)
+    extent along `direction` (2,): a box's top or a lying cylinder's ridge does, the highest
+    strip of a sloped top does not."""
+    c, a = cap @ direction, xy @ direction
+    return float(np.ptp(c)) >= CAP_SPAN * float(np.ptp(a))
 
 
 def _mirror(local: np.ndarray, centre_su: np.ndarray, top: float):
@@ -144,6 +175,25 @@ def _mirror(local: np.ndarray, centre_su: np.ndarray, top: float):
     mirrored = np.concatenate([rel * np.array(m) for m in signs])
     half = np.abs(rel[:, :2]).max(axis=0)
     return mirrored, np.array([2 * half[0], 2 * half[1], top])
+
+
+def _check_long_mirror(local, centre_su, top, mirrored, extents):
+    """(mirrored, extents, centre_su) unchanged when the seen span is not elongated (under
+    `ROUND_RATIO` times the narrow extent: a ball's far side is hidden along both axes) or
+    the mirror's long extent fits it (`ASYMMETRY_MARGIN`); else the centre's long coordinate moved to the seen span's
+    middle and the points mirrored across the long axis only (module docstring)."""
+    lo, hi = float(local[:, 0].min()), float(local[:, 0].max())
+    span = hi - lo
+    excess = float(extents[0]) - span
+    if span < ROUND_RATIO * float(extents[1]):
+        return mirrored, extents, centre_su  # not elongated: both axes partly hidden alike
+    if excess <= max(ASYMMETRY_MARGIN[0], ASYMMETRY_MARGIN[1] * span):
+        return mirrored, extents, centre_su
+    centre_su = np.array([0.5 * (lo + hi), centre_su[1]])
+    rel = local - np.array([centre_su[0], centre_su[1], 0.0])
+    mirrored = np.concatenate([rel, rel * np.array([1.0, -1.0, 1.0])])
+    half_u = float(np.abs(rel[:, 1]).max())
+    return mirrored, np.array([span, 2 * half_u, top]), centre_su
 
 
 def _completed_radius(rel: np.ndarray) -> float:

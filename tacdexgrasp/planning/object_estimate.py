@@ -28,7 +28,7 @@ from tacdexgrasp.planning.options import GraspPlanningError, PlannerOptions
 ROUND_RATIO = 1.15
 """Footprints whose long/narrow extent ratio is below this are completed as 4-fold symmetric."""
 
-ASYMMETRY_MARGIN = (0.010, 0.20)
+ASYMMETRY_MARGIN = (0.010, 0.15)
 """(absolute [m], fraction of the seen span) by both of which the mirror's long extent must
 exceed the cloud's seen span along the long axis for the object to be taken as not
 symmetric along it (a box or a lying cylinder: under 5 mm; a tapered frustum: 80-100 mm)."""

@@ -1,19 +1,20 @@
 """Object estimate from a single-view segmented cloud: axes, centre, extents, completion.
 
-Horizontal principal axes come from a PCA of the top cap's or of all xy points, refined to
-the minimum-area bounding rectangle. The centre comes from the top of the cloud (the top
-faces the camera, so both of its sides are seen): the vertex of a quadric fit where the top
-is curved, else the middle of the flat top, an edge no side face confirms moved out by half
-the sampling pitch; or, for a round footprint, a circle through the outline. The hidden side
-is then completed by mirroring: objects are taken to be symmetric about the two vertical
-planes through their centre (boxes, lying or standing cylinders, capsules, spheres are),
-round and square ones also under a quarter turn. Along the long axis the mirror is checked
-against what was seen: the camera above sees an object's top to both of its ends, so when
-the mirror about the top's centre would put the object's far end well beyond the seen span
-(`ASYMMETRY_MARGIN`: a tapered object, whose highest point lies at its big end, or an
-egg-like one), the top's centre is not the object's; the centre along that axis is then the
-seen span's middle and the cloud is mirrored across the long axis only. Lengths [m], angles
-[rad].
+Horizontal principal axes come from a PCA of the top cap's xy points (when the cap spans the
+cloud along its own long direction, `CAP_SPAN`: not the highest strip of a sloped top) or of
+all xy points, refined to the minimum-area bounding rectangle. The centre comes from the top
+of the cloud (the top faces the camera, so both of its sides are seen): the vertex of a
+quadric fit where the top is curved, else the middle of the flat top, an edge no side face
+confirms moved out by half the sampling pitch; or, for a round footprint, a circle through
+the outline. The hidden side is then completed by mirroring: objects are taken to be
+symmetric about the two vertical planes through their centre (boxes, lying or standing
+cylinders, capsules, spheres are), round and square ones also under a quarter turn. Along
+the long axis the mirror is checked against what was seen: the camera above sees an object's
+top to both of its ends, so when the mirror about the top's centre would put the object's
+far end well beyond the seen span (`ASYMMETRY_MARGIN`: a tapered object, whose highest point
+lies at its big end, or an egg-like one), the top's centre is not the object's; the centre
+along that axis is then the seen span's middle and the cloud is mirrored across the long
+axis only. Lengths [m], angles [rad].
 """
 
 from __future__ import annotations
@@ -31,7 +32,10 @@ ROUND_RATIO = 1.15
 ASYMMETRY_MARGIN = (0.010, 0.15)
 """(absolute [m], fraction of the seen span) by both of which the mirror's long extent must
 exceed the cloud's seen span along the long axis for the object to be taken as not
-symmetric along it (a box or a lying cylinder: under 5 mm; a tapered frustum: 80-100 mm)."""
+symmetric along it. Measured on the simulated camera (seeds 0-2): boxes, bottles, bars
+0-13 mm (under 8% of their span); the egg 12-14 mm (13%, 18 mm once its axis comes from
+all points); a tapered frustum 80-100 mm; one half-tissue view whose top edge was missed
+33 mm (a box estimated 134 mm long instead of 101)."""
 
 
 @dataclass(frozen=True)
@@ -180,8 +184,9 @@ def _mirror(local: np.ndarray, centre_su: np.ndarray, top: float):
 def _check_long_mirror(local, centre_su, top, mirrored, extents):
     """(mirrored, extents, centre_su) unchanged when the seen span is not elongated (under
     `ROUND_RATIO` times the narrow extent: a ball's far side is hidden along both axes) or
-    the mirror's long extent fits it (`ASYMMETRY_MARGIN`); else the centre's long coordinate moved to the seen span's
-    middle and the points mirrored across the long axis only (module docstring)."""
+    the mirror's long extent fits it (`ASYMMETRY_MARGIN`); else the centre's long
+    coordinate moved to the seen span's middle and the points mirrored across the long axis
+    only (module docstring)."""
     lo, hi = float(local[:, 0].min()), float(local[:, 0].max())
     span = hi - lo
     excess = float(extents[0]) - span

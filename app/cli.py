@@ -73,7 +73,7 @@ import contextlib  # noqa: E402
 import textwrap  # noqa: E402
 from dataclasses import replace  # noqa: E402
 
-from tacdexgrasp import strict_json  # noqa: E402
+from tacdexgrasp.core import strict_json  # noqa: E402
 
 
 class Terminated(KeyboardInterrupt):
@@ -177,8 +177,8 @@ def _chain(*callbacks):
 def cmd_run(args: argparse.Namespace) -> int:
     from tacdexgrasp.control.params import ControllerParams
     from tacdexgrasp.episode import Episode, episode_config
-    from tacdexgrasp.faults import faulty_episode, parse_faults
-    from tacdexgrasp.validation import check_choice, rig_kinds
+    from tacdexgrasp.evaluation.faults import faulty_episode, parse_faults
+    from tacdexgrasp.runtime.validation import check_choice, rig_kinds
 
     check_choice("--rig", args.rig, rig_kinds())
     params = ControllerParams.load(args.params) if args.params else ControllerParams()
@@ -199,7 +199,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             "--rig-config needs --grasp: the real rig has no camera to plan a grasp from "
             "(a grasp file, see README)"
         )
-    from tacdexgrasp.scenarios import disturb_scenario
+    from tacdexgrasp.runtime.scenarios import disturb_scenario
 
     scenario = args.scenario
     if scenario == "disturb":
@@ -214,7 +214,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     hardware = contextlib.nullcontext()
     if args.rig_config:
         from tacdexgrasp.backends.hardware_rig import RIG_ERRORS
-        from tacdexgrasp.rigs import build_rig_from_config
+        from tacdexgrasp.runtime.rigs import build_rig_from_config
 
         _one_line_rig_faults()
         try:
@@ -257,13 +257,13 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _one_line_rig_faults() -> None:
-    """The real rig logs its faults (`tacdexgrasp.hardware`); without a logging setup those
+    """The real rig logs its faults (`tacdexgrasp.core.hardware`); without a logging setup those
     records would reach stderr through logging's last-resort handler, beside the one line
     `run` prints with the fault's cause. A NullHandler keeps them off stderr (a configured
     logging still receives them)."""
     import logging
 
-    logger = logging.getLogger("tacdexgrasp.hardware")
+    logger = logging.getLogger("tacdexgrasp.core.hardware")
     if not any(isinstance(h, logging.NullHandler) for h in logger.handlers):
         logger.addHandler(logging.NullHandler())
 
@@ -271,7 +271,7 @@ def _one_line_rig_faults() -> None:
 def _goal_current(rig: str, milliamps):
     """The servo configuration for --goal-current (`rigs.servo_at_current`); its errors name
     the option."""
-    from tacdexgrasp.rigs import servo_at_current
+    from tacdexgrasp.runtime.rigs import servo_at_current
 
     try:
         return servo_at_current(rig, milliamps)
@@ -281,7 +281,7 @@ def _goal_current(rig: str, milliamps):
 
 def _check_grasp_workspace(grasp, path) -> None:
     """The wrist poses of a grasp file lie in the simulated wrist's workspace box."""
-    from tacdexgrasp.workspace import check_wrist_position
+    from tacdexgrasp.hand.workspace import check_wrist_position
 
     for eta, field in ((0.0, "'q_pregrasp'"), (1.0, "'q_pregrasp' + 'dq_grasp'")):
         pose = grasp.wrist_at(eta)
@@ -298,7 +298,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return cmd_fault_bench(args)
     args.seeds = 5 if args.seeds is None else args.seeds
     if args.objects is None:
-        from tacdexgrasp.rigs import paper_object_names
+        from tacdexgrasp.runtime.rigs import paper_object_names
 
         args.objects = list(paper_object_names())
     # check every choice before any episode starts (errors: one line, exit code 2)
@@ -359,7 +359,7 @@ def cmd_fault_bench(args: argparse.Namespace) -> int:
 
 def cmd_console(args: argparse.Namespace) -> int:
     from app.console import run_console
-    from tacdexgrasp.validation import check_choice, rig_kinds
+    from tacdexgrasp.runtime.validation import check_choice, rig_kinds
 
     check_choice("--rig", args.rig, rig_kinds())
     return run_console(args)
@@ -379,8 +379,8 @@ def build_parser() -> argparse.ArgumentParser:
     from app.console import add_arguments
     from tacdexgrasp.control.registry import BENCH_ORDER, DEFAULT_METHOD, METHODS
     from tacdexgrasp.evaluation.bench import DEFAULT_RIG, PAPER_SCENARIOS
-    from tacdexgrasp.faults import FAULTS
-    from tacdexgrasp.scenarios import DISTURB_DIRECTIONS, SCENARIOS
+    from tacdexgrasp.evaluation.faults import FAULTS
+    from tacdexgrasp.runtime.scenarios import DISTURB_DIRECTIONS, SCENARIOS
 
     rig_help = "rig kind: realistic (the real hand's and sensors' imperfections, varied per "
     rig_help += "seed) or ideal (the nominal models, for debugging)"
@@ -431,7 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--fault", action="append", metavar="NAME[:finger]",
-        help="inject a fault (repeatable): " + ", ".join(FAULTS) + " (see tacdexgrasp.faults)",
+        help="inject a fault (repeatable): " + ", ".join(FAULTS)
+        + " (see tacdexgrasp.evaluation.faults)",
     )
     run.add_argument(
         "--fault-onset", type=number(0.0, 3600.0), metavar="S",
@@ -476,7 +477,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--faults", nargs="*", metavar="NAME[:finger]",
         help="run the fault bench instead: these faults (none given: all of them, pad faults "
-        "on every finger) on rigid objects with the default method; see tacdexgrasp.faults",
+        "on every finger) on rigid objects with the default method; see "
+        "tacdexgrasp.evaluation.faults",
     )
     bench.add_argument(
         "--fault-onset", type=number(0.0, 3600.0), metavar="S",

@@ -16,7 +16,6 @@ import queue
 import sys
 
 from app.arg_types import integer, number, port
-from tacdexgrasp import strict_json
 from tacdexgrasp.backends.rig_config import (
     TAC3D_PORTS,
     RigConfigError,
@@ -24,6 +23,7 @@ from tacdexgrasp.backends.rig_config import (
     SensorsConfig,
     load_rig_config,
 )
+from tacdexgrasp.core import strict_json
 
 
 def add_parsers(subparsers) -> None:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tacdexgrasp import strict_json
+from tacdexgrasp.core import strict_json
 
 
 def add_parser(sub) -> None:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from tacdexgrasp import strict_json
+from tacdexgrasp.core import strict_json
 
 
 def add_parser(sub) -> None:

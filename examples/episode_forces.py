@@ -14,9 +14,9 @@ import argparse
 
 import numpy as np
 
+from tacdexgrasp.core.types import FINGERS
 from tacdexgrasp.episode import Episode, EpisodeConfig
-from tacdexgrasp.tick_record import TickRecord
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 
 def normal_forces(record: TickRecord, forces: np.ndarray) -> np.ndarray:

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from tacdexgrasp.core.types import FINGERS
 from tacdexgrasp.episode import Episode, EpisodeConfig
 from tacdexgrasp.recording import Recorder, layout, read_recording
-from tacdexgrasp.types import FINGERS
 from tacdexgrasp.whatif import run_whatif
 from tacdexgrasp.whatif.report import summary_text
 

@@ -29,7 +29,7 @@ CLEARANCE = np.array([0.0, 0.0, 0.08])
 
 def start_pose(reference):
     """The wrist pose the rig starts in (above the stored grasp pose)."""
-    from tacdexgrasp.trajectories import Pose
+    from tacdexgrasp.core.trajectories import Pose
 
     return Pose(reference["wrist_position"] + CLEARANCE, reference["wrist_rotation"])
 

@@ -1,8 +1,8 @@
 """The import graph of `tacdexgrasp/` and `app/`, read from the source with `ast` (nothing is
 imported or executed): no import circles, the library knows nothing of the console, the
 Episode does not import the simulator, and the console reaches the simulator only through
-the rig factory (`tacdexgrasp.rigs`) and the Episode. The transitive rules (at the end) follow
-every chain of imports: the controller and the recorder load no simulator, the library no
+the rig factory (`tacdexgrasp.runtime.rigs`) and the Episode. The transitive rules (at the end)
+follow every chain of imports: the controller and the recorder load no simulator, the library no
 GUI, the object types and the metrics no simulator, and the Episode none but through the rig
 factory's `build_rig`.
 
@@ -176,7 +176,7 @@ def test_the_walker_sees_the_tree():
     # `from app.console import actions` is an import of the module app.console.actions
     dispatch = {(i.target, i.kind) for i in imports if i.importer == "app.console.dispatch"}
     assert ("app.console.actions", "module") in dispatch
-    assert ("tacdexgrasp.rigs", "deferred") in {
+    assert ("tacdexgrasp.runtime.rigs", "deferred") in {
         (i.target, i.kind) for i in imports if i.importer == "app.console.replay"
     }
     assert _circles({("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")}) == [
@@ -228,7 +228,7 @@ def test_the_console_reaches_the_simulator_only_through_the_rig_factory():
         if _within(i.importer, "app")
         and (_within(i.target, "tacdexgrasp.sim") or _within(i.target, "mujoco"))
     ]
-    assert not bad, "\n".join(bad) + "\n(add what app needs to tacdexgrasp/rigs.py)"
+    assert not bad, "\n".join(bad) + "\n(add what app needs to tacdexgrasp/runtime/rigs.py)"
 
 
 def _names_episode(node: ast.expr) -> bool:
@@ -336,7 +336,7 @@ def test_the_recorder_and_the_reader_load_no_simulator_when_imported():
     assert not unlisted, f"the recorder reaches into the simulator: {sorted(unlisted)}"
 
 
-RIG_FACTORY = "tacdexgrasp.rigs"
+RIG_FACTORY = "tacdexgrasp.runtime.rigs"
 """The one module through which the runtime reaches the simulator: `build_rig` imports the
 MuJoCo rig (deferred) when a simulated rig is asked for."""
 
@@ -368,8 +368,8 @@ def test_the_episode_reaches_the_simulator_only_through_the_rig_factory():
 def test_the_domain_types_and_metrics_load_no_simulator_even_when_they_run():
     """The object descriptions and catalogue (`tacdexgrasp.objects`), the physics numbers
     they check against and the metrics: no MuJoCo, through any chain of imports."""
-    starts = [*_package("tacdexgrasp.objects"), "tacdexgrasp.physics_settings",
-              "tacdexgrasp.metrics"]
+    starts = [*_package("tacdexgrasp.objects"), "tacdexgrasp.core.physics_settings",
+              "tacdexgrasp.runtime.metrics"]
     bad = _reached(starts, ("module", "deferred"), SIMULATOR)
     assert not bad, "\n".join(bad)
     assert not [m for m in _package("tacdexgrasp.sim") if m.endswith(".objects")]
@@ -402,10 +402,40 @@ def test_a_console_command_flows_one_way():
 
 
 def test_the_backends_import_neither_the_emulators_nor_the_rig_factory():
-    """backends/ sit below the rig factory (`tacdexgrasp.rigs`, which builds them) and below
+    """backends/ sit below the rig factory (`tacdexgrasp.runtime.rigs`, which builds them) and below
     their test emulators (`tacdexgrasp.emulators`, which stand behind them): no arrow points
     up, through any chain of imports of any kind."""
-    banned = ("tacdexgrasp.emulators", "tacdexgrasp.rigs")
+    banned = ("tacdexgrasp.emulators", "tacdexgrasp.runtime.rigs")
     bad = _reached(_package("tacdexgrasp.backends"), ("module", "deferred", "typing"), banned)
     assert not bad, "\n".join(bad)
     assert _package("tacdexgrasp.emulators"), "the emulators have moved: update this rule"
+
+
+def test_the_library_has_no_flat_modules():
+    """Every library module lives in a package that names its layer (issue 28): nothing at
+    the top of `tacdexgrasp/` but its `__init__.py`."""
+    flat = sorted(p.name for p in (ROOT / "tacdexgrasp").glob("*.py") if p.name != "__init__.py")
+    assert not flat, f"flat modules at the top of tacdexgrasp/: {flat}"
+
+
+LOWER_LAYERS: dict[str, tuple[str, ...]] = {
+    "tacdexgrasp.core": (),
+    "tacdexgrasp.hand": ("tacdexgrasp.core",),
+    "tacdexgrasp.objects": ("tacdexgrasp.core",),
+}
+"""The bottom layers and the only library packages each may load, at any time."""
+
+
+def test_the_bottom_layers_import_only_what_lies_below_them():
+    """core/ loads nothing else of the library, hand/ and objects/ only core/, through any
+    chain of imports of any kind (deferred and typing included)."""
+    modules, _ = graph()
+    every_kind = frozenset({"module", "deferred", "typing"})
+    bad = []
+    for layer, below in LOWER_LAYERS.items():
+        allowed = (layer, *below)
+        for start in _package(layer):
+            for target, chain in _closure(start, every_kind).items():
+                if target in modules and not any(_within(target, a) for a in allowed):
+                    bad.append(" -> ".join([start, *(i.target for i in chain)]))
+    assert not bad, "\n".join(bad)

@@ -18,7 +18,7 @@ from tacdexgrasp.planning.grasp_file import load_grasp
 pytest.importorskip("dynamixel_sdk")
 
 GRASP = Path(__file__).parent / "data" / "backends_white_box_grasp.json"
-"""The white box's grasp on the ideal rig (seed 0), as tacdexgrasp.prediction planned it and
+"""The white box's grasp on the ideal rig (seed 0), as tacdexgrasp.runtime.prediction planned it and
 planning.grasp_file.save_grasp wrote it: the real rig has no camera."""
 
 MOUNTS = {
@@ -73,8 +73,8 @@ def test_run_holds_an_object_on_the_emulated_real_rig(tmp_path, monkeypatch, cap
     import json
 
     from app.cli import main
-    from tacdexgrasp import rigs
     from tacdexgrasp.backends.rig_config import dump_rig_config
+    from tacdexgrasp.runtime import rigs
 
     with EmulatedRig("white_box", mounts=MOUNTS, offsets=OFFSETS) as emulated:
         path = tmp_path / "rig.toml"

@@ -26,12 +26,12 @@ from tacdexgrasp.backends.rig_config import (
     dump_rig_config,
     load_rig_config,
 )
+from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame
 from tacdexgrasp.emulators.dynamixel_emulator import DynamixelBusEmulator, FirstOrderServos
 from tacdexgrasp.emulators.tac3d_emitter import Tac3DEmitter, free_udp_ports
 from tacdexgrasp.episode import Episode, EpisodeConfig, Stage
-from tacdexgrasp.leap_hand import URDF_PATH
-from tacdexgrasp.rigs import build_rig_from_config
-from tacdexgrasp.types import FINGERS, PadReading, TactileFrame
+from tacdexgrasp.hand.leap_hand import URDF_PATH
+from tacdexgrasp.runtime.rigs import build_rig_from_config
 
 pytest.importorskip("dynamixel_sdk")
 
@@ -294,7 +294,7 @@ def test_the_episode_estop_reaches_the_rig_and_a_rig_fault_ends_the_episode(ligh
 
 def test_the_console_drives_the_rig_of_a_config(light_rig):
     from app.console.options import add_arguments, config_from_args
-    from tacdexgrasp.rigs import close_shared_rigs, taxel_positions
+    from tacdexgrasp.runtime.rigs import close_shared_rigs, taxel_positions
 
     path, _, _ = light_rig
     import argparse
@@ -322,7 +322,7 @@ def test_the_console_sends_the_sensors_calibration_only_with_the_hand_open(light
     from app.console import commands as c
     from app.console.actions import apply
     from app.console.commands import Refused
-    from tacdexgrasp.rigs import close_shared_rigs
+    from tacdexgrasp.runtime.rigs import close_shared_rigs
 
     path, _, stream = light_rig
     try:

@@ -18,8 +18,8 @@ from tacdexgrasp.backends import tac3d_head
 from tacdexgrasp.backends.rig_config import Mount, SensorConfig, SensorsConfig
 from tacdexgrasp.backends.tac3d_sensors import Tac3DSensors, pad_reading
 from tacdexgrasp.backends.tac3d_wire import FrameAssembler, encode_frame
+from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame
 from tacdexgrasp.emulators.tac3d_emitter import Tac3DEmitter, free_udp_ports, sensor_fields
-from tacdexgrasp.types import FINGERS, PadReading, TactileFrame
 
 GRID = (20, 20)
 MOUNTS = {

@@ -13,8 +13,8 @@ from tacdexgrasp.backends.fixed_wrist import FixedWrist
 from tacdexgrasp.backends.rig_config import ArmConfig, Mount
 from tacdexgrasp.backends.rotations import matrix_to_rotvec, rotvec_to_matrix
 from tacdexgrasp.backends.ur_arm import ArmError, URWrist, limit_step
+from tacdexgrasp.core.trajectories import Hold, Pose, Waypoints
 from tacdexgrasp.emulators.ur_standin import RTDEStandIn
-from tacdexgrasp.trajectories import Hold, Pose, Waypoints
 
 START = np.array([0.1, 0.0, 0.3])
 

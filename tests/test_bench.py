@@ -12,12 +12,12 @@ import pytest
 from app.cli import build_parser, main
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import PAPER_ORDER
+from tacdexgrasp.core.types import GRAVITY, WristState
 from tacdexgrasp.evaluation import bench
 from tacdexgrasp.evaluation import tables as bench_tables
-from tacdexgrasp.metrics import HAND_PARTS, PUBLIC_CRITERIA, MetricsTracker, SuccessCriteria
 from tacdexgrasp.objects import PAPER_OBJECTS, get_object
-from tacdexgrasp.tick_record import TickRecord
-from tacdexgrasp.types import GRAVITY, WristState
+from tacdexgrasp.runtime.metrics import HAND_PARTS, PUBLIC_CRITERIA, MetricsTracker, SuccessCriteria
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 TABLE_Z = 0.05  # [m] where the synthetic object rests before the lift
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from tacdexgrasp.workspace import (
+from tacdexgrasp.hand.workspace import (
     WORKSPACE_MAX,
     WORKSPACE_MIN,
     check_wrist_position,

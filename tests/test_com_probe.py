@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from tacdexgrasp.com_probe import (
+from tacdexgrasp.core.types import GRAVITY
+from tacdexgrasp.episode.com_probe import (
     ComProbeParams,
     ProbeReading,
     contact_tilt,
@@ -16,7 +17,6 @@ from tacdexgrasp.com_probe import (
     resting_ends,
     solve_com,
 )
-from tacdexgrasp.types import GRAVITY
 
 S = np.array([1.0, 0.0, 0.0])
 U = np.cross([0.0, 0.0, 1.0], S)

@@ -50,7 +50,7 @@ from app.console.server import Console  # noqa: E402
 from tacdexgrasp.control.registry import DEFAULT_METHOD  # noqa: E402
 from tacdexgrasp.episode import EpisodeConfig  # noqa: E402
 from tacdexgrasp.recording import read_recording  # noqa: E402
-from tacdexgrasp.scenarios import LIFT_HEIGHT  # noqa: E402
+from tacdexgrasp.runtime.scenarios import LIFT_HEIGHT  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 VIEWPORT = {"width": 1400, "height": 900}

@@ -9,8 +9,8 @@ import pytest
 from app.console import actions, status
 from app.console import commands as c
 from app.console.loop import ConsoleLoop
+from tacdexgrasp.core.trajectories import Shake, Waypoints
 from tacdexgrasp.episode import LEGAL, Episode, EpisodeConfig, Stage, StageError
-from tacdexgrasp.trajectories import Shake, Waypoints
 
 pytestmark = pytest.mark.xdist_group("console_episode")  # module fixtures, tests in order
 

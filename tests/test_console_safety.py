@@ -369,7 +369,7 @@ def test_out_of_range_values_over_the_websocket_are_refused(served, name, value,
 def test_teleop_keeps_the_wrist_in_the_workspace(tmp_path):
     """A teleop target 30 cm below the table is clipped to the workspace box; the operator is
     told once (not at every drag event along the edge)."""
-    from tacdexgrasp.workspace import WORKSPACE_MAX, WORKSPACE_MIN
+    from tacdexgrasp.hand.workspace import WORKSPACE_MAX, WORKSPACE_MIN
 
     loop = ConsoleLoop(EpisodeConfig(), speed=0.0)
     notices = []

@@ -3,7 +3,7 @@
 import pytest
 
 from tacdexgrasp.evaluation.bench import select
-from tacdexgrasp.scenarios import DISTURB_SCENARIOS, disturb_scenario, get_scenario
+from tacdexgrasp.runtime.scenarios import DISTURB_SCENARIOS, disturb_scenario, get_scenario
 
 
 def test_disturb_names_the_six_directions():

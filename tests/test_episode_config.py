@@ -14,7 +14,7 @@ from tacdexgrasp.episode import EpisodeConfig, episode_config
 from tacdexgrasp.evaluation.bench import Job
 from tacdexgrasp.evaluation.shared_approach import episode_config as bench_config
 from tacdexgrasp.perf import episode_bench
-from tacdexgrasp.rigs import servo_at_current
+from tacdexgrasp.runtime.rigs import servo_at_current
 
 
 def test_a_seed_above_zero_varies_the_object_and_defaults_fill_the_rest():

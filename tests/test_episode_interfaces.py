@@ -3,17 +3,17 @@
 import numpy as np
 
 from tacdexgrasp.episode import Episode, EpisodeConfig, Stage, StageError
-from tacdexgrasp.rigs import build_rig
+from tacdexgrasp.runtime.rigs import build_rig
 
 RIG_MEMBERS = {"hand", "sensors", "wrist", "camera", "truth", "object_spec", "tactile_rate_hz",
                "taxel_grid", "time", "wait_for_frame", "wait",
                "kind", "variation", "can_calibrate", "estopped", "estop", "rearm", "calibrate",
                "status_line"}
-"""What `tacdexgrasp.hardware.Rig` offers (its core and its optional capabilities)."""
+"""What `tacdexgrasp.core.hardware.Rig` offers (its core and its optional capabilities)."""
 
 
 def test_the_rig_members_are_the_protocols():
-    from tacdexgrasp.hardware import Rig, RigCapabilities
+    from tacdexgrasp.core.hardware import Rig, RigCapabilities
 
     declared = set(Rig.__annotations__) | {
         name for name, value in vars(Rig).items()

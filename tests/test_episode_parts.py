@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tacdexgrasp.core.types import GRAVITY
 from tacdexgrasp.episode import Stage, StageError
 from tacdexgrasp.episode.disturbances import Disturbances
-from tacdexgrasp.scenarios import Event
-from tacdexgrasp.types import GRAVITY
+from tacdexgrasp.runtime.scenarios import Event
 
 
 class _Truth:

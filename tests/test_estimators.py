@@ -8,7 +8,7 @@ import pytest
 from tacdexgrasp.control.contact import Contact
 from tacdexgrasp.control.estimators import FrictionEstimator, GraspEstimator, WeightEstimator
 from tacdexgrasp.control.params import EstimatorParams
-from tacdexgrasp.types import FINGERS, GRAVITY
+from tacdexgrasp.core.types import FINGERS, GRAVITY
 
 RATE = 30.0  # [Hz] tactile frames
 NORMALS = np.array([[1.0, 0, 0], [-1.0, 0.3, 0], [-1.0, 0, 0], [-1.0, -0.3, 0]])

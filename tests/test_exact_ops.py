@@ -6,9 +6,9 @@ import numpy as np
 from tacdexgrasp.control.exact_ops import all_finite, clip, norm, pinv, row_norms
 from tacdexgrasp.control.once import once
 from tacdexgrasp.control.tactile_contacts import contacts_from_frame
-from tacdexgrasp.kinematics import HandKinematics
+from tacdexgrasp.core.types import PadReading, WristState
+from tacdexgrasp.hand.kinematics import HandKinematics
 from tacdexgrasp.perf.tick_bench import grasp_q, synthetic_frames
-from tacdexgrasp.types import PadReading, WristState
 
 SPECIAL = np.array([-0.0, 0.0, 1.0, -1.0, np.nan, np.inf, -np.inf, 0.5, -2.5, 1e-300])
 

@@ -17,8 +17,8 @@ from app.cli import main
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.episode import Episode, EpisodeConfig
 from tacdexgrasp.evaluation.bench import Job, select
-from tacdexgrasp.leap_hand import FULL_HAND_CURRENT, LITE_HAND_CURRENT, joint_torque_limit
-from tacdexgrasp.rigs import servo_at_current
+from tacdexgrasp.hand.leap_hand import FULL_HAND_CURRENT, LITE_HAND_CURRENT, joint_torque_limit
+from tacdexgrasp.runtime.rigs import servo_at_current
 from tacdexgrasp.sim.servo import ServoConfig
 from tacdexgrasp.sim.xc330 import XC330Config
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from test_grasp_planner import CAMERA, check_plan, object_pose, primitive_scene, sdf
 
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import FINGER_JOINTS
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
 from tacdexgrasp.perception.depth_camera import DepthCamera
 from tacdexgrasp.planning import PlannerOptions, plan_grasp
 from tacdexgrasp.planning.collision import HandPoints, link_box_points

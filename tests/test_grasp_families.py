@@ -9,15 +9,15 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from tacdexgrasp.kinematics import HandKinematics
+from tacdexgrasp.core.trajectories import approach
+from tacdexgrasp.core.types import GRAVITY
+from tacdexgrasp.hand.kinematics import HandKinematics
 from tacdexgrasp.objects import ObjectSpec, get_object
 from tacdexgrasp.planning import GraspPlanningError, PlannerOptions, plan_grasp
 from tacdexgrasp.planning.families import FAMILIES, choose, estimated_capacity
 from tacdexgrasp.planning.grasp_file import GraspTarget, load_grasp, save_grasp
 from tacdexgrasp.planning.lateral import approach_for
-from tacdexgrasp.rigs import build_rig
-from tacdexgrasp.trajectories import approach
-from tacdexgrasp.types import GRAVITY
+from tacdexgrasp.runtime.rigs import build_rig
 
 HERE = Path(__file__).resolve().parent
 BOX = str(HERE / "family_objects" / "standing_box.toml")

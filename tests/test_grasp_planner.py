@@ -12,8 +12,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import FINGER_JOINTS, PAD_LINKS, PAD_SIZE, PAD_THICKNESS, URDF_PATH
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS, PAD_LINKS, PAD_SIZE, PAD_THICKNESS, URDF_PATH
 from tacdexgrasp.perception.depth_camera import DepthCamera, segment_bodies
 from tacdexgrasp.planning import (
     GraspPlanningError,
@@ -193,7 +193,7 @@ def test_camera_occlusion_and_segmentation_of_the_hand():
 
 def test_camera_sees_a_deformable_flex_object():
     rig_mod = pytest.importorskip("tacdexgrasp.sim.rig")
-    from tacdexgrasp.trajectories import Pose
+    from tacdexgrasp.core.trajectories import Pose
 
     rig = rig_mod.SimRig(obj="soft_toy", wrist_pose=Pose(*AWAY))
     cloud = DepthCamera(**CAMERA).capture(rig.model, rig.data)
@@ -300,7 +300,7 @@ def _builtin_sdf(spec, pos, R):
 @pytest.mark.parametrize("name", ["tissue", "bottle", "apple", "shampoo", "cup"])
 def test_plan_touches_builtin_object(kin, name):
     rig_mod = pytest.importorskip("tacdexgrasp.sim.rig")
-    from tacdexgrasp.trajectories import Pose
+    from tacdexgrasp.core.trajectories import Pose
 
     rig = rig_mod.SimRig(obj=name, object_yaw=0.5, wrist_pose=Pose(*AWAY))
     cloud = DepthCamera(**CAMERA).capture(rig.model, rig.data)
@@ -315,8 +315,8 @@ def test_plan_touches_builtin_object(kin, name):
 @pytest.mark.parametrize("name", ["tissue", "bottle"])
 def test_pregrasp_then_squeeze_touches_three_pads(kin, name):
     rig_mod = pytest.importorskip("tacdexgrasp.sim.rig")
+    from tacdexgrasp.core.trajectories import Pose
     from tacdexgrasp.sim.tactile import TactileConfig, TaxelSynthesizer
-    from tacdexgrasp.trajectories import Pose
 
     camera_rig = rig_mod.SimRig(obj=name, wrist_pose=Pose(*AWAY))
     plan = plan_grasp(DepthCamera(**CAMERA).capture(camera_rig.model, camera_rig.data), kin)
@@ -336,7 +336,7 @@ def test_pregrasp_then_squeeze_touches_three_pads(kin, name):
 
 
 def test_urdf_is_parsed_once_for_planner_and_recorder(kin, monkeypatch):
-    from tacdexgrasp import hand_description
+    from tacdexgrasp.hand import hand_description
     from tacdexgrasp.planning.collision import HandPoints, link_box_points
     from tacdexgrasp.recording.link_poses import _urdf_visuals
 

@@ -4,11 +4,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import FINGER_JOINTS, JOINT_NAMES, PAD_LINKS, TIP_REFERENCE_POINTS
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS, JOINT_NAMES, PAD_LINKS, TIP_REFERENCE_POINTS
 from tacdexgrasp.sim.scene import build_scene
 from tacdexgrasp.sim.servo import ServoConfig
-from tacdexgrasp.types import FINGERS
 
 pytestmark = pytest.mark.xdist_group("hand_model")  # module fixtures, tests in order
 

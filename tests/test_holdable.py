@@ -8,7 +8,7 @@ import math
 from dataclasses import replace
 
 from tacdexgrasp.evaluation.tables import TABLE_TWO_CSV_HEAD, table_two, table_two_csv
-from tacdexgrasp.metrics import HOLDABLE_CAPACITY, EpisodeResult
+from tacdexgrasp.runtime.metrics import HOLDABLE_CAPACITY, EpisodeResult
 
 
 def result(obj: str, method: str, capacity: float, success: bool) -> EpisodeResult:

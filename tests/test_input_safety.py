@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from tacdexgrasp import strict_json
+from tacdexgrasp.core import strict_json
 from tacdexgrasp.evaluation import bench, fault_bench
 from tacdexgrasp.objects import get_object
 

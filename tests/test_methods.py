@@ -8,11 +8,11 @@ from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import make_method
 from tacdexgrasp.control.tactile_contacts import contacts_from_frame
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import FINGER_JOINTS
+from tacdexgrasp.core.types import FINGERS, JointState, PadReading, TactileFrame, WristState
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
 from tacdexgrasp.perf.tick_bench import GRASP_Q
 from tacdexgrasp.sim.tactile import TactileConfig
-from tacdexgrasp.types import FINGERS, JointState, PadReading, TactileFrame, WristState
 
 KIN = HandKinematics()
 Q = np.zeros(16)

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 from ideal_reference import INPUTS, OBJECT, REFERENCE, SEED, fixed_command_run, start_pose
 
-from tacdexgrasp import hardware
-from tacdexgrasp.leap_hand import FINGER_JOINTS, JOINT_NAMES
+from tacdexgrasp.core import hardware
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS, JOINT_NAMES
 from tacdexgrasp.sim.bus import BusConfig
 from tacdexgrasp.sim.factory import RIG_KINDS, default_tactile, make_sim_rig
 from tacdexgrasp.sim.force_cap import TYPICAL_POSES, fingertip_force_cap, xc330_fingertip_force_cap
@@ -14,7 +15,6 @@ from tacdexgrasp.sim.servo import ServoConfig
 from tacdexgrasp.sim.tac3d import Tac3DConfig, Tac3DStream
 from tacdexgrasp.sim.variation import PadDraw, VariationRanges
 from tacdexgrasp.sim.xc330 import CURRENT_UNIT, PULSES_PER_RAD, XC330Config
-from tacdexgrasp.types import FINGERS
 
 NOMINAL = VariationRanges.nominal()
 PIP = JOINT_NAMES.index("index_pip")

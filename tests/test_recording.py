@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 import rerun as rr
 
+from tacdexgrasp.core.types import FINGERS
 from tacdexgrasp.episode import Episode, EpisodeConfig
 from tacdexgrasp.recording import Recorder, RecordingError, layout, read_recording
 from tacdexgrasp.recording.viewer import _rerun_binary
-from tacdexgrasp.tick_record import TickRecord
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 pytestmark = pytest.mark.xdist_group("recording")  # module fixtures, tests in order
 
@@ -143,7 +143,7 @@ def test_frame_at_a_chosen_tick_and_time(recorded):
     assert np.allclose(p[k], chosen.object_position, atol=1e-6)
     assert np.allclose(R[k], chosen.object_rotation, atol=1e-6)
     # Link frames: the pad's sensor frame as HandKinematics computes it from q.
-    from tacdexgrasp.kinematics import HandKinematics
+    from tacdexgrasp.hand.kinematics import HandKinematics
 
     kin = HandKinematics()
     kin.update(chosen.q)

@@ -13,7 +13,7 @@ from test_recording_mapping import _record, _same
 from tacdexgrasp.recording import Recorder, layout, read_recording
 from tacdexgrasp.recording.mapping import READ_BACK
 from tacdexgrasp.recording.recorder import COMPACT
-from tacdexgrasp.tick_record import TickRecord
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 TICK_FIELDS = [f.name for f in dataclasses.fields(TickRecord)]
 

@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
+from tacdexgrasp.core.types import FINGERS
 from tacdexgrasp.recording import Recorder, RecordingError, layout, mapping, read_recording
-from tacdexgrasp.tick_record import TickRecord
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 TICK_FIELDS = [f.name for f in dataclasses.fields(TickRecord)]
 BY_NAME = {f.name: f for f in mapping.FIELDS}

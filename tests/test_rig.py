@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from tacdexgrasp import hardware
+from tacdexgrasp.core import hardware
+from tacdexgrasp.core.trajectories import Pose
 from tacdexgrasp.sim.rig import SimRig
-from tacdexgrasp.trajectories import Pose
 
 
 def test_push_moves_the_object_for_its_duration_only():

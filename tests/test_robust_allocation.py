@@ -6,8 +6,8 @@ from test_methods import frame, observe
 from tacdexgrasp.control.blocks import Estimate
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.robust_allocation import RobustAllocation
-from tacdexgrasp.leap_hand import FINGER_JOINTS
-from tacdexgrasp.types import GRAVITY
+from tacdexgrasp.core.types import GRAVITY
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
 
 
 def _heavy(mass=1.0, mu=0.5):

@@ -6,7 +6,7 @@ from test_methods import frame, observe
 from tacdexgrasp.control.estimators import mean
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.robust_estimator import RobustEstimator
-from tacdexgrasp.types import GRAVITY
+from tacdexgrasp.core.types import GRAVITY
 
 
 def _estimator(**changes):

@@ -13,12 +13,12 @@ import pytest
 from app.cli import main
 from tacdexgrasp.control.registry import DEFAULT_METHOD
 from tacdexgrasp.control.sensor_health import SensorHealth, SensorHealthParams
+from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame
 from tacdexgrasp.episode import EpisodeConfig, Stage
 from tacdexgrasp.evaluation.fault_bench import expand_faults, run_fault_bench
-from tacdexgrasp.faults import FaultSpec, faulty_episode, run_with_faults
-from tacdexgrasp.leap_hand import FINGER_JOINTS
+from tacdexgrasp.evaluation.faults import FaultSpec, faulty_episode, run_with_faults
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
 from tacdexgrasp.planning.grasp_file import load_grasp
-from tacdexgrasp.types import FINGERS, PadReading, TactileFrame
 
 GRASP = Path(__file__).parent / "data" / "backends_white_box_grasp.json"
 XY = np.stack(np.meshgrid(np.arange(10) * 1e-3, np.arange(10) * 1e-3, indexing="ij"), axis=-1)

@@ -9,8 +9,8 @@ import pytest
 from tacdexgrasp.control.external_load import ExternalLoad
 from tacdexgrasp.control.friction_probe import FrictionProbe
 from tacdexgrasp.control.params import BEFORE_THEY_EXISTED, ControllerParams, recorded_params
+from tacdexgrasp.core.types import GRAVITY
 from tacdexgrasp.episode import Episode, EpisodeConfig
-from tacdexgrasp.types import GRAVITY
 
 UP = np.array([0.0, 0.0, 1.0])
 OFF = {"reflex": False, "external_load": False, "friction_probe": False, "mu_safety": 1.0}

@@ -178,7 +178,7 @@ def test_the_base_install_imports_without_ray_and_sweep_says_how_to_install(tmp_
 
 
 def _result(success: bool, f: float):
-    from tacdexgrasp.metrics import EpisodeResult
+    from tacdexgrasp.runtime.metrics import EpisodeResult
 
     return EpisodeResult(
         object="tissue", category="rigid", method="robust", success=success,

@@ -8,11 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tacdexgrasp.core.types import GRAVITY
 from tacdexgrasp.episode import Episode, EpisodeConfig
 from tacdexgrasp.planning.grip_capacity import plan_capacity
 from tacdexgrasp.planning.object_estimate import estimate_object
-from tacdexgrasp.prediction import capture_cloud
-from tacdexgrasp.types import GRAVITY
+from tacdexgrasp.runtime.prediction import capture_cloud
 
 FRUSTUM = "tests/family_objects/frustum.toml"  # 120 mm long, 72 -> 40 mm across
 EGG = "tests/family_objects/egg.toml"  # 110 mm long, 62 mm across, one end fuller

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
-from tacdexgrasp.trajectories import Pose, Waypoints, min_jerk, rotation_exp, rotation_log
+from tacdexgrasp.core.trajectories import Pose, Waypoints, min_jerk, rotation_exp, rotation_log
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -27,7 +27,7 @@ def test_rotation_log_inverts_exp(angle):
 
 
 def test_a_paused_trajectory_holds_its_pose_and_goes_on_from_there():
-    from tacdexgrasp.trajectories import Pausable
+    from tacdexgrasp.core.trajectories import Pausable
 
     inner = Waypoints([Pose(np.zeros(3), np.eye(3)), Pose(np.ones(3), np.eye(3))], [2.0])
     path = Pausable(inner)
@@ -40,7 +40,7 @@ def test_a_paused_trajectory_holds_its_pose_and_goes_on_from_there():
 
 
 def _sampled_paths():
-    from tacdexgrasp.trajectories import Hold, Pausable, Sequence, Shake, approach, lift
+    from tacdexgrasp.core.trajectories import Hold, Pausable, Sequence, Shake, approach, lift
 
     A, B = Rotation.random(2, random_state=7).as_matrix()
     start, target = Pose(np.array([-0.3, 0.0, 0.3]), A), Pose(np.array([0.01, 0.02, 0.1]), B)

@@ -12,7 +12,7 @@ from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.episode import Episode, EpisodeConfig, Stage
 from tacdexgrasp.recording import Recorder, layout, recorder
 from tacdexgrasp.recording.mapping import DENSE, SPARSE
-from tacdexgrasp.tick_record import TickRecord
+from tacdexgrasp.runtime.tick_record import TickRecord
 from tacdexgrasp.whatif import MissingObservations, WhatIfError, run_whatif
 from tacdexgrasp.whatif.comparison import LIMITS, faithfulness
 from tacdexgrasp.whatif.replay import check_method, replay

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from tacdexgrasp.control.params import ControllerParams
+from tacdexgrasp.core.types import GRAVITY
 from tacdexgrasp.episode import Episode, EpisodeConfig
-from tacdexgrasp.types import GRAVITY
 
 
 def trace(obj: str, scenario: str, seed: int = 0, **changes) -> tuple[dict, object]:

@@ -27,8 +27,8 @@ import numpy as np  # noqa: E402
 from tacdexgrasp.backends import tac3d_wire as wire  # noqa: E402
 from tacdexgrasp.backends.rig_config import SensorConfig, SensorsConfig  # noqa: E402
 from tacdexgrasp.backends.tac3d_sensors import Tac3DSensors  # noqa: E402
+from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame  # noqa: E402
 from tacdexgrasp.emulators.tac3d_emitter import Tac3DEmitter, free_udp_ports  # noqa: E402
-from tacdexgrasp.types import FINGERS, PadReading, TactileFrame  # noqa: E402
 
 
 def garbage(rng: random.Random) -> list[bytes]:

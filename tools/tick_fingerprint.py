@@ -19,9 +19,9 @@ import zlib
 
 import numpy as np
 
+from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame
 from tacdexgrasp.perf.tick_bench import TICK_METHODS, run_ticks, synthetic_frames
 from tacdexgrasp.sim.tactile import TactileConfig
-from tacdexgrasp.types import FINGERS, PadReading, TactileFrame
 
 
 def varied_frames(n: int, seed: int = 1) -> list[TactileFrame]:

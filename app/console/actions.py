@@ -24,9 +24,9 @@ from app.console.geometry import matrix_from_wxyz
 from app.console.jobs import JobRequest
 from app.console.presets import preset_name
 from app.console.session import ConsoleSession
-from tacdexgrasp import workspace
 from tacdexgrasp.episode import Episode, EpisodeConfig, Stage, StageError
-from tacdexgrasp.workspace import clip_wrist_position
+from tacdexgrasp.hand import workspace
+from tacdexgrasp.hand.workspace import clip_wrist_position
 
 Outcome = str | JobRequest
 """What a handler returns: a message for the operator ("" for none), or slow work to run."""
@@ -112,7 +112,7 @@ def check_object_file(obj) -> None:
     (no FIFO, device or endless file); built-in names and specs pass. Runs on a job thread."""
     from pathlib import Path
 
-    from tacdexgrasp.rigs import object_names
+    from tacdexgrasp.runtime.rigs import object_names
 
     if not isinstance(obj, str) or obj in object_names():
         return

@@ -20,8 +20,8 @@ from app.console import commands as c
 from app.console.frame import OVERLAYS, LoopStatus, ViewFrame
 from tacdexgrasp.control.param_fields import field_info
 from tacdexgrasp.control.registry import METHODS
-from tacdexgrasp.rigs import object_names
-from tacdexgrasp.scenarios import SCENARIOS
+from tacdexgrasp.runtime.rigs import object_names
+from tacdexgrasp.runtime.scenarios import SCENARIOS
 
 CUSTOM_OBJECT = "custom file..."
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from tacdexgrasp.control.params import ControllerParams
-from tacdexgrasp.tick_record import TickRecord
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 if TYPE_CHECKING:
     from tacdexgrasp.episode import Episode

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.kinematics import HandKinematics
 
 TAXEL_LENGTH = 0.008
 """Length of the most loaded taxel's arrow [m]: the taxel field shows the pressure's shape;
@@ -182,7 +182,7 @@ def polyline_segments(points: np.ndarray) -> np.ndarray:
 
 
 def sample_trajectory(trajectory, n: int = 120) -> np.ndarray:
-    """(n, 3) wrist positions along a trajectory (tacdexgrasp.trajectories) [m]."""
+    """(n, 3) wrist positions along a trajectory (tacdexgrasp.core.trajectories) [m]."""
     duration = float(getattr(trajectory, "duration", 0.0))
     ts = np.linspace(0.0, duration, n) if duration > 0 else np.zeros(2)
     return np.array([trajectory.pose(float(t)).position for t in ts])

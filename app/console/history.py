@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from app.console.frame import FORCE_STAGES, normal_forces
-from tacdexgrasp.tick_record import TickRecord
-from tacdexgrasp.types import GRAVITY as GRAVITY_MAGNITUDE
+from tacdexgrasp.core.types import GRAVITY as GRAVITY_MAGNITUDE
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 SERIES = (
     "time", "fn_thumb", "fn_index", "fn_middle", "fn_ring",

@@ -36,7 +36,7 @@ from app.console.pacing import Pacing, Rates
 from app.console.session import ConsoleSession
 from app.console.status import loop_status
 from tacdexgrasp.episode import Episode, EpisodeConfig
-from tacdexgrasp.tick_record import TickRecord
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 log = logging.getLogger("tacdexgrasp.console")
 

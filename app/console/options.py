@@ -8,7 +8,7 @@ from app.arg_types import PORT_HELP, SEED_MAX, integer, number, port
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import DEFAULT_METHOD, METHODS
 from tacdexgrasp.episode import EpisodeConfig, episode_config
-from tacdexgrasp.scenarios import SCENARIOS
+from tacdexgrasp.runtime.scenarios import SCENARIOS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -60,7 +60,7 @@ def _origin(text: str) -> str:
 def config_from_args(args: argparse.Namespace) -> EpisodeConfig:
     """The episode the options describe (raises ValueError / FileNotFoundError on bad ones,
     before anything starts: the object is looked up here)."""
-    from tacdexgrasp.rigs import resolve_object
+    from tacdexgrasp.runtime.rigs import resolve_object
 
     obj = getattr(args, "object", "white_box")
     resolve_object(obj)  # an unknown name or a bad file fails now, with the valid names
@@ -74,7 +74,7 @@ def config_from_args(args: argparse.Namespace) -> EpisodeConfig:
     )
     rig = getattr(args, "rig_config", None) or getattr(args, "rig", None)
     if getattr(args, "rig_config", None):  # the real rig starts now: what does not answer fails
-        from tacdexgrasp.rigs import open_rig_config
+        from tacdexgrasp.runtime.rigs import open_rig_config
 
         open_rig_config(args.rig_config)
     return config if rig is None else _with_rig(config, rig)

@@ -18,7 +18,7 @@ from app.console.frame import FORCE_STAGES, ViewFrame, normal_forces
 from app.console.geometry import FORCE_SCALE, cone_usage, ratio_colors
 from app.console.history import History
 from app.console.scene import MEASURED_RGB, TARGET_RGB
-from tacdexgrasp.types import FINGERS, GRAVITY
+from tacdexgrasp.core.types import FINGERS, GRAVITY
 
 FINGER_RGB = {"thumb": "#e6550d", "index": "#3182bd", "middle": "#31a354", "ring": "#756bb1"}
 

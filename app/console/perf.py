@@ -132,6 +132,6 @@ def run_console_bench(
 
 
 if __name__ == "__main__":
-    from tacdexgrasp import strict_json
+    from tacdexgrasp.core import strict_json
 
     print(strict_json.dumps(run_console_bench(), indent=2))

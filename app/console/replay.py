@@ -28,7 +28,7 @@ from app.console.server import CAMERA_LOOK_AT, CAMERA_POSITION
 from app.console.whatif_panel import WhatIfPanel
 from tacdexgrasp.control.params import ControllerParams, recorded_params
 from tacdexgrasp.recording.mapping import READ_BACK
-from tacdexgrasp.tick_record import TickRecord
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 REPLAY_SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4")
 
@@ -36,7 +36,7 @@ REPLAY_SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4")
 def replay_geometry(object_name: str) -> ObjectGeometry | None:
     """The recorded object's rest surface in its object frame (deformables shown rigid), read
     from the ground truth of a rig built with it (None when the name no longer resolves)."""
-    from tacdexgrasp.rigs import build_rig
+    from tacdexgrasp.runtime.rigs import build_rig
 
     try:
         rig = build_rig("ideal", object_name)

@@ -15,10 +15,10 @@ from viser.extras import ViserUrdf
 from app.console import geometry as geo
 from app.console.frame import ObjectGeometry, ViewFrame
 from app.console.hand_mesh import hand_urdf
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import JOINT_NAMES, URDF_PATH
-from tacdexgrasp.rigs import table_top_z, taxel_positions
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import JOINT_NAMES, URDF_PATH
+from tacdexgrasp.runtime.rigs import table_top_z, taxel_positions
 
 TABLE_SIZE = (0.70, 0.70, 0.04)
 """The simulated table top [m] (sim.scene builds a 0.35 m half-size box, 2 cm thick)."""
@@ -46,8 +46,8 @@ class SceneView:
     """Scene handles and their per-frame update (see module doc).
 
     taxel_xy: (rows, cols, 2) taxel centres in the pad plane [m] (None: those of the default
-    rig, `tacdexgrasp.rigs.taxel_positions`). table_z: height of the table top [m] (None: the
-    default rig's).
+    rig, `tacdexgrasp.runtime.rigs.taxel_positions`). table_z: height of the table top [m]
+    (None: the default rig's).
     """
 
     def __init__(

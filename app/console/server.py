@@ -33,7 +33,7 @@ from app.console.ports import check_port, check_served
 from app.console.scene import SceneView
 from app.console.teleop import TeleopGizmo
 from tacdexgrasp.episode import EpisodeConfig
-from tacdexgrasp.rigs import table_top_z, taxel_positions
+from tacdexgrasp.runtime.rigs import table_top_z, taxel_positions
 
 log = logging.getLogger("tacdexgrasp.console")
 

@@ -17,7 +17,7 @@ from app.console.pacing import Pacing
 from app.console.presets import PresetStore
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.episode import Episode, EpisodeConfig
-from tacdexgrasp.tick_record import TickRecord
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 
 class ConsoleSession:

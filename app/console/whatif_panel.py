@@ -39,7 +39,7 @@ from app.console.jobs import Jobs
 from app.console.panels import FINGER_RGB, LEGEND, PADDING, _axes, _series
 from tacdexgrasp.control.param_fields import field_info
 from tacdexgrasp.control.params import ControllerParams
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.types import FINGERS
 
 WHATIF_RGB = (130, 40, 220)
 """Colour of the what-if's ghost arrows: violet, a colour of their own (the recorded targets

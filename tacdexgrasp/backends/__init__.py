@@ -1,4 +1,4 @@
-"""Real-hardware backends behind the `tacdexgrasp.hardware` interfaces.
+"""Real-hardware backends behind the `tacdexgrasp.core.hardware` interfaces.
 
 The rig: `hardware_rig` (HardwareRig, build_hardware_rig) from a TOML file (`rig_config`),
 checked by `rig_check` (`tacdexgrasp hardware check`).

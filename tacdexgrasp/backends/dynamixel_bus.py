@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tacdexgrasp.backends import dynamixel_protocol as dxl
-from tacdexgrasp.leap_hand import JOINT_NAMES
+from tacdexgrasp.hand.leap_hand import JOINT_NAMES
 
 READ_WAIT = 0.002
 """pyserial read timeout [s]. The SDK opens the port non-blocking and polls it in a loop while

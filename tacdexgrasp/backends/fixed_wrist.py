@@ -15,8 +15,8 @@ from collections.abc import Callable
 import numpy as np
 
 from tacdexgrasp.backends.rig_config import Mount
-from tacdexgrasp.trajectories import Hold, Pose, Trajectory
-from tacdexgrasp.types import WristState
+from tacdexgrasp.core.trajectories import Hold, Pose, Trajectory
+from tacdexgrasp.core.types import WristState
 
 
 class FixedWrist:

@@ -25,12 +25,12 @@ from tacdexgrasp.backends.leap_dynamixel import LeapDynamixelHand
 from tacdexgrasp.backends.rig_config import RigConfig, load_rig_config
 from tacdexgrasp.backends.tac3d_sensors import SensorError, Tac3DSensors
 from tacdexgrasp.backends.ur_arm import ArmError, URWrist, connect
-from tacdexgrasp.hardware import RigCapabilities, RigFault
-from tacdexgrasp.types import TactileFrame
+from tacdexgrasp.core.hardware import RigCapabilities, RigFault
+from tacdexgrasp.core.types import TactileFrame
 
 __all__ = ["RIG_ERRORS", "RigFault", "RigStartError", "HardwareRig", "build_hardware_rig"]
 
-log = logging.getLogger("tacdexgrasp.hardware")
+log = logging.getLogger("tacdexgrasp.core.hardware")
 
 FIRST_FRAMES_TIMEOUT = 3.0
 """How long the start waits for the first frame of every sensor [s]."""

@@ -43,10 +43,10 @@ from tacdexgrasp.backends.leap_motor import (
 )
 from tacdexgrasp.backends.rate_meter import RateMeter
 from tacdexgrasp.backends.rig_config import HandConfig
-from tacdexgrasp.leap_hand import N_JOINTS, joint_torque_limit
-from tacdexgrasp.types import JointState
+from tacdexgrasp.core.types import JointState
+from tacdexgrasp.hand.leap_hand import N_JOINTS, joint_torque_limit
 
-log = logging.getLogger("tacdexgrasp.hardware.hand")
+log = logging.getLogger("tacdexgrasp.core.hardware.hand")
 
 OPEN_TIMEOUT = 2.0
 """How long closing after an "open" E-stop waits for the open pose [s]."""

@@ -20,7 +20,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from tacdexgrasp.leap_hand import JOINT_NAMES, URDF_PATH
+from tacdexgrasp.hand.leap_hand import JOINT_NAMES, URDF_PATH
 
 RAD_PER_UNIT = 2 * math.pi / 4096
 """Position register unit [rad]."""

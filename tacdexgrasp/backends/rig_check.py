@@ -16,7 +16,7 @@ from tacdexgrasp.backends.leap_dynamixel import joint_limits
 from tacdexgrasp.backends.leap_motor import units_to_joint
 from tacdexgrasp.backends.rig_config import RigConfig
 from tacdexgrasp.backends.tac3d_sensors import SensorError, Tac3DSensors
-from tacdexgrasp.leap_hand import JOINT_NAMES
+from tacdexgrasp.hand.leap_hand import JOINT_NAMES
 
 LIMIT_MARGIN = 0.2
 """A joint reading this far outside its limits [rad] hints at wrong offsets."""

@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from tacdexgrasp.leap_hand import N_JOINTS
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.leap_hand import N_JOINTS
 
 ESTOP_POLICIES: tuple[str, ...] = ("open", "torque_off")
 """What the hand does on an E-stop or a bus fault: `open` moves to `open_pose` with torque on
@@ -456,7 +456,7 @@ def load_rig_config(path: str | Path) -> RigConfig:
     where = f"rig config {str(path)!r}"
     if not path.is_file():
         raise RigConfigError(f"{where} does not exist")
-    from tacdexgrasp.safe_load import read_document
+    from tacdexgrasp.core.safe_load import read_document
 
     data = read_document(path, "rig config", "TOML", error=RigConfigError, where=where)
     return rig_config_from_dict(data, where, path.resolve())

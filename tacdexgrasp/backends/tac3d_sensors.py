@@ -38,7 +38,7 @@ import numpy as np
 from tacdexgrasp.backends.rate_meter import RateMeter
 from tacdexgrasp.backends.rig_config import SensorConfig, SensorsConfig
 from tacdexgrasp.backends.tac3d_wire import CALIBRATE, FrameAssembler, FrameError, Tac3DFrame
-from tacdexgrasp.types import PadReading, TactileFrame
+from tacdexgrasp.core.types import PadReading, TactileFrame
 
 RECEIVE_BUFFER = 212992
 """Socket receive buffer [bytes] (what the SDK asks for)."""

@@ -30,10 +30,10 @@ import numpy as np
 from tacdexgrasp.backends.rate_meter import RateMeter
 from tacdexgrasp.backends.rig_config import ArmConfig
 from tacdexgrasp.backends.rotations import matrix_to_rotvec, rotvec_to_matrix
-from tacdexgrasp.trajectories import Hold, Pose, Trajectory, Waypoints
-from tacdexgrasp.types import WristState
+from tacdexgrasp.core.trajectories import Hold, Pose, Trajectory, Waypoints
+from tacdexgrasp.core.types import WristState
 
-log = logging.getLogger("tacdexgrasp.hardware.arm")
+log = logging.getLogger("tacdexgrasp.core.hardware.arm")
 
 TRACKING_LIMIT = 0.05
 """Largest distance [m] between the measured and the commanded palm position."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from tacdexgrasp.control.params import ControllerParams
-from tacdexgrasp.leap_hand import finger_mask
+from tacdexgrasp.hand.leap_hand import finger_mask
 
 
 class SqueezeClosing:

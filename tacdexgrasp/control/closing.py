@@ -11,7 +11,7 @@ import numpy as np
 
 from tacdexgrasp.control.exact_ops import clip
 from tacdexgrasp.control.params import ControllerParams
-from tacdexgrasp.leap_hand import FINGER_JOINTS
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
 
 
 class ContactClosing:

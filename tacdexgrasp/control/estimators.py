@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..types import GRAVITY
+from ..core.types import GRAVITY
 from .blocks import Estimate
 from .contact import Contact
 from .method import Observation

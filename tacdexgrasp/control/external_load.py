@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from tacdexgrasp.control.exact_ops import norm as _norm
-from tacdexgrasp.types import GRAVITY
+from tacdexgrasp.core.types import GRAVITY
 
 UP = np.array([0.0, 0.0, 1.0])
 

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from tacdexgrasp.leap_hand import FINGER_JOINTS
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
 
 
 def normal_force_caps(jacobians, normals, fingers, torque: float, ceiling: float) -> np.ndarray:

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tacdexgrasp.control.tactile_contacts import ContactSet
-from tacdexgrasp.types import JointState, TactileFrame, WristState
+from tacdexgrasp.core.types import JointState, TactileFrame, WristState
 
 
 @dataclass(frozen=True)

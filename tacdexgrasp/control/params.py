@@ -18,7 +18,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
-from tacdexgrasp.leap_hand import FULL_HAND_CURRENT, joint_torque_limit
+from tacdexgrasp.hand.leap_hand import FULL_HAND_CURRENT, joint_torque_limit
 
 SOLVERS = ("socp", "pyramid")
 TRACKING = ("normal", "full")
@@ -265,7 +265,7 @@ class RobustParams:
         planned cones just when the grip should tighten.
     com_probe: probe the gentle first centimetre of an elongated object's lift for its centre
         of mass, and when it pivots about the pads, set it down and grasp it again over the
-        estimate (`tacdexgrasp.com_regrasp`; the Episode's stage, not a controller block).
+        estimate (`tacdexgrasp.episode.com_regrasp`; the Episode's stage, not a controller block).
 
     The slip and load reflex and the friction probe (`slip_reflex`; each switch off, with
     mu_safety 1, gives the method as it was before them):
@@ -490,7 +490,7 @@ def translate_flat(data: dict) -> tuple[dict, list[str]]:
 def read_preset(path) -> PresetReport:
     """Read a preset file (`safe_load`: bounded, UTF-8, nesting checked, numbers finite); an
     old flat preset is translated and the report says how."""
-    from tacdexgrasp.safe_load import read_document
+    from tacdexgrasp.core.safe_load import read_document
 
     path = Path(path)
     if not path.exists():

@@ -41,7 +41,7 @@ from tacdexgrasp.control.friction_probe import FrictionProbe
 from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import ControllerParams, EstimatorParams, RobustParams
 from tacdexgrasp.control.slip_detector import SlipDetector, SlipReading
-from tacdexgrasp.types import GRAVITY
+from tacdexgrasp.core.types import GRAVITY
 
 UP = np.array([0.0, 0.0, 1.0])
 

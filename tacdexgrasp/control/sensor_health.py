@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tacdexgrasp.leap_hand import FINGER_JOINTS
-from tacdexgrasp.types import FINGERS, PadReading, TactileFrame
+from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
 
 FAULT_KINDS = ("stale_frame", "latency", "non_finite", "dead_pad", "dropout", "noise")
 """What `SensorHealth` detects; the Episode adds `solver` (allocator failures), `command`

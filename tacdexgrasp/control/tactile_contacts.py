@@ -11,8 +11,8 @@ import pinocchio as pin
 from tacdexgrasp.control.contact import Contact, tangent_basis
 from tacdexgrasp.control.exact_ops import all_finite as _all_finite
 from tacdexgrasp.control.once import once
-from tacdexgrasp.kinematics import HandKinematics, _skew_t
-from tacdexgrasp.types import FINGERS, PadReading, TactileFrame, WristState
+from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame, WristState
+from tacdexgrasp.hand.kinematics import HandKinematics, _skew_t
 
 
 @dataclass(frozen=True)

@@ -13,8 +13,8 @@ import numpy as np
 from tacdexgrasp.control.force_pid import ForcePID
 from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import ControllerParams, TrackerParams
-from tacdexgrasp.leap_hand import FINGER_JOINTS
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
 
 FINGER_GROUPS = [list(FINGER_JOINTS[f]) for f in FINGERS]
 FLEXION_MASK = np.ones(16)

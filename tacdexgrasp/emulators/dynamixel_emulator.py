@@ -31,7 +31,7 @@ from tacdexgrasp.backends.leap_motor import (
     joint_to_units,
     units_to_joint,
 )
-from tacdexgrasp.leap_hand import N_JOINTS
+from tacdexgrasp.hand.leap_hand import N_JOINTS
 
 MODEL_NUMBER = 1200
 """Model number the emulated servos answer a ping with (an X-series number)."""

@@ -31,13 +31,13 @@ from tacdexgrasp.backends.rig_config import (
     SensorsConfig,
 )
 from tacdexgrasp.backends.rotations import matrix_to_rotvec, rotvec_to_matrix
+from tacdexgrasp.core.trajectories import Pose, Trajectory
+from tacdexgrasp.core.types import FINGERS
 from tacdexgrasp.emulators.dynamixel_emulator import DynamixelBusEmulator
 from tacdexgrasp.emulators.tac3d_emitter import Tac3DEmitter, free_udp_ports
 from tacdexgrasp.emulators.ur_standin import RTDEStandIn, pose_vector
-from tacdexgrasp.rigs import build_rig
+from tacdexgrasp.runtime.rigs import build_rig
 from tacdexgrasp.sim.tactile import TactileConfig
-from tacdexgrasp.trajectories import Pose, Trajectory
-from tacdexgrasp.types import FINGERS
 
 STEPS_PER_CHUNK = 4
 """Physics steps between two exchanges with the emulators (goals in, state out)."""

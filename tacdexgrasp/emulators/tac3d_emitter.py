@@ -23,7 +23,7 @@ import numpy as np
 
 from tacdexgrasp.backends.rig_config import Mount
 from tacdexgrasp.backends.tac3d_wire import encode_frame
-from tacdexgrasp.types import PadReading, TactileFrame
+from tacdexgrasp.core.types import PadReading, TactileFrame
 
 
 def free_udp_ports(n: int) -> list[int]:

@@ -9,9 +9,9 @@ from typing import TYPE_CHECKING
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import DEFAULT_METHOD
 from tacdexgrasp.control.sensor_health import SensorHealthParams
-from tacdexgrasp.metrics import SuccessCriteria
 from tacdexgrasp.planning.grasp_file import GraspTarget
 from tacdexgrasp.planning.grasp_planner import GraspPlan, PlannerOptions
+from tacdexgrasp.runtime.metrics import SuccessCriteria
 
 if TYPE_CHECKING:
     from tacdexgrasp.objects import ObjectSpec
@@ -26,7 +26,7 @@ class EpisodeConfig:
 
     object: built-in name, object file path, or ObjectSpec. seed: varies the object pose
     (yaw, position by a few mm) and, with `vary_object`, its mass and friction by a few %.
-    rig: which rig to build (`tacdexgrasp.rigs.build_rig`). force_scale: the disturbance
+    rig: which rig to build (`tacdexgrasp.runtime.rigs.build_rig`). force_scale: the disturbance
     scenarios push with this many times the object's weight. servo, tactile: override the
     rig's servo and tactile configuration (None: the rig kind's own). health: the sensor
     checks' thresholds (`control.sensor_health`).

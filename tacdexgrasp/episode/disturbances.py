@@ -8,9 +8,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from tacdexgrasp.core.types import GRAVITY
 from tacdexgrasp.episode.stages import StageError
-from tacdexgrasp.metrics import MetricsTracker
-from tacdexgrasp.types import GRAVITY
+from tacdexgrasp.runtime.metrics import MetricsTracker
 
 
 class Disturbances:

@@ -10,15 +10,15 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from tacdexgrasp.core.trajectories import approach
+from tacdexgrasp.core.types import GRAVITY
 from tacdexgrasp.episode.stages import Stage
 from tacdexgrasp.planning.force_floor import plan_force_floor
 from tacdexgrasp.planning.grasp_planner import GraspPlan, GraspPlanningError, PlannerOptions
 from tacdexgrasp.planning.grip_capacity import plan_capacity
 from tacdexgrasp.planning.lateral import approach_for
 from tacdexgrasp.planning.planner import plan_grasp
-from tacdexgrasp.prediction import capture_cloud
-from tacdexgrasp.trajectories import approach
-from tacdexgrasp.types import GRAVITY
+from tacdexgrasp.runtime.prediction import capture_cloud
 
 
 class GraspStages:

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from tacdexgrasp.core.hardware import RigFault
+from tacdexgrasp.core.trajectories import Pose, Shake, Trajectory, letters
 from tacdexgrasp.episode.stages import LEGAL, Stage, StageError
-from tacdexgrasp.hardware import RigFault
-from tacdexgrasp.trajectories import Pose, Shake, Trajectory, letters
-from tacdexgrasp.workspace import check_wrist_position
+from tacdexgrasp.hand.workspace import check_wrist_position
 
 
 class OperatorActions:

@@ -1,7 +1,7 @@
 """Algorithm 1 on a rig: predict, grasp, transport, as a tick-driven stage machine.
 
 `Episode` owns the rig, the method and the stage. It drives only the hardware interfaces of
-`tacdexgrasp.hardware` (hand, tactile sensors, wrist, camera); the simulator's ground truth
+`tacdexgrasp.core.hardware` (hand, tactile sensors, wrist, camera); the simulator's ground truth
 (`rig.truth`), when there is one, feeds the metrics and the record. Every `tick()` waits for
 the next tactile frame and runs the current stage's logic once; the console calls it in its
 loop, `run()` drives a whole headless episode and returns its metrics (`run_approach`,
@@ -23,12 +23,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tacdexgrasp.com_regrasp import ComStage
 from tacdexgrasp.control.method import Observation, TickReport
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import make_method
 from tacdexgrasp.control.sensor_health import SensorHealth
 from tacdexgrasp.control.tactile_contacts import contacts_from_frame
+from tacdexgrasp.core.hardware import Rig, RigFault
+from tacdexgrasp.core.trajectories import Hold, Pose
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.episode.com_regrasp import ComStage
 from tacdexgrasp.episode.config import EpisodeConfig
 from tacdexgrasp.episode.disturbances import Disturbances
 from tacdexgrasp.episode.grasping import GraspStages
@@ -36,15 +39,12 @@ from tacdexgrasp.episode.operator import OperatorActions
 from tacdexgrasp.episode.safety import Safety
 from tacdexgrasp.episode.stages import ENGAGED, GRASP_STAGE_TIMEOUT, Stage, StageError
 from tacdexgrasp.episode.transport import TransportStage
-from tacdexgrasp.hardware import Rig, RigFault
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.metrics import EpisodeResult, MetricsTracker
+from tacdexgrasp.hand.kinematics import HandKinematics
 from tacdexgrasp.planning.grasp_planner import GraspPlan
-from tacdexgrasp.rigs import build_rig
-from tacdexgrasp.scenarios import Scenario, get_scenario
-from tacdexgrasp.tick_record import TickRecord
-from tacdexgrasp.trajectories import Hold, Pose
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.runtime.metrics import EpisodeResult, MetricsTracker
+from tacdexgrasp.runtime.rigs import build_rig
+from tacdexgrasp.runtime.scenarios import Scenario, get_scenario
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 if TYPE_CHECKING:
     from tacdexgrasp.objects import ObjectSpec
@@ -53,7 +53,8 @@ if TYPE_CHECKING:
 class Episode(OperatorActions, GraspStages, TransportStage):
     """One grasp on a rig (see module doc; what it does about faults: `episode.safety`).
 
-    rig: the rig to drive; None builds the one `config` names (`tacdexgrasp.rigs.build_rig`).
+    rig: the rig to drive; None builds the one `config` names
+    (`tacdexgrasp.runtime.rigs.build_rig`).
     """
 
     def __init__(self, config: EpisodeConfig, rig: Rig | None = None):

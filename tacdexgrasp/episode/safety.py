@@ -31,11 +31,11 @@ import numpy as np
 
 from tacdexgrasp.control.method import TickReport
 from tacdexgrasp.control.sensor_health import SensorHealth
+from tacdexgrasp.core.hardware import RigFault
+from tacdexgrasp.core.trajectories import Pose, Trajectory, Waypoints
 from tacdexgrasp.episode.stages import ENGAGED, HOLDING, OPEN_WAIT, Stage
-from tacdexgrasp.hardware import RigFault
-from tacdexgrasp.leap_hand import FINGER_JOINTS
-from tacdexgrasp.tick_record import TickRecord
-from tacdexgrasp.trajectories import Pose, Trajectory, Waypoints
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 
 class Retrace(Trajectory):

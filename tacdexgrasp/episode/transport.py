@@ -10,11 +10,11 @@ Episode's rig, method, plan, metrics and transport trajectory.
 
 from __future__ import annotations
 
-from tacdexgrasp.com_regrasp import ComStage
 from tacdexgrasp.control.method import Observation, TickReport
+from tacdexgrasp.core.trajectories import Pausable, Pose
+from tacdexgrasp.episode.com_regrasp import ComStage
 from tacdexgrasp.episode.stages import GRASP_STAGE_TIMEOUT, Stage
 from tacdexgrasp.planning.grasp_planner import GraspPlan
-from tacdexgrasp.trajectories import Pausable, Pose
 
 
 class TransportStage:

@@ -6,7 +6,7 @@ Episodes run in parallel worker processes. Seeds vary the object's pose (yaw, a 
 its mass and friction by a few percent (and, on the realistic rig, the rig's imperfections);
 the controller parameters are the same for every method and object.
 
-Both readings of the paper's F_max/G are reported (see tacdexgrasp.metrics):
+Both readings of the paper's F_max/G are reported (see tacdexgrasp.runtime.metrics):
 F_max/G, the peak of the summed contact forces, and F_peak/G, the peak single-finger force,
 each over the true weight; and success under ours (1 cm, 10 deg) and the public simulation
 protocol's thresholds (5 cm, 15 deg).
@@ -49,10 +49,16 @@ from tacdexgrasp.evaluation.tables import (
     table_two_csv,
     write_csv,
 )
-from tacdexgrasp.metrics import EpisodeResult
 from tacdexgrasp.objects import PAPER_OBJECTS, get_object
-from tacdexgrasp.scenarios import DISTURB_SCENARIOS, SCENARIOS
-from tacdexgrasp.validation import check_choice, one_line, resolve_objects, rig_kinds, split_names
+from tacdexgrasp.runtime.metrics import EpisodeResult
+from tacdexgrasp.runtime.scenarios import DISTURB_SCENARIOS, SCENARIOS
+from tacdexgrasp.runtime.validation import (
+    check_choice,
+    one_line,
+    resolve_objects,
+    rig_kinds,
+    split_names,
+)
 
 PAPER_SCENARIOS: tuple[str, ...] = ("transport",)
 """The scenario of the paper's Tables I and II."""
@@ -128,7 +134,7 @@ def select(
             raise FileNotFoundError(f"params: {one_line(exc)}") from None
         except ValueError as exc:
             raise ValueError(f"params: {one_line(exc)}") from None
-    from tacdexgrasp.rigs import servo_at_current
+    from tacdexgrasp.runtime.rigs import servo_at_current
 
     servo = servo_at_current(rig, goal_current_ma)
     return Selection(objs, meths, scens, int(seeds), rig, params, label, servo, goal_current_ma)

@@ -1,6 +1,6 @@
 """The fault bench (`tacdexgrasp bench --faults`): episodes with one injected fault each
-(`tacdexgrasp.faults`), on rigid objects with the default method, and per fault the success
-rate, what the episode did (held, set down, dropped), what the controller reported, and
+(`tacdexgrasp.evaluation.faults`), on rigid objects with the default method, and per fault the
+success rate, what the episode did (held, set down, dropped), what the controller reported, and
 whether any non-finite command ever reached the servos (it must be never).
 
 Each fault runs on every object and seed; a pad fault given without a finger runs once per
@@ -19,8 +19,8 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-from tacdexgrasp.faults import FAULTS, PAD_FAULTS, FaultSpec
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.evaluation.faults import FAULTS, PAD_FAULTS, FaultSpec
 
 RIGID_OBJECTS = ("apple", "tissue", "oreo_box", "white_box")
 """The paper's rigid objects: the fault bench's default."""
@@ -72,7 +72,7 @@ def outcome(result) -> str:
 def run_fault_job(job: FaultJob) -> dict:
     """Run one episode (in a worker process); its row (JSON-ready)."""
     from tacdexgrasp.episode import episode_config
-    from tacdexgrasp.faults import parse_faults, run_with_faults
+    from tacdexgrasp.evaluation.faults import parse_faults, run_with_faults
 
     config = episode_config(job.object, job.method, job.scenario, job.seed, job.rig)
     specs = () if job.fault == BASELINE else parse_faults([job.fault], job.onset)
@@ -225,7 +225,7 @@ def run_fault_bench(out, faults=None, objects=RIGID_OBJECTS, seeds: int = 1, wor
     the table of what ran and leaves the partial file for the rerun."""
     from tacdexgrasp.control.registry import DEFAULT_METHOD, METHODS
     from tacdexgrasp.evaluation.rows import append_row, read_rows, write_rows
-    from tacdexgrasp.validation import resolve_objects
+    from tacdexgrasp.runtime.validation import resolve_objects
 
     method = method or DEFAULT_METHOD
     if method not in METHODS:

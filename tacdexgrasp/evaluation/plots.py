@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from tacdexgrasp.core.types import GRAVITY
 from tacdexgrasp.evaluation.tables import display_name
-from tacdexgrasp.metrics import EpisodeResult
-from tacdexgrasp.types import GRAVITY
+from tacdexgrasp.runtime.metrics import EpisodeResult
 
 
 def force_tracking_title(name: str, res: EpisodeResult) -> str:

@@ -9,9 +9,9 @@ import json
 from collections.abc import Iterable
 from pathlib import Path
 
-from tacdexgrasp import strict_json
 from tacdexgrasp.control.params import ControllerParams
-from tacdexgrasp.metrics import EpisodeResult
+from tacdexgrasp.core import strict_json
+from tacdexgrasp.runtime.metrics import EpisodeResult
 
 EPISODES_FILE = "episodes.jsonl"
 """The bench's rows, one JSON object per episode: appended as episodes finish (a group of

@@ -27,7 +27,7 @@ import pickle
 from tacdexgrasp.control.registry import COMPOSITIONS
 from tacdexgrasp.episode import Episode, EpisodeConfig
 from tacdexgrasp.episode import episode_config as config_of_options
-from tacdexgrasp.metrics import EpisodeResult
+from tacdexgrasp.runtime.metrics import EpisodeResult
 
 
 def episode_config(job) -> EpisodeConfig:

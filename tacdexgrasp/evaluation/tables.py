@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tacdexgrasp.metrics import EpisodeResult
 from tacdexgrasp.objects import BUILTIN_OBJECTS, CATEGORIES, PAPER_OBJECTS
+from tacdexgrasp.runtime.metrics import EpisodeResult
 
 METHOD_TITLES = {
     "robust": "TacDexGrasp-R (improved)",

@@ -1,7 +1,7 @@
 """The objects an episode grasps, as domain types without the simulator.
 
 - `spec.py` `ObjectSpec`: what an object is (shape, size, mass, friction, softness), checked
-  against what the simulation can represent (`tacdexgrasp.physics_settings`);
+  against what the simulation can represent (`tacdexgrasp.core.physics_settings`);
 - `catalogue.py` the built-in objects (the paper's twelve and the rice-pouring cup), object
   files (`get_object`, `load_object_file`) and the seeded variation (`vary`);
 - `mesh_file.py` a custom object's mesh file, read once (trimesh).

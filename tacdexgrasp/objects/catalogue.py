@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tacdexgrasp.core.safe_load import read_document
 from tacdexgrasp.objects.spec import FRICTION_RANGE, ObjectSpec
-from tacdexgrasp.safe_load import read_document
 
 FILE_FIELDS: tuple[str, ...] = (
     "name",

@@ -2,7 +2,7 @@
 
 Building it into a MuJoCo scene is `sim.object_builder.add_object`, reading its state
 `sim.object_state`; nothing here needs the simulator (the checks read the simulation's
-friction floor and physics step from `tacdexgrasp.physics_settings`).
+friction floor and physics step from `tacdexgrasp.core.physics_settings`).
 
 Object frame: origin at the centre of the shape's bounding box, x along the object's length
 (cylinders and capsules lie on the table along x unless `axis="z"`), z up when resting.
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from tacdexgrasp import physics_settings as physics
+from tacdexgrasp.core import physics_settings as physics
 from tacdexgrasp.objects.mesh_file import mesh_props, mesh_scale
 
 CATEGORIES: tuple[str, ...] = ("rigid", "deformable", "elongated")

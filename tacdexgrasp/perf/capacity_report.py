@@ -28,9 +28,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from tacdexgrasp.kinematics import HandKinematics
+from tacdexgrasp.core.types import GRAVITY
+from tacdexgrasp.hand.kinematics import HandKinematics
 from tacdexgrasp.planning.grip_capacity import grip_capacity, planned_caps
-from tacdexgrasp.types import GRAVITY
 
 
 def capacity_row(
@@ -39,7 +39,7 @@ def capacity_row(
     """One object and seed (module doc): its plan, caps [N], the three capacity ratios and,
     with `pushes`, one ratio per push direction."""
     from tacdexgrasp.episode import Episode, episode_config
-    from tacdexgrasp.rigs import servo_at_current
+    from tacdexgrasp.runtime.rigs import servo_at_current
 
     servo = servo_at_current(rig, goal_current_ma)
     episode = Episode(episode_config(obj, "robust", seed=seed, rig=rig, servo=servo))
@@ -62,7 +62,7 @@ def capacity_row(
     planned = grip_capacity(points, normals, own * caps, margin * mu)
     out = {}
     if pushes:
-        from tacdexgrasp.scenarios import DISTURB_DIRECTIONS
+        from tacdexgrasp.runtime.scenarios import DISTURB_DIRECTIONS
 
         for name, d in DISTURB_DIRECTIONS.items():
             load = np.array([0.0, 0.0, 1.0]) - np.asarray(d, float)
@@ -175,7 +175,7 @@ def format_row(row: dict) -> str:
 def main(argv=None) -> int:
     import argparse
 
-    from tacdexgrasp import strict_json
+    from tacdexgrasp.core import strict_json
     from tacdexgrasp.perf.plan_bench import bench_objects
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tacdexgrasp import strict_json
+from tacdexgrasp.core import strict_json
 
 UNSEEN_DIR = Path(__file__).resolve().parents[2] / "tests" / "unseen_objects"
 """The unseen-object set (object files), when the source tree is at hand."""
@@ -34,7 +34,7 @@ def bench_objects() -> list[str]:
 
 def capture_clouds(objects: list[str], seeds: int) -> list[tuple[str, int, np.ndarray]]:
     """(object name, seed, cloud (N, 3) [m]) from the ideal rig's camera, object at rest."""
-    from tacdexgrasp.rigs import build_rig
+    from tacdexgrasp.runtime.rigs import build_rig
 
     out = []
     for obj in objects:
@@ -48,7 +48,7 @@ def capture_clouds(objects: list[str], seeds: int) -> list[tuple[str, int, np.nd
 def run_plan_bench(seeds: int = 3, verbose: bool = True) -> dict:
     """Time `plan_grasp` on every object and seed; {p50_ms, p95_ms, max_ms, cpu_p50_ms,
     cpu_p95_ms, plans, failed}."""
-    from tacdexgrasp.kinematics import HandKinematics
+    from tacdexgrasp.hand.kinematics import HandKinematics
     from tacdexgrasp.planning import GraspPlanningError, plan_grasp
 
     clouds = capture_clouds(bench_objects(), seeds)

@@ -17,7 +17,7 @@ from ..control.allocation import AllocationProblem, tighten_lower_bounds
 from ..control.contact import tangent_basis
 from ..control.pyramid import PyramidAllocator
 from ..control.socp import SocpAllocator
-from ..types import GRAVITY
+from ..core.types import GRAVITY
 
 _NOMINAL_NORMALS = np.array(
     [

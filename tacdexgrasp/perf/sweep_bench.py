@@ -40,7 +40,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tacdexgrasp import strict_json
+from tacdexgrasp.core import strict_json
 
 
 def _loadavg() -> list[float]:
@@ -125,7 +125,7 @@ def measure_pool(workers: int, episodes: int, object_: str, scenario: str, rig: 
 
 def flush_cost(rows: int = 10_000) -> float:
     """Seconds of one flush of a results file of `rows` rows after a new row (the runner's)."""
-    from tacdexgrasp.metrics import EpisodeResult
+    from tacdexgrasp.runtime.metrics import EpisodeResult
     from tacdexgrasp.sweep.results import ResultsFile, episode_row
     from tacdexgrasp.sweep.spec import parse_sweep
 

@@ -15,10 +15,10 @@ from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import make_method
 from tacdexgrasp.control.tactile_contacts import contacts_from_frame
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import FINGER_JOINTS
+from tacdexgrasp.core.types import FINGERS, JointState, PadReading, TactileFrame, WristState
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
 from tacdexgrasp.sim.tactile import TactileConfig
-from tacdexgrasp.types import FINGERS, JointState, PadReading, TactileFrame, WristState
 
 GRASP_Q = {"index": (0.0, 0.9, 0.5, 0.4), "middle": (0.0, 0.9, 0.5, 0.4),
            "ring": (0.0, 0.9, 0.5, 0.4), "thumb": (1.3, 0.6, 0.3, 0.3)}

@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tacdexgrasp import strict_json
+from tacdexgrasp.core import strict_json
 
 TICKS = 1800
 """Ticks of the benchmark recording (60 s at 30 Hz)."""

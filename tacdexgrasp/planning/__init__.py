@@ -17,7 +17,7 @@ and sees only the cloud, never the object's true shape or mass. One module per s
    force that holds a nominal weight, its torque and a disturbance margin.
 5. `ik`: wrist pose and joints that put each pad on its contact with its z along the inward
    normal, then the pregrasp that backs every pad off; `collision`: the hand's collision
-   boxes (from the URDF, parsed once in `tacdexgrasp.hand_description`) against the hull of
+   boxes (from the URDF, parsed once in `tacdexgrasp.hand.hand_description`) against the hull of
    the completed cloud, the table and the other fingers; `evaluate`: one candidate solved,
    checked and scored again.
 6. `planner`: `plan_grasp`, best score first within each grasp family; `families`: the

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import FINGER_JOINTS, N_JOINTS, PAD_SIZE, URDF_PATH
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS, N_JOINTS, PAD_SIZE, URDF_PATH
 from tacdexgrasp.planning.collision import distal_boxes
 from tacdexgrasp.planning.force_score import ForceScore, load_cases, score_contacts
 from tacdexgrasp.planning.ik import IKProblem, surface_point

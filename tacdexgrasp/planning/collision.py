@@ -19,11 +19,11 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial import ConvexHull, QhullError
 
-from tacdexgrasp.hand_description import hand_links
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import PAD_LINKS, URDF_PATH
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.hand_description import hand_links
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import PAD_LINKS, URDF_PATH
 from tacdexgrasp.planning.options import GraspPlanningError, PlannerOptions
-from tacdexgrasp.types import FINGERS
 
 SAMPLE_PITCH = 0.008
 """Largest spacing of the sample points on a collision box's faces [m]."""

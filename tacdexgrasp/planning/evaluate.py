@@ -14,8 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import FINGER_JOINTS
+from tacdexgrasp.core.trajectories import Pose
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
+from tacdexgrasp.hand.workspace import check_wrist_position
 from tacdexgrasp.planning.candidates import Candidate, com_reference
 from tacdexgrasp.planning.collision import (
     HandPoints,
@@ -35,8 +37,6 @@ from tacdexgrasp.planning.lateral import approach_direction as lateral_approach
 from tacdexgrasp.planning.object_estimate import ObjectEstimate
 from tacdexgrasp.planning.options import PlannerOptions
 from tacdexgrasp.planning.plan import DOWN, GraspPlan, PlannedContact
-from tacdexgrasp.trajectories import Pose
-from tacdexgrasp.workspace import check_wrist_position
 
 GRASP_JOINT_MARGIN = 0.02
 """How far inside its limits each joint stays at the grasp [rad]."""

@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import FULL_HAND_CURRENT, joint_torque_limit
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import FULL_HAND_CURRENT, joint_torque_limit
 from tacdexgrasp.planning.candidates import (
     Candidate,
     com_reference,

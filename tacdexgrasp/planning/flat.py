@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tacdexgrasp.leap_hand import PAD_SIZE
+from tacdexgrasp.hand.leap_hand import PAD_SIZE
 from tacdexgrasp.planning.candidates import Candidate, fingertip_reach, grasp_frames
 from tacdexgrasp.planning.layouts import layouts
 from tacdexgrasp.planning.object_estimate import ObjectEstimate

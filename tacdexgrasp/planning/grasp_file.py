@@ -37,9 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from tacdexgrasp.leap_hand import FINGER_JOINTS, JOINT_NAMES, N_JOINTS
-from tacdexgrasp.trajectories import Pose
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.trajectories import Pose
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS, JOINT_NAMES, N_JOINTS
 
 FORMAT = "tacdexgrasp.grasp/1"
 """Value of the optional "format" field."""
@@ -152,7 +152,7 @@ def _rotation_to_quat(R: np.ndarray) -> np.ndarray:
 
 @lru_cache(maxsize=1)
 def _joint_limits() -> tuple[np.ndarray, np.ndarray]:
-    from tacdexgrasp.kinematics import HandKinematics
+    from tacdexgrasp.hand.kinematics import HandKinematics
 
     kin = HandKinematics()
     return kin.lower.copy(), kin.upper.copy()
@@ -270,7 +270,7 @@ def grasp_to_dict(grasp: GraspTarget) -> dict:
 
 def load_grasp(path: str | Path) -> GraspTarget:
     """Read and validate a grasp file; GraspFileError says what is wrong."""
-    from tacdexgrasp.safe_load import read_document
+    from tacdexgrasp.core.safe_load import read_document
 
     path = Path(path).expanduser()
     where = f"grasp file {str(path)!r}"

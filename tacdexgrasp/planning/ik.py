@@ -19,8 +19,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import least_squares
 
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import FINGER_JOINTS, N_JOINTS
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS, N_JOINTS
 from tacdexgrasp.planning.object_estimate import ObjectEstimate
 from tacdexgrasp.planning.side_profile import SideCurve
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tacdexgrasp.leap_hand import FINGER_JOINTS, N_JOINTS, PAD_SIZE
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS, N_JOINTS, PAD_SIZE
 from tacdexgrasp.planning.candidates import Candidate, grasp_frames
 from tacdexgrasp.planning.ik import IKProblem
 from tacdexgrasp.planning.layouts import FINGER_SPACING, Layout

@@ -6,9 +6,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tacdexgrasp.core.trajectories import Pose
 from tacdexgrasp.planning.force_score import ForceScore
 from tacdexgrasp.planning.object_estimate import ObjectEstimate
-from tacdexgrasp.trajectories import Pose
 
 KINDS: tuple[str, ...] = ("pinch", "envelope", "edge", "lateral")
 """Candidate kinds: `pinch` (horizontal normals at the widest section or above it, from the

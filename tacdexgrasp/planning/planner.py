@@ -22,7 +22,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from tacdexgrasp.kinematics import HandKinematics
+from tacdexgrasp.hand.kinematics import HandKinematics
 from tacdexgrasp.planning.candidates import UNUSED_POSTURES
 from tacdexgrasp.planning.collision import HandPoints, ObjectHull
 from tacdexgrasp.planning.evaluate import Outcome, evaluate

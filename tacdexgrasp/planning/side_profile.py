@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tacdexgrasp.leap_hand import PAD_SIZE
+from tacdexgrasp.hand.leap_hand import PAD_SIZE
 from tacdexgrasp.planning.options import GraspPlanningError, PlannerOptions
 
 CURVE_WINDOW = 0.016

@@ -94,8 +94,8 @@ Size: a clean close merges each entity's per-block chunks into a few large ones
 
 from __future__ import annotations
 
-from tacdexgrasp.leap_hand import FINGER_JOINTS, JOINT_NAMES
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS, JOINT_NAMES
 
 LAYOUT_NAME = "tacdexgrasp"
 LAYOUT_VERSION = 4

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tacdexgrasp.hand_description import hand_links
-from tacdexgrasp.leap_hand import URDF_PATH
+from tacdexgrasp.hand.hand_description import hand_links
+from tacdexgrasp.hand.leap_hand import URDF_PATH
 
 
 def _rpy_matrix(rpy) -> np.ndarray:
@@ -51,7 +51,7 @@ class _LinkPoses:
     def __init__(self):
         import pinocchio as pin
 
-        from tacdexgrasp.kinematics import HandKinematics
+        from tacdexgrasp.hand.kinematics import HandKinematics
 
         self._pin = pin
         self.kin = HandKinematics()

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 import rerun as rr
 
-from tacdexgrasp.leap_hand import FINGER_JOINTS
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS
 from tacdexgrasp.recording import layout as L
 from tacdexgrasp.recording.encoding import _col_major
-from tacdexgrasp.types import FINGERS
 
 
 # -- codecs --------------------------------------------------------------------------------------

@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
+from tacdexgrasp.core.types import FINGERS
 from tacdexgrasp.recording import layout as L
 from tacdexgrasp.recording.mapping import FIELDS
 from tacdexgrasp.recording.rrd_file import Column, RecordingError, read_chunks, scan_framing
-from tacdexgrasp.tick_record import TickRecord
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 MIN_LAYOUT_VERSION = 2
 """Oldest layout read: version 1 drew the contact normals as arrows only."""

@@ -33,6 +33,7 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 
+from tacdexgrasp.core.types import FINGERS
 from tacdexgrasp.objects import ObjectSpec, get_object
 from tacdexgrasp.recording import layout as L
 from tacdexgrasp.recording.compact import compact_recording
@@ -51,8 +52,7 @@ from tacdexgrasp.recording.viewer import (
     stop_process,
     web_viewer_url,
 )
-from tacdexgrasp.tick_record import TickRecord
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 log = logging.getLogger("tacdexgrasp.recording")
 
@@ -244,7 +244,7 @@ class Recorder:
         self._properties_sent.add(name)
 
     def _send_layout_property(self) -> None:
-        from tacdexgrasp.leap_hand import JOINT_NAMES
+        from tacdexgrasp.hand.leap_hand import JOINT_NAMES
 
         self.send_property(
             L.PROP_LAYOUT,

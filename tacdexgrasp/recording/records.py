@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from tacdexgrasp.tick_record import TickRecord
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 
 class TickRecords(Sequence):

@@ -9,11 +9,11 @@ import functools
 import numpy as np
 import rerun as rr
 
-from tacdexgrasp.leap_hand import URDF_PATH
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.leap_hand import URDF_PATH
 from tacdexgrasp.recording import layout as L
 from tacdexgrasp.recording.encoding import _col_major
 from tacdexgrasp.recording.link_poses import _quat_xyzw, _urdf_visuals
-from tacdexgrasp.types import FINGERS
 
 
 @functools.cache

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tacdexgrasp.types import JointState
+from tacdexgrasp.core.types import JointState
 
 _WIRE_BYTE = 10 / 4_000_000
 """Seconds per byte on the 4 Mbaud bus."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from tacdexgrasp.core.types import JointState
 from tacdexgrasp.sim.bus import BusConfig, DynamixelBus
 from tacdexgrasp.sim.rig import SimHand
 from tacdexgrasp.sim.xc330 import (
@@ -20,7 +21,6 @@ from tacdexgrasp.sim.xc330 import (
     XC330Config,
     XC330Drive,
 )
-from tacdexgrasp.types import JointState
 
 
 class BusHand(SimHand):

@@ -7,6 +7,7 @@ the rig before the realistic one existed, kept for debugging.
 
 from __future__ import annotations
 
+from tacdexgrasp.core.trajectories import Pose
 from tacdexgrasp.objects import ObjectSpec
 from tacdexgrasp.sim.bus import BusConfig
 from tacdexgrasp.sim.realistic_rig import RealisticRig
@@ -17,7 +18,6 @@ from tacdexgrasp.sim.tac3d import Tac3DConfig
 from tacdexgrasp.sim.tactile import TactileConfig
 from tacdexgrasp.sim.variation import VariationRanges
 from tacdexgrasp.sim.xc330 import MAX_GOAL_CURRENT, XC330Config
-from tacdexgrasp.trajectories import Pose
 
 RIG_KINDS = ("realistic", "ideal")
 """Simulated rig kinds, the default first."""

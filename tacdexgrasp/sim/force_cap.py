@@ -10,8 +10,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from tacdexgrasp.kinematics import HandKinematics
-from tacdexgrasp.leap_hand import FINGER_JOINTS, JOINT_NAMES
+from tacdexgrasp.hand.kinematics import HandKinematics
+from tacdexgrasp.hand.leap_hand import FINGER_JOINTS, JOINT_NAMES
 from tacdexgrasp.sim.scene import build_scene
 from tacdexgrasp.sim.servo import ServoConfig
 from tacdexgrasp.sim.tactile import TactileConfig, TaxelSynthesizer

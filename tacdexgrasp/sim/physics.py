@@ -1,7 +1,7 @@
 """Physics settings shared by every scene, method and object.
 
 One place for the solver options and the contact parameters, so that a test of the contact
-model checks exactly what the rig runs. The numbers live in `tacdexgrasp.physics_settings`
+model checks exactly what the rig runs. The numbers live in `tacdexgrasp.core.physics_settings`
 (no MuJoCo there: the object descriptions check objects against them); this module puts them
 on a MuJoCo scene.
 """
@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import mujoco
 
-from tacdexgrasp.physics_settings import (
+from tacdexgrasp.core.physics_settings import (
     CONTACT_CONDIM,
     HAND_FRICTION,
     IMPRATIO,
     NOSLIP_ITERATIONS,
     TIMESTEP,
 )
-from tacdexgrasp.types import GRAVITY
+from tacdexgrasp.core.types import GRAVITY
 
 __all__ = [
     "CONTACT_CONDIM",

@@ -10,6 +10,7 @@ ideal rig's.
 
 from __future__ import annotations
 
+from tacdexgrasp.core.trajectories import Pose
 from tacdexgrasp.objects import ObjectSpec, get_object
 from tacdexgrasp.sim.bus import BusConfig
 from tacdexgrasp.sim.bus_hand import BusHand
@@ -19,7 +20,6 @@ from tacdexgrasp.sim.servo import ServoConfig
 from tacdexgrasp.sim.tac3d import Tac3DConfig, Tac3DStream
 from tacdexgrasp.sim.variation import RigVariation, VariationRanges, draw_variation
 from tacdexgrasp.sim.xc330 import XC330Config, xc330_actuators
-from tacdexgrasp.trajectories import Pose
 
 
 class RealisticRig(SimRig):

@@ -1,6 +1,6 @@
 """The simulated rig: MuJoCo physics behind the hardware interfaces.
 
-One `SimRig` owns the model and data and implements `tacdexgrasp.hardware.Rig`: its `hand`,
+One `SimRig` owns the model and data and implements `tacdexgrasp.core.hardware.Rig`: its `hand`,
 `sensors`, `wrist` and `camera` are the hardware interfaces, `truth` the simulator-only
 ground truth; disturbances (mass, pushes, friction) act on the object.
 """
@@ -12,8 +12,10 @@ import logging
 import mujoco
 import numpy as np
 
-from tacdexgrasp.hardware import RigCapabilities
-from tacdexgrasp.leap_hand import JOINT_NAMES, N_JOINTS
+from tacdexgrasp.core.hardware import RigCapabilities
+from tacdexgrasp.core.trajectories import Hold, Pose, Trajectory, Waypoints
+from tacdexgrasp.core.types import GRAVITY, JointState, TactileFrame, WristState
+from tacdexgrasp.hand.leap_hand import JOINT_NAMES, N_JOINTS
 from tacdexgrasp.objects import ObjectSpec, get_object
 from tacdexgrasp.sim.camera import SimCamera
 from tacdexgrasp.sim.object_builder import add_object
@@ -22,8 +24,6 @@ from tacdexgrasp.sim.scene import ACCEL_SENSOR, TABLE_TOP_Z, build_scene
 from tacdexgrasp.sim.servo import ServoConfig
 from tacdexgrasp.sim.tactile import TactileConfig, TactileStream
 from tacdexgrasp.sim.truth import SimGroundTruth
-from tacdexgrasp.trajectories import Hold, Pose, Trajectory, Waypoints
-from tacdexgrasp.types import GRAVITY, JointState, TactileFrame, WristState
 
 log = logging.getLogger("tacdexgrasp.sim")
 

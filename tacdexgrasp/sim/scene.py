@@ -11,7 +11,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from tacdexgrasp.leap_hand import (
+from tacdexgrasp.hand.leap_hand import (
     FINGER_JOINTS,
     JOINT_NAMES,
     PAD_LINKS,

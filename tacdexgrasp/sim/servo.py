@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tacdexgrasp.leap_hand import N_JOINTS
+from tacdexgrasp.hand.leap_hand import N_JOINTS
 
 SIDE_JOINT_IDS = (0, 4, 8)
 """Motor ids of the side (abduction) servos of index, middle and ring, which the LEAP API

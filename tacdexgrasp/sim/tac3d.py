@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame
 from tacdexgrasp.sim.tactile import TactileConfig, TactileStream
 from tacdexgrasp.sim.variation import PadDraw
-from tacdexgrasp.types import FINGERS, PadReading, TactileFrame
 
 TAC3D_GRID = (20, 20)
 """The real sensor's points per pad (400)."""

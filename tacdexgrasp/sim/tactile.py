@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from tacdexgrasp.leap_hand import PAD_LINKS, PAD_SIZE
-from tacdexgrasp.types import FINGERS, PadReading, TactileFrame
+from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame
+from tacdexgrasp.hand.leap_hand import PAD_LINKS, PAD_SIZE
 
 EDGE_TOLERANCE = 5e-4
 """Contacts this close outside the sensing face's edge [m] still count (MuJoCo puts box

@@ -11,8 +11,8 @@ import math
 import mujoco
 import numpy as np
 
+from tacdexgrasp.core.types import FINGERS
 from tacdexgrasp.sim.object_state import ObjectHandle
-from tacdexgrasp.types import FINGERS
 
 HAND_PARTS = (*FINGERS, "palm")
 """The groups `finger_forces` reports, in this order."""

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tacdexgrasp.leap_hand import N_JOINTS
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.leap_hand import N_JOINTS
 from tacdexgrasp.objects import FRICTION_RANGE, ObjectSpec
 from tacdexgrasp.sim.xc330 import ServoDraw, XC330Config
-from tacdexgrasp.types import FINGERS
 
 Range = tuple[float, float]
 

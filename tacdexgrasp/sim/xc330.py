@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from tacdexgrasp.leap_hand import (
+from tacdexgrasp.hand.leap_hand import (
     FULL_HAND_CURRENT,
     JOINT_NAMES,
     N_JOINTS,

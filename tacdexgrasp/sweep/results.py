@@ -25,9 +25,9 @@ import time
 from dataclasses import fields
 from pathlib import Path
 
-from tacdexgrasp import strict_json
 from tacdexgrasp.control.params import ControllerParams
-from tacdexgrasp.metrics import EpisodeResult
+from tacdexgrasp.core import strict_json
+from tacdexgrasp.runtime.metrics import EpisodeResult
 from tacdexgrasp.sweep.spec import Task, field_kind, param_names
 
 RESULTS_FILE = "results.parquet"

@@ -40,11 +40,11 @@ import numpy as np
 
 from tacdexgrasp.control.params import BLOCKS, OWNER, ControllerParams
 from tacdexgrasp.control.registry import DEFAULT_METHOD, METHODS
+from tacdexgrasp.core.safe_load import read_document
 from tacdexgrasp.evaluation.bench import DEFAULT_RIG, Job
 from tacdexgrasp.objects import BUILTIN_OBJECTS
-from tacdexgrasp.safe_load import read_document
-from tacdexgrasp.scenarios import DISTURB_SCENARIOS, SCENARIOS
-from tacdexgrasp.validation import check_choice, resolve_objects, rig_kinds
+from tacdexgrasp.runtime.scenarios import DISTURB_SCENARIOS, SCENARIOS
+from tacdexgrasp.runtime.validation import check_choice, resolve_objects, rig_kinds
 
 TOP_FIELDS = ("objects", "methods", "scenarios", "rigs", "seeds", "base", "params", "search",
               "objective")

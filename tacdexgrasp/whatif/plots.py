@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tacdexgrasp import strict_json
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core import strict_json
+from tacdexgrasp.core.types import FINGERS
 from tacdexgrasp.whatif.comparison import Comparison, cone_margin, summed_force
 from tacdexgrasp.whatif.replay import ReplayTrace
 from tacdexgrasp.whatif.stream import ObservationStream

@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from tacdexgrasp.control.params import ControllerParams, read_preset
-from tacdexgrasp.safe_load import parse_text
+from tacdexgrasp.core.safe_load import parse_text
 from tacdexgrasp.whatif.replay import WhatIfError
 
 RECORDED = "recorded"

@@ -41,7 +41,7 @@ from tacdexgrasp.control.blocks import Estimate
 from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import COMPOSITIONS, METHODS
 from tacdexgrasp.control.tacdexgrasp_method import DEFAULT_DT, allocate_or_hold, rebuilt
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.types import FINGERS
 from tacdexgrasp.whatif.stream import GRASP_STAGES, TRANSPORT_STAGES, ObservationStream
 
 NOT_REPLAYABLE: dict[str, str] = {

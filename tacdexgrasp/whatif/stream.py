@@ -30,11 +30,11 @@ from tacdexgrasp.control.contact import Contact
 from tacdexgrasp.control.method import Observation
 from tacdexgrasp.control.params import ControllerParams, recorded_params
 from tacdexgrasp.control.tactile_contacts import ContactSet
+from tacdexgrasp.core.safe_load import parse_text
+from tacdexgrasp.core.types import FINGERS, JointState, PadReading, TactileFrame, WristState
 from tacdexgrasp.recording import layout as L
 from tacdexgrasp.recording.mapping import FIELDS
 from tacdexgrasp.recording.reader import RecordingError, read_recording
-from tacdexgrasp.safe_load import parse_text
-from tacdexgrasp.types import FINGERS, JointState, PadReading, TactileFrame, WristState
 
 OBSERVED: dict[str, tuple[str, tuple[str, ...]]] = {
     "in_contact": ("which fingers touch", tuple(L.contact_flags(f) for f in FINGERS)),
@@ -85,7 +85,7 @@ def _jacobians(q, position, rotation, contacts) -> np.ndarray:
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(rotation))):
         return _NO_JACOBIANS[len(contacts)]
     if not _KINEMATICS:
-        from tacdexgrasp.kinematics import HandKinematics
+        from tacdexgrasp.hand.kinematics import HandKinematics
 
         _KINEMATICS.append(HandKinematics())
     kin = _KINEMATICS[0]
@@ -186,7 +186,7 @@ class ObservationStream:
     def weight(self) -> float:
         """[N] the object's true weight where recorded (simulation), else the recorded
         controller's last mass estimate times g (NaN without either)."""
-        from tacdexgrasp.types import GRAVITY
+        from tacdexgrasp.core.types import GRAVITY
 
         true = self.mass_true[np.isfinite(self.mass_true)]
         if true.size:

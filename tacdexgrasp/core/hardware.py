@@ -13,8 +13,8 @@ from typing import Protocol
 
 import numpy as np
 
-from tacdexgrasp.trajectories import Pose, Trajectory
-from tacdexgrasp.types import JointState, TactileFrame, WristState
+from tacdexgrasp.core.trajectories import Pose, Trajectory
+from tacdexgrasp.core.types import JointState, TactileFrame, WristState
 
 
 class RigFault(RuntimeError):

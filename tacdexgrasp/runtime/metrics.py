@@ -27,9 +27,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from tacdexgrasp.core.types import FINGERS, GRAVITY, WristState
 from tacdexgrasp.objects import ObjectSpec
-from tacdexgrasp.tick_record import TickRecord
-from tacdexgrasp.types import FINGERS, GRAVITY, WristState
+from tacdexgrasp.runtime.tick_record import TickRecord
 
 
 @dataclass(frozen=True)

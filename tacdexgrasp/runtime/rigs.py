@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tacdexgrasp.hardware import Rig
+from tacdexgrasp.core.hardware import Rig
 from tacdexgrasp.objects import BUILTIN_OBJECTS, PAPER_OBJECTS, ObjectSpec, get_object, vary
 
 SIM_RIG_KINDS = ("realistic", "ideal")

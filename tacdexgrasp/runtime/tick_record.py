@@ -7,11 +7,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.types import FINGERS
 
 if TYPE_CHECKING:
     from tacdexgrasp.control.method import Observation, TickReport
-    from tacdexgrasp.hardware import GroundTruth, Rig
+    from tacdexgrasp.core.hardware import GroundTruth, Rig
 
 NAN3 = np.full(3, np.nan)
 

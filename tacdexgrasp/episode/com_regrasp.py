@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tacdexgrasp.com_probe import (
+from tacdexgrasp.core.trajectories import Pose, Waypoints, approach
+from tacdexgrasp.episode.com_probe import (
     ComProbeParams,
     ProbeReading,
     contact_tilt,
@@ -28,7 +29,6 @@ from tacdexgrasp.com_probe import (
     solve_com,
 )
 from tacdexgrasp.planning.grasp_planner import GraspPlan, GraspPlanningError, plan_grasp
-from tacdexgrasp.trajectories import Pose, Waypoints, approach
 
 if TYPE_CHECKING:
     from tacdexgrasp.control.method import Observation

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.types import FINGERS
 
-URDF_PATH = Path(__file__).resolve().parent / "assets" / "leap_hand.urdf"
+URDF_PATH = Path(__file__).resolve().parent.parent / "assets" / "leap_hand.urdf"
 
 JOINT_NAMES: tuple[str, ...] = (
     "index_mcp_abd", "index_mcp_flex", "index_pip", "index_dip",

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tacdexgrasp.hardware import DepthCamera
-from tacdexgrasp.kinematics import HandKinematics
+from tacdexgrasp.core.hardware import DepthCamera
+from tacdexgrasp.hand.kinematics import HandKinematics
 from tacdexgrasp.planning import (
     GraspPlan,
     GraspPlanningError,

@@ -14,7 +14,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-from tacdexgrasp.leap_hand import URDF_PATH
+from tacdexgrasp.hand.leap_hand import URDF_PATH
 
 SHAPE_KINDS: tuple[str, ...] = ("box", "cylinder", "sphere")
 """URDF geometry elements that are read; others are skipped."""

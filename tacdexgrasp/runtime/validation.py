@@ -11,8 +11,8 @@ from tacdexgrasp.objects import BUILTIN_OBJECTS, get_object
 
 
 def rig_kinds() -> tuple[str, ...]:
-    """The valid rig kinds (tacdexgrasp.rigs.SIM_RIG_KINDS)."""
-    from tacdexgrasp.rigs import SIM_RIG_KINDS
+    """The valid rig kinds (tacdexgrasp.runtime.rigs.SIM_RIG_KINDS)."""
+    from tacdexgrasp.runtime.rigs import SIM_RIG_KINDS
 
     return tuple(SIM_RIG_KINDS)
 

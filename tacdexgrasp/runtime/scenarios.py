@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from tacdexgrasp import trajectories as tr
-from tacdexgrasp.trajectories import Pose
+from tacdexgrasp.core import trajectories as tr
+from tacdexgrasp.core.trajectories import Pose
 
 LIFT_HEIGHT = 0.10  # [m]
 GENTLE_HEIGHT = 0.010  # [m] first, slow part of the lift, while the weight moves onto the fingers

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from tacdexgrasp.control.sensor_health import noise_sigma
-from tacdexgrasp.types import FINGERS, PadReading, TactileFrame
+from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame
 
 PAD_FAULTS = ("dead_pad", "nan_pad", "dropout50", "dropout100")
 """Faults of one pad (`NAME:finger`)."""
@@ -307,7 +307,7 @@ def faulty_episode(config, specs, rig=None, on_tick=None, seed: int | None = Non
     `on_tick`. The injector is `episode.rig.injector`. seed: the injector's draws (None: the
     episode's seed)."""
     from tacdexgrasp.episode import Episode
-    from tacdexgrasp.rigs import build_rig
+    from tacdexgrasp.runtime.rigs import build_rig
 
     if rig is None:
         rig = build_rig(

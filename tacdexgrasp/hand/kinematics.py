@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from tacdexgrasp.leap_hand import JOINT_NAMES, N_JOINTS, PAD_LINKS, URDF_PATH
-from tacdexgrasp.types import FINGERS
+from tacdexgrasp.core.types import FINGERS
+from tacdexgrasp.hand.leap_hand import JOINT_NAMES, N_JOINTS, PAD_LINKS, URDF_PATH
 
 
 @dataclass(frozen=True)

@@ -130,6 +130,51 @@ def test_probe_params_refuse_bad_values(field, value):
         ComProbeParams(**{field: value})
 
 
+def _probe_lift(d: float, tilt: float, seconds: float = 0.6):
+    """Feed a ComProbe a gentle lift (10 mm/s, 30 Hz) of a pinch whose contacts turn by
+    `tilt` [rad] about the pinch axis (+: the +s end rises) within the first 0.1 s while their
+    forces hold a mass `d` [m] off the grip (`_suspended_grip`); the first reading, or None."""
+    from types import SimpleNamespace
+
+    from tacdexgrasp.episode.com_regrasp import ComProbe
+
+    cloud = np.array([[x, y, z] for x in np.linspace(-0.08, 0.08, 17)
+                      for y in (-0.02, 0.02) for z in (0.0, 0.04)])
+    estimate = SimpleNamespace(centre=np.zeros(3), axes=np.eye(3), points=cloud,
+                               extents=np.array([0.16, 0.04, 0.04]), to_local=lambda x: x)
+    probe = ComProbe(SimpleNamespace(estimate=estimate), ComProbeParams())
+    points, forces = _suspended_grip(d)
+    for k in range(int(seconds * 30)):
+        t = k / 30.0
+        turn = tilt * min(t / 0.1, 1.0)
+        rise = 0.01 * t
+        turned = points + np.outer(points[:, 0] * np.sin(turn), [0.0, 0.0, 1.0])
+        wrist = SimpleNamespace(rotation=np.eye(3), position=np.array([0.0, 0.0, rise]))
+        contacts = [SimpleNamespace(finger=f, position=turned[i] + [0.0, 0.0, rise],
+                                    force_world=forces[i])
+                    for i, f in enumerate(("thumb", "index", "ring"))]
+        obs = SimpleNamespace(wrist=wrist, contacts=SimpleNamespace(contacts=contacts))
+        reading = probe.step(obs, t, gate_time=seconds - 0.05)
+        if reading is not None:
+            return reading
+    return None
+
+
+def test_a_tilt_is_a_pivot_only_with_a_moment_towards_the_end_that_went_down():
+    """The +s end goes down by 1 deg: a pivot when the pads hold a moment towards +s (a mass
+    6 mm that way), not when the moment is nil or points the other way (the object turned
+    in the pads, after a change of squeeze: its end never stayed on the table)."""
+    down = -math.radians(1.0)
+    heavy = _probe_lift(0.006, down)
+    assert heavy is not None and heavy.pivot and heavy.s_table > 0
+    assert heavy.lever == pytest.approx(0.006, abs=1e-9)
+    for d in (0.0, -0.006, 0.003):
+        clear = _probe_lift(d, down)
+        assert clear is not None and not clear.pivot, d
+        assert clear.lever == pytest.approx(d, abs=1e-9)
+    assert _probe_lift(-0.006, -down).pivot  # the mirror: the -s end down, the moment to -s
+
+
 def test_a_shifted_layout_closes_its_pads_up_to_reach_the_shift():
     from tacdexgrasp.planning.layouts import FINGER_SPACING, MIN_SPACING, _full_width_span, layout
     from tacdexgrasp.planning.options import FINGER_ORDER, PlannerOptions

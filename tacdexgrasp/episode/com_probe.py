@@ -40,21 +40,27 @@ a few points above it)."""
 class ComProbeParams:
     """Thresholds of the probe (lengths [m], angles [rad], forces [N], times [s]).
 
-    tilt: contact tilt beyond which the object pivots; lever: |lambda| beyond which it pivots
-    (the pads' slip lets the fingers stay level while the object turns, but the moment they
-    still hold shows); either fires the regrasp once the wrist has risen `min_rise` and the
-    vertical grip force has stopped rising (within `plateau` of its mean over the last
-    `plateau_time` [s]: the load the table leaves to the grip); min_force: least vertical grip
-    force for a reading; min_length: least long extent / narrow extent for the probe to run
-    (round and square objects are not probed); max_regrasps: most regrasps per episode (one
-    fits the 5 s the probe may add: it fires about 1 s into the lift, the regrasp takes 2.6 s);
-    alpha: the first guess's share of the way from the grip's lever to the resting end
-    (`weight_prior`); end_tolerance: how far below the top's highest point the top of an
-    end may be and still rest on the table; deadband: a regrasp shift smaller than this is
-    not made.
+    tilt: contact tilt beyond which the object pivots, when the grip's lever also points at
+    least `tilt_lever` towards the end that went down (a pivot leaves its heavy end on the
+    table, so the pads hold a moment towards it; a tilt without that moment is the object
+    turning in the pads after a change of squeeze, and its mass may well be centred);
+    lever: |lambda| beyond which it pivots (the pads' slip lets the fingers stay level while
+    the object turns, but the moment they still hold shows); either fires the regrasp once
+    the wrist has risen `min_rise` and the vertical grip force has stopped rising (within
+    `plateau` of its mean over the last `plateau_time` [s]: the load the table leaves to the
+    grip); min_force: least vertical grip force for a reading; min_length: least long
+    extent / narrow extent for the probe to run (round and square objects are not probed);
+    max_regrasps: most regrasps per episode (one fits the 5 s the probe may add: it fires
+    about 1 s into the lift, the regrasp takes 2.6 s); alpha: the first guess's share of the
+    way from the grip's lever to the resting end (`weight_prior`); end_tolerance: how far
+    below the top's highest point the top of an end may be and still rest on the table;
+    deadband: a regrasp shift smaller than this is not made.
     """
 
     tilt: float = float(np.radians(0.5))
+    tilt_lever: float = 0.004
+    """[m] above the lever's error on objects lifted clear (at most 3.5 mm against the true
+    centre of mass over 25 probed lifts of seven objects, 5 seeds)."""
     lever: float = 0.01
     min_rise: float = 0.002
     plateau: float = 0.08
@@ -67,8 +73,8 @@ class ComProbeParams:
     deadband: float = 0.006
 
     def __post_init__(self) -> None:
-        for name in ("tilt", "lever", "min_rise", "min_force", "min_length", "end_tolerance",
-                     "plateau", "plateau_time"):
+        for name in ("tilt", "tilt_lever", "lever", "min_rise", "min_force", "min_length",
+                     "end_tolerance", "plateau", "plateau_time"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"ComProbeParams.{name} must be > 0, got {getattr(self, name)}")
         if not 0 < self.alpha < 1:

@@ -112,7 +112,10 @@ class ComProbe:
         )
         if steady:
             lever_mean = float(np.mean([r[1] for r in window]))
-            tilted = np.isfinite(tilt) and abs(tilt) >= p.tilt
+            tilted = (  # a pivot's tilt comes with a moment towards the end that went down
+                np.isfinite(tilt) and abs(tilt) >= p.tilt
+                and -np.copysign(1.0, tilt) * lever_mean >= p.tilt_lever
+            )
             if tilted or abs(lever_mean) >= p.lever:
                 # the end that went down: the tilt's, else the side the moment points to
                 heavy_hi = tilt < 0 if tilted else lever_mean > 0

@@ -20,7 +20,7 @@ import numpy as np
 from app.console import commands as c
 from app.console.probe import HeadlessViewer
 from app.console.server import Console, tune_interpreter
-from tacdexgrasp.episode import EpisodeConfig
+from tacdexgrasp.episode import EpisodeConfig, episode_config
 
 WIRE_OVERLAY = "wrist_path"
 """The overlay the wire-latency probe toggles (its scene node is /wrist_path)."""
@@ -43,7 +43,8 @@ def run_console_bench(
 ) -> dict:
     """Measure for `seconds` of real-time transport; returns figures (rates [Hz], times [ms])."""
     tune_interpreter()
-    console = Console(config or EpisodeConfig(), port=0, speed=0.0, verbose=False).start()
+    config = config or episode_config(method="tacdexgrasp")
+    console = Console(config, port=0, speed=0.0, verbose=False).start()
     viewer = HeadlessViewer(console.port)
     try:
         _wait(lambda: console.lock.holder is not None, 10.0, "the viewer to connect")

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from tacdexgrasp.core import physics_settings as physics
+from tacdexgrasp.core.types import GRAVITY
 from tacdexgrasp.objects.mesh_file import mesh_props, mesh_scale
 
 CATEGORIES: tuple[str, ...] = ("rigid", "deformable", "elongated")
@@ -183,7 +184,7 @@ class ObjectSpec:
     def _check_flex_stiffness(self) -> None:
         ext = self.extents
         e_max = FLEX_STABILITY_LIMIT * (self.mass / 8) / (max(ext) * physics.TIMESTEP**2)
-        e_min = self.mass * 9.81 / (FLEX_SAG_LIMIT * ext[0] * ext[1])
+        e_min = self.mass * GRAVITY / (FLEX_SAG_LIMIT * ext[0] * ext[1])
         if self.stiffness > e_max:
             raise ValueError(
                 f"object field 'stiffness' {self.stiffness:g} Pa is too stiff for a "

@@ -34,10 +34,10 @@ TICKS = 1800
 def record_long_episode(directory, method: str = "robust", ticks: int = TICKS) -> Path:
     """Record `ticks` ticks of one episode (grasp, lift and hold, then held on) to
     `directory`; returns the file."""
-    from tacdexgrasp.episode import Episode, EpisodeConfig, Stage
+    from tacdexgrasp.episode import Episode, Stage, episode_config
     from tacdexgrasp.recording import Recorder
 
-    config = EpisodeConfig(object="white_box", method=method, scenario="lift_hold")
+    config = episode_config("white_box", method, "lift_hold")
     episode = Episode(config)
     count = 0
     with Recorder.for_episode(config, directory=directory) as recorder:

@@ -100,11 +100,11 @@ def run_record_bench(
     recorder_per_tick_ms;
     ticks, sim_time_s, file_mb [MB, 1e6 bytes], mb_per_sim_minute [MB/min].
     """
-    from tacdexgrasp.episode import EpisodeConfig
+    from tacdexgrasp.episode import episode_config
 
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
-    config = EpisodeConfig(object=object, scenario=scenario)
+    config = episode_config(object, "tacdexgrasp", scenario)
     with tempfile.TemporaryDirectory(prefix="tdg-record-bench-") as tmp:
         out = Path(directory) if directory is not None else Path(tmp)
         _run_once(config, min(seconds, 0.5) if seconds else 0.5, out)  # warm-up (imports)

@@ -60,12 +60,12 @@ def run_session_bench(
     writing and compaction, wall), open_replay_s / open_replay_peak_mb and open_whatif_s /
     open_whatif_peak_mb (a fresh process each; MB = 2**20 bytes of peak resident memory,
     VmHWM: Linux; getrusage's would carry over the parent's peak across exec)."""
-    from tacdexgrasp.episode import Episode, EpisodeConfig
+    from tacdexgrasp.episode import Episode, episode_config
     from tacdexgrasp.recording.recorder import COMPACT, Recorder
 
     if not 0 < minutes <= 60:
         raise ValueError(f"minutes must be in (0, 60], got {minutes!r}")
-    config = EpisodeConfig(object=object, scenario="transport")
+    config = episode_config(object, "tacdexgrasp", "transport")
     ticks: list = []
     Episode(config).run(on_tick=ticks.append)
     period = ticks[-1].time - ticks[0].time + (ticks[-1].time - ticks[-2].time)

@@ -29,6 +29,25 @@ def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return d, _cross(n, d)
 
 
+def tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangents (d, c), each (k, 3), of k unit `normals` (k, 3): `tangent_basis` of
+    each row, with the same products, differences and norm per row (so the same bits)."""
+    n0, n1, n2 = normals.T
+    use_x = np.abs(n0) < 0.9  # the helper axis: x, else y
+    h0, h1 = use_x.astype(float), (~use_x).astype(float)  # h2 = 0
+    d = np.empty_like(normals)
+    d[:, 0] = h1 * n2 - 0.0 * n1  # _cross(helper, n), as in Python floats
+    d[:, 1] = 0.0 * n0 - h0 * n2
+    d[:, 2] = h0 * n1 - h1 * n0
+    d /= np.sqrt(np.add.reduce(d * d, axis=1))[:, None]
+    d0, d1, d2 = d.T
+    c = np.empty_like(normals)
+    c[:, 0] = n1 * d2 - n2 * d1
+    c[:, 1] = n2 * d0 - n0 * d2
+    c[:, 2] = n0 * d1 - n1 * d0
+    return d, c
+
+
 @dataclass(frozen=True)
 class Contact:
     """A fingertip contact.

@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
-from tacdexgrasp.control.contact import Contact, tangent_basis
+from tacdexgrasp.control.contact import Contact, tangent_bases
 from tacdexgrasp.control.exact_ops import all_finite as _all_finite
 from tacdexgrasp.control.once import once
+from tacdexgrasp.control.pad_fields import PadFields
 from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame, WristState
-from tacdexgrasp.hand.kinematics import HandKinematics, _skew_t
+from tacdexgrasp.hand.kinematics import HandKinematics
 
 
 @dataclass(frozen=True)
@@ -88,48 +88,89 @@ def contacts_from_frame(
 
     `kin` must already be updated at the measured joint angles. Readings with non-finite
     values are rejected (listed in `rejected`), never passed on.
+
+    The pads are computed together (`PadFields`, then `_contact_arrays`): every value is
+    the one the per-pad formulas give, with the same operations per pad.
     """
-    contacts, jacobians, rejected, pad_values = [], [], {}, {}
-    R_wp, p_wp = wrist.rotation, wrist.position
     kin._require_update()
-    model, data, frames, v_index = kin.model, kin.data, kin._pad_frames, kin._v_index
-    for finger in FINGERS:
-        reading = frame.pads.get(finger)
-        if reading is None:
-            continue
+    readings = [r for f in FINGERS if (r := frame.pads.get(f)) is not None]
+    if not readings:
+        return ContactSet((), np.zeros((0, 3, 16)), {}, {})
+    fields = PadFields.of(readings)
+    rejected, used, totals, resultants = {}, [], [], []
+    for k, reading in enumerate(readings):
         total = None
         resultant = reading.resultant_force
         if resultant is None:
-            resultant = total = reading.taxel_sum
+            resultant = total = fields.sums[k]
         if not _finite(resultant):
-            rejected[finger] = "non-finite taxel forces"
+            rejected[reading.finger] = "non-finite taxel forces"
             continue
         if float(-resultant[2]) < threshold:  # reading.normal_force
             continue
-        fid = frames[finger]
-        M = data.oMf[fid]  # kin.pad_pose(finger): C-ordered copies, as there (the matrix
-        R_ps, p_ps = M.rotation.copy(), M.translation.copy()  # products' bits depend on it)
-        cop = reading.center_of_pressure()
-        pad_values[finger] = (reading, total, cop)
-        point = np.zeros(3)
-        if cop is not None:
-            point[:2] = cop
-        point_palm = R_ps @ point + p_ps  # PadPose.to_palm
-        normal_sensor = reading.normal
-        if normal_sensor is None or not _finite(normal_sensor):
-            normal_sensor = _Z
-        R_ws = R_wp @ R_ps
-        normal = R_ws @ normal_sensor
-        normal /= math.sqrt(normal.dot(normal))  # np.linalg.norm, exactly
-        d, c = tangent_basis(normal)
-        force = -(R_ws @ resultant)  # the finger's force on the object
-        contacts.append(Contact(finger, R_wp @ point_palm + p_wp, normal, d, c, force))
-        # kin.point_jacobian(finger, point_palm), the same operations
-        J6 = pin.getFrameJacobian(model, data, fid, _LOCAL_WORLD_ALIGNED)
-        Jv = J6[:3] + _skew_t(point_palm - p_ps) @ J6[3:]
-        jacobians.append(R_wp @ Jv[:, v_index])
-    J = np.array(jacobians) if jacobians else np.zeros((0, 3, 16))
-    return ContactSet(tuple(contacts), J, rejected, pad_values)
+        used.append(k)
+        totals.append(total)
+        resultants.append(resultant)
+    if not used:
+        return ContactSet((), np.zeros((0, 3, 16)), rejected, {})
+    picked = [readings[k] for k in used]
+    cops = [fields.cop(k) for k in used]
+    arrays = _contact_arrays(kin, wrist, picked, np.array(resultants, dtype=float),
+                             fields.cops[used])
+    position, normal, d, c, force, bases, J = arrays
+    contacts = tuple(
+        Contact(r.finger, position[i], normal[i], d[i], c[i], force[i])
+        for i, r in enumerate(picked)
+    )
+    for contact, basis in zip(contacts, bases, strict=True):
+        contact.__dict__["basis"] = basis  # its `once` value, the same [n d c] columns
+    pad_values = {r.finger: (r, totals[i], cops[i]) for i, r in enumerate(picked)}
+    cset = ContactSet(contacts, J, rejected, pad_values)
+    cset.__dict__["bases"] = bases  # the `once` values the blocks read, already stacked
+    cset.__dict__["normals"] = normal
+    cset.__dict__["forces_world"] = force
+    return cset
+
+
+def _contact_arrays(kin: HandKinematics, wrist: WristState, readings, resultants, cops):
+    """World-frame contact arrays of k pads: (positions (k, 3) [m], normals (k, 3), tangents
+    d, c (k, 3), forces on the object (k, 3) [N], bases (k, 3, 3) [n d c], Jacobians
+    (k, 3, 16) [m/rad]), from their readings, sensor-frame resultants (k, 3) [N] and centres
+    of pressure (k, 2) [m] (zeros, the pad's origin, where a pad has none).
+
+    Per pad these are `kin.pad_pose`, `PadPose.to_palm`, `tangent_basis` and
+    `kin.point_jacobian` (its translational rows at the point, LOCAL_WORLD_ALIGNED), each
+    matrix product done per pad by the stacked matmul (the same BLAS call per pad, on
+    C-ordered copies as pad_pose makes them: the products' bits depend on the layout)."""
+    model, data, frames = kin.model, kin.data, kin._pad_frames
+    R_wp, p_wp = wrist.rotation, wrist.position
+    k = len(readings)
+    placements = [data.oMf[frames[r.finger]] for r in readings]
+    R_ps = np.array([M.rotation for M in placements])  # (k, 3, 3) palm-from-sensor
+    p_ps = np.array([M.translation for M in placements])  # (k, 3) [m]
+    point = np.zeros((k, 3))  # contact point in the sensor frame [m]
+    point[:, :2] = cops  # zeros where a pad has none
+    point_palm = (R_ps @ point[:, :, None])[:, :, 0] + p_ps
+    normal_sensor = np.array([_Z if r.normal is None else r.normal for r in readings], float)
+    normal_sensor[~np.isfinite(normal_sensor).all(axis=1)] = _Z
+    R_ws = R_wp @ R_ps
+    normal = (R_ws @ normal_sensor[:, :, None])[:, :, 0]
+    normal /= np.sqrt(np.add.reduce(normal * normal, axis=1))[:, None]
+    d, c = tangent_bases(normal)
+    force = -(R_ws @ resultants[:, :, None])[:, :, 0]  # the fingers' forces on the object
+    position = (R_wp @ point_palm[:, :, None])[:, :, 0] + p_wp
+    bases = np.empty((k, 3, 3))  # [n d c] columns, as Contact.basis
+    bases[:, :, 0], bases[:, :, 1], bases[:, :, 2] = normal, d, c
+    J6 = np.array([pin.getFrameJacobian(model, data, frames[r.finger], _LOCAL_WORLD_ALIGNED)
+                   for r in readings])  # (k, 6, nv)
+    x, y, z = (point_palm - p_ps).T  # the point's offset from the pad frame [m]
+    skew_t = np.zeros((k, 3, 3))  # S with S @ w = w x r (hand.kinematics._skew_t)
+    skew_t[:, 0, 1], skew_t[:, 0, 2] = z, -y
+    skew_t[:, 1, 0], skew_t[:, 1, 2] = -z, x
+    skew_t[:, 2, 0], skew_t[:, 2, 1] = y, -x
+    Jv = J6[:, :3] + skew_t @ J6[:, 3:]
+    J = R_wp @ Jv[:, :, kin._v_index]
+    return position, normal, d, c, force, bases, J
 
 
 _LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tacdexgrasp.control.contact import tangent_basis, tangent_bases
+from tacdexgrasp.control.contact import tangent_bases, tangent_basis
 from tacdexgrasp.control.pad_fields import PadFields
 from tacdexgrasp.control.tactile_contacts import contacts_from_frame
 from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame, WristState

@@ -87,6 +87,11 @@ def _vector(value, n: int, name: str) -> np.ndarray:
     return arr
 
 
+def _is_bool_vector(value) -> bool:
+    """Whether `value` is already a 1-D bool ndarray (used as it is)."""
+    return type(value) is np.ndarray and value.dtype == np.bool_ and value.ndim == 1
+
+
 NET_FORCE_RCOND = 0.1
 """Directions in which the contacts' projections sum to less than this fraction of the
 largest are left out of the net force (a pinch has no normal component along its faces)."""
@@ -99,13 +104,14 @@ normals) for which they count as squeezing each other (module doc)."""
 
 def _closed_squeeze(normals: np.ndarray | None, measured: np.ndarray, act: np.ndarray) -> bool:
     """Whether the active contacts squeeze each other (module doc)."""
-    if np.count_nonzero(act) < 2:
+    every = bool(act.all())
+    if not every and np.count_nonzero(act) < 2:
         return False
-    f = measured[act]
+    f = measured if every else measured[act]
     if normals is None:
         parts = f
     else:
-        na = normals[act]
+        na = normals if every else normals[act]
         n = na / _row_norms(na)
         if not (n @ n.T < 0.0).any():
             return False
@@ -120,7 +126,8 @@ def _internal_part(err: np.ndarray, unit: np.ndarray | None, act: np.ndarray) ->
         proj = np.broadcast_to(np.eye(3), (err.shape[0], 3, 3))
     else:
         proj = unit[:, :, None] * unit[:, None, :]
-    proj = proj * act[:, None, None]
+    if not act.all():
+        proj = proj * act[:, None, None]  # (times 1.0 where active: the same values)
     net = _pinv(proj.sum(axis=0), NET_FORCE_RCOND) @ err.sum(axis=0)  # np.linalg.pinv
     return np.einsum("mij,mj->mi", proj, err - net)
 
@@ -296,7 +303,7 @@ class ForcePID:
         J = self._shaped(jacobian, (3 * m, n), "jacobian")
         act = np.ones(m, dtype=bool)
         if active is not None:
-            act = np.asarray(active).astype(bool).reshape(-1)
+            act = active if _is_bool_vector(active) else np.asarray(active).astype(bool).reshape(-1)
             if act.shape != (m,):
                 raise ValueError(f"active must have shape ({m},), got {act.shape}")
         nrm = None
@@ -323,7 +330,7 @@ class ForcePID:
         unit = None
         if nrm is not None:
             unit = nrm / np.maximum(_row_norms(nrm), 1e-12)
-            err = np.sum(err * unit, axis=1, keepdims=True) * unit
+            err = np.add.reduce(err * unit, axis=1, keepdims=True) * unit  # np.sum's own
             if not every:
                 err[~act] = 0.0
         if self.internal_only and _closed_squeeze(nrm, fr, act):
@@ -334,19 +341,26 @@ class ForcePID:
         tau = Jm.T @ err.reshape(-1)
 
         joints_on = self._joint_mask(act)
-        self.reset_joints(~joints_on)
+        every_joint = bool(joints_on.all())  # the usual tick: no joint to reset or hold
+        if not every_joint:
+            self.reset_joints(~joints_on)
 
         # derivative (zero on the first tick after a reset)
-        raw = np.where(self._have_prev, (tau - self._tau_prev) / dt, 0.0)
+        if self._have_prev.all():
+            raw = (tau - self._tau_prev) / dt  # np.where's value on every joint
+        else:
+            raw = np.where(self._have_prev, (tau - self._tau_prev) / dt, 0.0)
         self._dtau = raw
         self._tau_prev = tau.copy()
         self._have_prev = joints_on.copy()
 
         integral = clip(self.integral + tau * dt, -self.integral_limit, self.integral_limit)
-        integral = np.where(joints_on, integral, 0.0)
+        if not every_joint:
+            integral = np.where(joints_on, integral, 0.0)
         q_base = q if self.base == "measured" else self.q_cmd_prev
         q_raw = q_base + self.kp * tau + self.ki * integral + self.kd * self._dtau
-        q_raw = np.where(joints_on, q_raw, self.q_cmd_prev)
+        if not every_joint:
+            q_raw = np.where(joints_on, q_raw, self.q_cmd_prev)
 
         lo = np.maximum(self.q_cmd_prev - self.max_step, self.q_min)
         hi = np.minimum(self.q_cmd_prev + self.max_step, self.q_max)
@@ -356,6 +370,7 @@ class ForcePID:
         step_limited = (clipped_up | clipped_down) & ~at_limit
         # anti-windup: keep the old integral where the command saturated in tau's direction
         freeze = (clipped_up & (tau > 0)) | (clipped_down & (tau < 0))
-        self.integral = np.where(freeze, np.where(joints_on, self.integral, 0.0), integral)
+        kept = self.integral if every_joint else np.where(joints_on, self.integral, 0.0)
+        self.integral = np.where(freeze, kept, integral)
         self.q_cmd_prev = q_cmd
         return PIDCommand(q_cmd.copy(), tau, False, "", step_limited, at_limit)

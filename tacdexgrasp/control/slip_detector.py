@@ -66,49 +66,113 @@ class SlipDetector:
         self.reset()
 
     def reset(self) -> None:
-        self._shear: dict[str, np.ndarray] = {}
-        self._cop: dict[str, np.ndarray] = {}
-        self._point: dict[str, np.ndarray] = {}
+        self._fingers: tuple[str, ...] = ()
+        """The fingers of the last frame's pads, in the order of the arrays below."""
+        self._shear: np.ndarray | None = None
+        """(k, rows, cols, 2) each pad's shear field per unit press (a list of them where the
+        grids differ; None: no pad)."""
+        self._cops: list[np.ndarray | None] = []
+        """Each pad's centre of pressure (2,) [m] or None."""
+        self._points: np.ndarray | None = None
+        """(k, 3) [m] each contact point in the hand (palm) frame."""
         self._q: np.ndarray | None = None
 
     def adopt_state(self, old: SlipDetector) -> None:
-        self._shear, self._cop, self._point = dict(old._shear), dict(old._cop), dict(old._point)
-        self._q = old._q
+        self._fingers, self._shear, self._q = old._fingers, old._shear, old._q
+        self._cops, self._points = list(old._cops), old._points
 
     def observe(self, obs: Observation) -> SlipReading:
-        """This frame's slip (and remember the frame for the next)."""
+        """This frame's slip (and remember the frame for the next).
+
+        The pads are computed together (the stacked taxel fields of `ContactSet.pad_fields`,
+        stacked products and row norms): per pad the same operations as one at a time."""
         R, p = obs.wrist.rotation, obs.wrist.position
         q = np.asarray(obs.joints.q, float)
         dq = np.zeros_like(q) if self._q is None or self._q.shape != q.shape else q - self._q
-        shear, cops, points, signals = {}, {}, {}, {}
-        incipient, gross = [], []
-        for k, c in enumerate(obs.contacts.contacts):
-            reading = obs.frame.pads.get(c.finger)
-            if reading is None:
-                continue
-            f = c.finger
-            total, cops[f] = obs.contacts.pad_sums(f, reading)  # computed once per tick
-            fn = max(-float(total[2]), MIN_NORMAL)  # the field's own press
-            shear[f] = np.asarray(reading.taxel_forces[..., :2], float) / fn
-            points[f] = R.T @ (np.asarray(c.position, float) - p)
-            if f not in self._shear or shear[f].shape != self._shear[f].shape:
-                continue
-            change = float(np.abs(shear[f] - self._shear[f]).sum())
-            cop_step = 0.0
-            if cops[f] is not None and self._cop.get(f) is not None:
-                cop_step = _norm(cops[f] - self._cop[f])
-            carried = R.T @ (obs.contacts.jacobians[k] @ dq)
-            moved = _norm(points[f] - self._point[f] - carried)
-            signals[f] = (change, cop_step, moved)
-            if not math.isfinite(change + cop_step + moved):
-                continue
-            if change >= self.shear_jump:
-                incipient.append(f)
-            if cop_step >= self.cop_step or moved >= self.motion_step:
-                gross.append(f)
-        lost = tuple(f for f in self._shear if f not in shear and _reads(obs, f)) if shear else ()
-        self._shear, self._cop, self._point, self._q = shear, cops, points, q
+        cset = obs.contacts
+        rows = [(k, r) for k, c in enumerate(cset.contacts)
+                if (r := obs.frame.pads.get(c.finger)) is not None]
+        fingers = tuple(r.finger for _, r in rows)
+        if not rows:
+            lost = ()
+            shear = points = None
+            cops: list = []
+        else:
+            k_in = [k for k, _ in rows]
+            fields, at = cset.pad_fields([r for _, r in rows])
+            fn = np.maximum(-_rows(fields.sums, at)[:, 2], MIN_NORMAL)  # each field's press [N]
+            shear = _shear_fields(fields, at, [r for _, r in rows], fn)
+            cops = [fields.cop(i) for i in at]
+            points = _rotate_back(R, _rows(cset.positions, k_in) - p)
+            carried = _rotate_back(R, _rows(cset.jacobians, k_in) @ dq)
+            signals, incipient, gross = self._compare(fingers, shear, cops, points, carried)
+            lost = tuple(f for f in self._fingers if f not in fingers and _reads(obs, f))
+        if rows:
+            self._fingers, self._shear, self._cops, self._points = fingers, shear, cops, points
+        else:
+            self._fingers, self._shear, self._cops, self._points = (), None, [], None
+        self._q = q
+        if not rows:
+            return SlipReading((), (), lost, {})
         return SlipReading(tuple(incipient), tuple(gross), lost, signals)
+
+    def _compare(self, fingers, shear, cops, points, carried):
+        """(signals, incipient, gross) of this frame's pads against the last frame's: shear
+        fields (k, rows, cols, 2), centres of pressure, hand-frame points (k, 3) [m] and the
+        finger motion's part of their steps, carried (k, 3) [m]."""
+        prev = {f: i for i, f in enumerate(self._fingers)}
+        common = [(i, prev[f]) for i, f in enumerate(fingers) if f in prev
+                  and self._shear[prev[f]].shape == shear[i].shape]
+        signals, incipient, gross = {}, [], []
+        if not common:
+            return signals, incipient, gross
+        now, was = [i for i, _ in common], [j for _, j in common]
+        same = now == was == list(range(len(fingers))) and len(self._fingers) == len(fingers)
+        d_point = points - self._points if same else points[now] - self._points[was]
+        moved = _row_norms(d_point - _rows(carried, now)).tolist()
+        if not (isinstance(shear, np.ndarray) and isinstance(self._shear, np.ndarray)):
+            change = [float(np.abs(shear[i] - self._shear[j]).sum()) for i, j in common]
+        else:  # the sum over each pad's field, as one at a time
+            d_shear = shear - self._shear if same else shear[now] - self._shear[was]
+            change = np.abs(d_shear).reshape(len(now), -1).sum(axis=1).tolist()
+        for n, (i, j) in enumerate(common):
+            f = fingers[i]
+            cop_step = 0.0
+            if cops[i] is not None and self._cops[j] is not None:
+                cop_step = _norm(cops[i] - self._cops[j])
+            signals[f] = (change[n], cop_step, moved[n])
+            if not math.isfinite(change[n] + cop_step + moved[n]):
+                continue
+            if change[n] >= self.shear_jump:
+                incipient.append(f)
+            if cop_step >= self.cop_step or moved[n] >= self.motion_step:
+                gross.append(f)
+        return signals, incipient, gross
+
+
+def _shear_fields(fields, at: list[int], readings, fn: np.ndarray):
+    """(k, rows, cols, 2) each pad's taxel shear (sensor x, y) [N] over its press fn (k,)
+    [N]; a list of (rows, cols, 2) arrays where the pads' grids differ."""
+    if fields.forces is not None:
+        return _rows(fields.forces, at)[..., :2] / fn[:, None, None, None]
+    return [np.asarray(r.taxel_forces[..., :2], float) / f
+            for r, f in zip(readings, fn.tolist(), strict=True)]
+
+
+def _rows(a: np.ndarray, rows: list[int]) -> np.ndarray:
+    """a[rows]; `a` itself (no copy) when `rows` are all of its rows in order."""
+    return a if rows == list(range(len(a))) else a[rows]
+
+
+def _rotate_back(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(k, 3) R^T v of each row of `v` (k, 3): world to hand frame, per row the matmul
+    R.T @ v_k (the same BLAS call)."""
+    return (R.T @ v[:, :, None])[:, :, 0]
+
+
+def _row_norms(x: np.ndarray) -> np.ndarray:
+    """(k,) each row's Euclidean norm, sqrt(x . x) (as np.linalg.norm of the row)."""
+    return np.sqrt(np.add.reduce(x * x, axis=1))
 
 
 def _reads(obs: Observation, finger: str) -> bool:

@@ -22,10 +22,10 @@ class ContactSet:
     contacts: one Contact per finger in contact, in FINGERS order.
     jacobians: (m, 3, 16) world-frame Jacobians of each contact point [m/rad].
     rejected: fingers whose reading was unusable (non-finite), with the reason.
-    pad_values: per finger in contact, (the PadReading it was built from, its taxel sum (3,)
-        [N] or None where not computed, its centre of pressure (2,) [m] or None), so that
-        the blocks reading the same pads this tick (the slip detector) need not compute
-        them again (`pad_sums`).
+    pad_values: per finger whose pad was read this frame, (the PadReading, the `PadFields`
+        computed from the frame's readings, the pad's row in them), so that the blocks
+        reading the same pads this tick (the slip detector) need not compute their taxel
+        sums and centres of pressure again (`pad_sums`, `pad_fields`).
     """
 
     contacts: tuple[Contact, ...]
@@ -39,9 +39,21 @@ class ContactSet:
         reading, else computed now (the same operations, so the same numbers)."""
         cached = self.pad_values.get(finger)
         if cached is not None and cached[0] is reading:
-            _, total, cop = cached
-            return (reading.taxel_sum if total is None else total), cop
+            _, fields, row = cached
+            return fields.sums[row], fields.cop(row)
         return reading.taxel_sum, reading.center_of_pressure()
+
+    def pad_fields(self, readings: list[PadReading]) -> tuple[PadFields, list[int]]:
+        """(fields, rows): the `PadFields` holding `readings` (each its own finger's) and
+        each one's row in them; those computed when the contacts were built if every
+        reading is the one they came from, else computed now (the same numbers)."""
+        cached = [self.pad_values.get(r.finger) for r in readings]
+        if cached and all(c is not None and c[0] is r
+                          for c, r in zip(cached, readings, strict=True)):
+            fields = cached[0][1]
+            if all(c[1] is fields for c in cached):
+                return fields, [c[2] for c in cached]
+        return PadFields.of(readings), list(range(len(readings)))
 
     @property
     def fingers(self) -> tuple[str, ...]:
@@ -56,6 +68,11 @@ class ContactSet:
     def bases(self) -> np.ndarray:
         """(m, 3, 3) world-from-local matrices [n d c] (each contact's `basis`)."""
         return np.array([c.basis for c in self.contacts], dtype=float).reshape(-1, 3, 3)
+
+    @once
+    def positions(self) -> np.ndarray:
+        """(m, 3) [m] the contacts' positions (centres of pressure), world."""
+        return np.array([c.position for c in self.contacts], dtype=float).reshape(-1, 3)
 
     @once
     def normals(self) -> np.ndarray:
@@ -97,24 +114,22 @@ def contacts_from_frame(
     if not readings:
         return ContactSet((), np.zeros((0, 3, 16)), {}, {})
     fields = PadFields.of(readings)
-    rejected, used, totals, resultants = {}, [], [], []
+    pad_values = {r.finger: (r, fields, k) for k, r in enumerate(readings)}
+    rejected, used, resultants = {}, [], []
     for k, reading in enumerate(readings):
-        total = None
         resultant = reading.resultant_force
         if resultant is None:
-            resultant = total = fields.sums[k]
+            resultant = fields.sums[k]
         if not _finite(resultant):
             rejected[reading.finger] = "non-finite taxel forces"
             continue
         if float(-resultant[2]) < threshold:  # reading.normal_force
             continue
         used.append(k)
-        totals.append(total)
         resultants.append(resultant)
     if not used:
-        return ContactSet((), np.zeros((0, 3, 16)), rejected, {})
+        return ContactSet((), np.zeros((0, 3, 16)), rejected, pad_values)
     picked = [readings[k] for k in used]
-    cops = [fields.cop(k) for k in used]
     arrays = _contact_arrays(kin, wrist, picked, np.array(resultants, dtype=float),
                              fields.cops[used])
     position, normal, d, c, force, bases, J = arrays
@@ -124,10 +139,10 @@ def contacts_from_frame(
     )
     for contact, basis in zip(contacts, bases, strict=True):
         contact.__dict__["basis"] = basis  # its `once` value, the same [n d c] columns
-    pad_values = {r.finger: (r, totals[i], cops[i]) for i, r in enumerate(picked)}
     cset = ContactSet(contacts, J, rejected, pad_values)
     cset.__dict__["bases"] = bases  # the `once` values the blocks read, already stacked
     cset.__dict__["normals"] = normal
+    cset.__dict__["positions"] = position
     cset.__dict__["forces_world"] = force
     return cset
 

@@ -22,6 +22,8 @@ FLEXION_MASK[[FINGER_JOINTS[f][0] for f in ("index", "middle", "ring")]] = 0.0
 """Joints the force PID moves when abduction is held: all but the fingers' side joints."""
 _UP4 = np.tile([0.0, 0.0, 1.0], (4, 1))
 """(4, 3) the normals of fingers without a contact (unused: their errors are masked)."""
+_ALL_ACTIVE = np.ones(4, dtype=bool)
+_ALL_ACTIVE.flags.writeable = False
 
 
 class PidTracker:
@@ -49,6 +51,21 @@ class PidTracker:
 
     def track(self, obs: Observation, targets, q_last: np.ndarray, dt: float) -> np.ndarray:
         cs = obs.contacts
+        if cs.fingers == FINGERS and all(f in targets for f in FINGERS):
+            # every finger in contact with a target: the contact set's stacked arrays, in
+            # FINGERS order, are the PID's inputs as they are (the same values as below)
+            J = cs.jacobians if self.params.pid_abduction else cs.jacobians * FLEXION_MASK
+            J = J.reshape(12, 16)
+            ft = np.array([targets[f] for f in FINGERS], dtype=float).reshape(4, 3)
+            fr, nrm, active = cs.forces_world, cs.normals, _ALL_ACTIVE
+        else:
+            J, ft, fr, nrm, active = self._some_fingers(cs, targets)
+        self.pid.q_cmd_prev = q_last.copy()
+        return self.pid.step(obs.joints.q, J, ft, fr, nrm, active, dt=dt).q_cmd
+
+    def _some_fingers(self, cs, targets):
+        """(J (12, 16), targets, measured forces, normals (4, 3), active (4,)) in FINGERS
+        order, zeros (and up normals) for the fingers without a contact or a target."""
         by_finger = {c.finger: (c, cs.jacobians[i]) for i, c in enumerate(cs.contacts)}
         J = np.zeros((12, 16))
         ft, fr, nrm = np.zeros((4, 3)), np.zeros((4, 3)), _UP4.copy()
@@ -59,8 +76,7 @@ class PidTracker:
                 J[3 * k : 3 * k + 3] = Jf if self.params.pid_abduction else Jf * FLEXION_MASK
                 ft[k], fr[k], nrm[k] = targets[f], c.force_world, c.normal
                 active[k] = True
-        self.pid.q_cmd_prev = q_last.copy()
-        return self.pid.step(obs.joints.q, J, ft, fr, nrm, active, dt=dt).q_cmd
+        return J, ft, fr, nrm, active
 
 
 class SqueezePidTracker(PidTracker):

@@ -112,7 +112,7 @@ def test_pad_fields_are_each_readings_own_values():
             taxels[..., 2] = np.abs(taxels[..., 2])  # no press: no centre of pressure
         readings.append(PadReading(f, taxels, positions))
     fields = PadFields.of(readings)
-    assert fields.forces is not None
+    assert fields.taxels is not None
     for k, r in enumerate(readings):
         assert fields.sums[k].tobytes() == r.taxel_sum.tobytes()
         cop = r.center_of_pressure()
@@ -120,10 +120,15 @@ def test_pad_fields_are_each_readings_own_values():
         if cop is not None:
             assert fields.cop(k).tobytes() == cop.tobytes()
     assert fields.cop(2) is None
+    press = np.array([0.7, 1.3, 0.05, 2.0])
+    shear = fields.shear([0, 1, 2, 3], press)
+    for k, r in enumerate(readings):
+        assert shear[k].tobytes() == (r.taxel_forces[..., :2] / press[k]).tobytes()
+    assert fields.shear([3, 1], press[[3, 1]])[0].tobytes() == shear[3].tobytes()
     # pads of different grids, or float32 taxels, are computed one by one, to the same values
     small = PadReading("ring", readings[3].taxel_forces[:5], positions[:5])
     mixed = PadFields.of([readings[0], small])
-    assert mixed.forces is None
+    assert mixed.taxels is None
     assert mixed.sums[1].tobytes() == small.taxel_sum.tobytes()
     assert mixed.cop(1).tobytes() == small.center_of_pressure().tobytes()
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,21 +32,17 @@ def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit tangents (d, c), each (k, 3), of k unit `normals` (k, 3): `tangent_basis` of
-    each row, with the same products, differences and norm per row (so the same bits)."""
-    n0, n1, n2 = normals.T
-    use_x = np.abs(n0) < 0.9  # the helper axis: x, else y
-    h0, h1 = use_x.astype(float), (~use_x).astype(float)  # h2 = 0
-    d = np.empty_like(normals)
-    d[:, 0] = h1 * n2 - 0.0 * n1  # _cross(helper, n), as in Python floats
-    d[:, 1] = 0.0 * n0 - h0 * n2
-    d[:, 2] = h0 * n1 - h1 * n0
-    d /= np.sqrt(np.add.reduce(d * d, axis=1))[:, None]
-    d0, d1, d2 = d.T
-    c = np.empty_like(normals)
-    c[:, 0] = n1 * d2 - n2 * d1
-    c[:, 1] = n2 * d0 - n0 * d2
-    c[:, 2] = n0 * d1 - n1 * d0
-    return d, c
+    each row, with the same products, differences and norm per row in Python floats (IEEE
+    doubles, as numpy's: the same bits; for a few rows cheaper than numpy's calls)."""
+    ds, cs = [], []
+    for n0, n1, n2 in normals.tolist():
+        h0, h1 = (1.0, 0.0) if abs(n0) < 0.9 else (0.0, 1.0)  # the helper axis _X or _Y
+        d0, d1, d2 = h1 * n2 - 0.0 * n1, 0.0 * n0 - h0 * n2, h0 * n1 - h1 * n0  # helper x n
+        size = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        d0, d1, d2 = d0 / size, d1 / size, d2 / size
+        ds.append((d0, d1, d2))
+        cs.append((n1 * d2 - n2 * d1, n2 * d0 - n0 * d2, n0 * d1 - n1 * d0))  # n x d
+    return np.array(ds).reshape(-1, 3), np.array(cs).reshape(-1, 3)
 
 
 @dataclass(frozen=True)

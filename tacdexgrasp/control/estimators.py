@@ -23,6 +23,7 @@ import numpy as np
 from ..core.types import GRAVITY
 from .blocks import Estimate
 from .contact import Contact
+from .exact_ops import all_finite
 from .method import Observation
 from .params import ControllerParams, EstimatorParams
 
@@ -231,7 +232,7 @@ class WeightEstimator(_WindowEstimator):
         except (TypeError, ValueError):
             self.rejected += 1
             return False
-        if not np.all(np.isfinite(a)):
+        if not all_finite(a):
             self.rejected += 1
             return False
         screened = _screen(contacts, self.force_threshold)

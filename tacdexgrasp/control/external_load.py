@@ -25,8 +25,11 @@ weight would read as a load). Forces [N], accelerations [m/s^2].
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from tacdexgrasp.control.exact_ops import all_finite
 from tacdexgrasp.control.exact_ops import norm as _norm
 from tacdexgrasp.core.types import GRAVITY
 
@@ -95,7 +98,7 @@ class ExternalLoad:
         net = np.asarray(net_force, float)
         a = np.asarray(acceleration, float)
         self.onset = False
-        if not (np.isfinite(net).all() and np.isfinite(a).all() and np.isfinite(mass)):
+        if not (all_finite(net) and all_finite(a) and math.isfinite(mass)):
             return self.load  # an unusable frame changes nothing
         residual = net - mass * (a + GRAVITY * UP)
         if not self._seeded:

@@ -85,6 +85,8 @@ class RobustEstimator:
         self.last_slip = SlipReading()
         """The slip detector's last reading (for traces)."""
         self._slip_armed = False
+        self._weighed_cache: tuple | None = None
+        """(the weight samples, `_weighed` of them) last computed (`_weighed_now`)."""
         self._slip_pads: frozenset[str] | None = None
         """Slip counts once the weight has settled on the fingers (before, the contacts are
         still forming: a quiet hold's shear change stays below 0.1, a squeeze that is still
@@ -145,9 +147,17 @@ class RobustEstimator:
         """Whether the last settle_window mass samples agree within the tolerance."""
         return self._weighed(self.weight.samples)[1]
 
+    def _weighed_now(self) -> tuple[float, bool]:
+        """`_weighed` of the weight estimator's present samples, computed again only when
+        they changed (a tick asks before and after its own sample; the one before is the
+        last tick's after, unless something else fed or reset the estimator)."""
+        key = tuple(self.weight._obs)  # the samples themselves: the value depends on nothing else
+        if self._weighed_cache is None or self._weighed_cache[0] != key:
+            self._weighed_cache = (key, self._weighed(self.weight.samples))
+        return self._weighed_cache[1]
+
     def _weighed(self, samples: np.ndarray) -> tuple[float, bool]:
-        """(m~ [kg], settled) from the weight estimator's samples (`mass`, `settled`): a tick
-        takes its samples once and asks this for both."""
+        """(m~ [kg], settled) from the weight estimator's samples (`mass`, `settled`)."""
         init = self.params.mass_init
         if samples.size == 0:
             return init, False
@@ -170,7 +180,7 @@ class RobustEstimator:
 
     def observe(self, obs: Observation) -> Estimate:
         r = self.robust
-        mass_before, settled = self._weighed(self.weight.samples)
+        mass_before, settled = self._weighed_now()
         on_fingers = settled and mass_before > self.params.mass_init
         if r.reflex or r.friction_probe:  # the probe ends on the slip it sees
             reading = self.slip.observe(obs)
@@ -192,7 +202,7 @@ class RobustEstimator:
             weighed = False  # a load acts (or just ended): G~ stays the weight
         else:
             weighed = self.weight.update(obs.contacts, obs.wrist.acceleration)
-        weight = self._weighed(self.weight.samples) if weighed else (mass_before, settled)
+        weight = self._weighed_now() if weighed else (mass_before, settled)
         if r.mu_hold_settled and weight[1] and weight[0] > self.params.mass_init:
             self.mu_held = True  # settled with a load on the fingers, not at the empty floor
         mass = self._remembered(weight[0])

@@ -69,8 +69,8 @@ class SlipDetector:
         self._fingers: tuple[str, ...] = ()
         """The fingers of the last frame's pads, in the order of the arrays below."""
         self._shear: np.ndarray | None = None
-        """(k, rows, cols, 2) each pad's shear field per unit press (a list of them where the
-        grids differ; None: no pad)."""
+        """(k, taxels, 2) each pad's shear field per unit press (a list of (rows, cols, 2)
+        arrays where the grids differ; None: no pad)."""
         self._cops: list[np.ndarray | None] = []
         """Each pad's centre of pressure (2,) [m] or None."""
         self._points: np.ndarray | None = None
@@ -151,10 +151,10 @@ class SlipDetector:
 
 
 def _shear_fields(fields, at: list[int], readings, fn: np.ndarray):
-    """(k, rows, cols, 2) each pad's taxel shear (sensor x, y) [N] over its press fn (k,)
-    [N]; a list of (rows, cols, 2) arrays where the pads' grids differ."""
-    if fields.forces is not None:
-        return _rows(fields.forces, at)[..., :2] / fn[:, None, None, None]
+    """(k, taxels, 2) each pad's taxel shear (sensor x, y) [N] over its press fn (k,) [N]
+    (`PadFields.shear`); a list of (rows, cols, 2) arrays where the pads' grids differ."""
+    if fields.taxels is not None:
+        return fields.shear(at, fn)
     return [np.asarray(r.taxel_forces[..., :2], float) / f
             for r, f in zip(readings, fn.tolist(), strict=True)]
 

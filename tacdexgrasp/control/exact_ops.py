@@ -37,12 +37,14 @@ def clip(x, lo, hi) -> np.ndarray:
 
 
 def pinv(a: np.ndarray, rcond: float) -> np.ndarray:
-    """np.linalg.pinv(a, rcond=rcond) of a real, non-empty 2-D float array."""
-    u, s, vt = np.linalg.svd(a.conjugate(), full_matrices=False)  # pinv's own steps
-    large = s > rcond * s.max()
-    s = np.divide(1, s, where=large, out=s)
-    s[~large] = 0
-    return np.matmul(vt.T, np.multiply(s[:, None], u.T))
+    """np.linalg.pinv(a, rcond=rcond) of a real, non-empty 2-D float array: its SVD, then
+    1 / s_k for the singular values above rcond * max(s) (0 for the others; the few values
+    in Python floats, the same IEEE divisions), then V diag(1/s) U^T as pinv computes it."""
+    u, s, vt = np.linalg.svd(a, full_matrices=False)  # pinv's own steps (a real: a.conj() = a)
+    values = s.tolist()
+    cutoff = rcond * max(values)
+    inverse = np.array([1.0 / v if v > cutoff else 0.0 for v in values])
+    return np.matmul(vt.T, np.multiply(inverse[:, None], u.T))
 
 
 def all_finite(a: np.ndarray) -> bool:

@@ -167,7 +167,9 @@ class AllocationProblem:
         mu = _finite_scalar(self.mu, "mu")
         if mu <= 0.0:
             raise ValueError(f"mu must be > 0, got {mu}")
-        if isinstance(self.gamma_up, (int, float)) or np.ndim(self.gamma_up) == 0:
+        up = self.gamma_up
+        up_ndim = up.ndim if type(up) is np.ndarray else np.ndim(up)
+        if isinstance(up, (int, float)) or up_ndim == 0:
             gamma_up = _finite_scalar(self.gamma_up, "gamma_up")
             if gamma_up <= 0.0:
                 raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up}")
@@ -177,6 +179,8 @@ class AllocationProblem:
                 raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up.tolist()}")
         if isinstance(self.gamma_low, (int, float)):
             gamma_low = _frozen_array(np.full(m, float(self.gamma_low)), "gamma_low", (m,))
+        elif type(self.gamma_low) is np.ndarray and self.gamma_low.ndim == 1:
+            gamma_low = _frozen_array(self.gamma_low, "gamma_low", (m,))  # one copy, inside
         else:
             gl = np.array(self.gamma_low, dtype=float)
             gamma_low = _frozen_array(np.full(m, float(gl)) if gl.ndim == 0 else gl,
@@ -422,11 +426,12 @@ class AllocationSolution:
     ) -> AllocationSolution:
         """Fill the derived fields (world forces, residual, objective) from local forces."""
         f = np.array(forces_local, dtype=float).reshape(problem.n_contacts, 3)
-        world = problem.world_forces(f)
-        residual = world.sum(axis=0) - problem.gravity_support
-        flat, prev = f.ravel(), problem.f_prev.ravel()
-        diff = flat - prev
-        objective = residual @ residual + problem.beta1 * (diff @ diff)
+        world = np.einsum("kij,kj->ki", problem.bases, f)  # problem.world_forces(f)
+        residual = np.add.reduce(world, axis=0) - problem.gravity_support  # .sum(axis=0)
+        flat = f.ravel()
+        diff = flat - problem.f_prev.ravel()
+        square = residual @ residual
+        objective = square + problem.beta1 * (diff @ diff)
         objective += problem.beta2 * (flat @ flat)
         if problem.torque_weight > 0.0:
             t = problem.torque_residual(f)
@@ -436,7 +441,7 @@ class AllocationSolution:
             forces_world=world,
             status=status,
             balance_residual=residual,
-            balance_residual_norm=float(np.sqrt(residual @ residual)),
+            balance_residual_norm=math.sqrt(square),  # np.sqrt's correctly rounded root
             iterations=int(iterations),
             build_time_s=float(build_time_s),
             solve_time_s=float(solve_time_s),

@@ -64,12 +64,12 @@ def _screen(contacts: Sequence[Contact], force_threshold: float):
     if not finite:
         return "invalid"
     fn = local[:, 0]
-    if fn.min() < -force_threshold:
+    normal = fn.tolist()  # finite: Python's min and comparisons are numpy's
+    if min(normal) < -force_threshold:
         return "invalid"
-    loaded = fn > force_threshold
-    if not loaded.any():
+    if not any(f > force_threshold for f in normal):
         return "unloaded"
-    return world, local, loaded
+    return world, local, fn > force_threshold
 
 
 class _WindowEstimator:

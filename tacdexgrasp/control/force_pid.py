@@ -59,6 +59,7 @@ from tacdexgrasp.control.exact_ops import clip
 from tacdexgrasp.control.exact_ops import norm as _norm
 from tacdexgrasp.control.exact_ops import pinv as _pinv
 from tacdexgrasp.control.exact_ops import row_norms as _row_norms
+from tacdexgrasp.control.once import once
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,15 +70,33 @@ class PIDCommand:
     tau: (n_joints,) [N*m] error torque J^T e used this tick (zeros when held).
     held: True if the input was rejected and the last safe command was repeated.
     reason: why it was held ("" otherwise).
-    step_limited, at_limit: (n_joints,) bool, joints clipped by the step or joint limit.
+    clipping: (q_raw, lo, hi, q_min, q_max), each (n_joints,) [rad]: the unclipped command,
+        this tick's bounds and the joint limits (None when held: nothing clipped), from
+        which `step_limited` and `at_limit` are computed when read (the tick itself needs
+        neither).
     """
 
     q_cmd: np.ndarray
     tau: np.ndarray
     held: bool
     reason: str
-    step_limited: np.ndarray
-    at_limit: np.ndarray
+    clipping: tuple | None = None
+
+    @once
+    def at_limit(self) -> np.ndarray:
+        """(n_joints,) bool, joints clipped by a joint limit."""
+        if self.clipping is None:
+            return np.zeros(self.q_cmd.shape, dtype=bool)
+        q_raw, lo, hi, q_min, q_max = self.clipping
+        return ((q_raw > hi) & (hi >= q_max)) | ((q_raw < lo) & (lo <= q_min))
+
+    @once
+    def step_limited(self) -> np.ndarray:
+        """(n_joints,) bool, joints clipped by the step limit (and not by a joint limit)."""
+        if self.clipping is None:
+            return np.zeros(self.q_cmd.shape, dtype=bool)
+        q_raw, lo, hi, _, _ = self.clipping
+        return ((q_raw > hi) | (q_raw < lo)) & ~self.at_limit
 
 
 def _vector(value, n: int, name: str) -> np.ndarray:
@@ -258,8 +277,7 @@ class ForcePID:
                     "call reset(q_cmd) with the current joint targets first"
                 )
             self.q_cmd_prev = np.clip(q, self.q_min, self.q_max)
-        none = np.zeros(self.n_joints, dtype=bool)
-        return PIDCommand(self.q_cmd_prev.copy(), np.zeros(self.n_joints), True, reason, none, none)
+        return PIDCommand(self.q_cmd_prev.copy(), np.zeros(self.n_joints), True, reason)
 
     # ---- the tick -------------------------------------------------------------------------
 
@@ -366,11 +384,9 @@ class ForcePID:
         hi = np.minimum(self.q_cmd_prev + self.max_step, self.q_max)
         q_cmd = clip(q_raw, lo, hi)
         clipped_up, clipped_down = q_raw > hi, q_raw < lo
-        at_limit = (clipped_up & (hi >= self.q_max)) | (clipped_down & (lo <= self.q_min))
-        step_limited = (clipped_up | clipped_down) & ~at_limit
         # anti-windup: keep the old integral where the command saturated in tau's direction
         freeze = (clipped_up & (tau > 0)) | (clipped_down & (tau < 0))
         kept = self.integral if every_joint else np.where(joints_on, self.integral, 0.0)
         self.integral = np.where(freeze, kept, integral)
         self.q_cmd_prev = q_cmd
-        return PIDCommand(q_cmd.copy(), tau, False, "", step_limited, at_limit)
+        return PIDCommand(q_cmd.copy(), tau, False, "", (q_raw, lo, hi, self.q_min, self.q_max))

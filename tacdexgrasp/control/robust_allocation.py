@@ -175,8 +175,12 @@ class RobustAllocation:
         mu = p.friction_margin * planned
         caps = self._caps(obs)
         slipping = self._update_floors(obs, mu, caps, estimate)
-        gamma_low = np.array([max(self.floor[c.finger], p.gamma_low) for c in contacts])
-        gamma_low = np.minimum(gamma_low, np.maximum(caps - BOUND_GAP, 0.0))
+        # max(floor, gamma_low), at most max(cap - BOUND_GAP, 0) (Python's min and max of
+        # finite floats are np.minimum's and np.maximum's)
+        gamma_low = np.array([
+            min(max(self.floor[c.finger], p.gamma_low), max(cap - BOUND_GAP, 0.0))
+            for c, cap in zip(contacts, caps.tolist(), strict=True)
+        ])
         support = np.asarray(estimate.gravity_support, float)
         if self.robust.external_load:
             support = support + np.asarray(estimate.external_load, float)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -115,23 +116,22 @@ def contacts_from_frame(
         return ContactSet((), np.zeros((0, 3, 16)), {}, {})
     fields = PadFields.of(readings)
     pad_values = {r.finger: (r, fields, k) for k, r in enumerate(readings)}
-    rejected, used, resultants = {}, [], []
-    for k, reading in enumerate(readings):
-        resultant = reading.resultant_force
-        if resultant is None:
-            resultant = fields.sums[k]
-        if not _finite(resultant):
+    resultants = fields.sums  # each reading's resultant: the sensor's own, else its taxel sum
+    if any(r.resultant_force is not None for r in readings):
+        resultants = np.array([fields.sums[k] if r.resultant_force is None else r.resultant_force
+                               for k, r in enumerate(readings)], dtype=float).reshape(-1, 3)
+    rejected, used = {}, []
+    for k, (reading, (fx, fy, fz)) in enumerate(zip(readings, resultants.tolist(), strict=True)):
+        if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)):
             rejected[reading.finger] = "non-finite taxel forces"
-            continue
-        if float(-resultant[2]) < threshold:  # reading.normal_force
-            continue
-        used.append(k)
-        resultants.append(resultant)
+        elif -fz >= threshold:  # reading.normal_force
+            used.append(k)
     if not used:
         return ContactSet((), np.zeros((0, 3, 16)), rejected, pad_values)
     picked = [readings[k] for k in used]
-    arrays = _contact_arrays(kin, wrist, picked, np.array(resultants, dtype=float),
-                             fields.cops[used])
+    every = len(used) == len(readings)
+    arrays = _contact_arrays(kin, wrist, picked, resultants if every else resultants[used],
+                             fields.cops if every else fields.cops[used])
     position, normal, d, c, force, bases, J = arrays
     contacts = tuple(
         Contact(r.finger, position[i], normal[i], d[i], c[i], force[i])
@@ -167,7 +167,8 @@ def _contact_arrays(kin: HandKinematics, wrist: WristState, readings, resultants
     point[:, :2] = cops  # zeros where a pad has none
     point_palm = (R_ps @ point[:, :, None])[:, :, 0] + p_ps
     normal_sensor = np.array([_Z if r.normal is None else r.normal for r in readings], float)
-    normal_sensor[~np.isfinite(normal_sensor).all(axis=1)] = _Z
+    unusable = [i for i, n in enumerate(normal_sensor.tolist()) if not all(map(math.isfinite, n))]
+    normal_sensor[unusable] = _Z  # a non-finite normal: the pad's own z
     R_ws = R_wp @ R_ps
     normal = (R_ws @ normal_sensor[:, :, None])[:, :, 0]
     normal /= np.sqrt(np.add.reduce(normal * normal, axis=1))[:, None]
@@ -178,11 +179,10 @@ def _contact_arrays(kin: HandKinematics, wrist: WristState, readings, resultants
     bases[:, :, 0], bases[:, :, 1], bases[:, :, 2] = normal, d, c
     J6 = np.array([pin.getFrameJacobian(model, data, frames[r.finger], _LOCAL_WORLD_ALIGNED)
                    for r in readings])  # (k, 6, nv)
-    x, y, z = (point_palm - p_ps).T  # the point's offset from the pad frame [m]
-    skew_t = np.zeros((k, 3, 3))  # S with S @ w = w x r (hand.kinematics._skew_t)
-    skew_t[:, 0, 1], skew_t[:, 0, 2] = z, -y
-    skew_t[:, 1, 0], skew_t[:, 1, 2] = -z, x
-    skew_t[:, 2, 0], skew_t[:, 2, 1] = y, -x
+    skew_t = np.array([  # S with S @ w = w x r, r the point's offset from the pad frame [m]
+        [[0.0, z, -y], [-z, 0.0, x], [y, -x, 0.0]]  # (hand.kinematics._skew_t)
+        for x, y, z in (point_palm - p_ps).tolist()
+    ])
     Jv = J6[:, :3] + skew_t @ J6[:, 3:]
     J = R_wp @ Jv[:, :, kin._v_index]
     return position, normal, d, c, force, bases, J
@@ -192,9 +192,3 @@ _LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _Z = np.array([0.0, 0.0, 1.0])
 _Z.flags.writeable = False
 
-
-def _finite(value) -> bool:
-    """Whether every value of an array (or array-like) is finite."""
-    if type(value) is not np.ndarray:
-        value = np.asarray(value, float)
-    return np.count_nonzero(np.isfinite(value)) == value.size

@@ -48,7 +48,9 @@ class PadFields:
         """(len(rows), n, 2) the taxel shear (sensor x, y) [N] of pads `rows` over their
         press (len(rows),) [N], each pad's field contiguous in its own taxel order (as
         `taxel_forces[..., :2] / press` of its reading). Needs `taxels`."""
-        fields = self.taxels[:, rows, :2].transpose(1, 0, 2)  # (k, n, 2), a copy
+        every = rows == list(range(self.taxels.shape[1]))
+        shear = self.taxels[:, :, :2] if every else self.taxels[:, rows, :2]  # (n, k, 2)
+        fields = shear.transpose(1, 0, 2)  # (k, n, 2)
         return np.divide(fields, press[:, None, None], out=np.empty(fields.shape))
 
     @classmethod

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tacdexgrasp.control.exact_ops import clip
 from tacdexgrasp.control.params import AllocatorParams
 
 MAX_CONTACTS = 5
@@ -493,8 +494,10 @@ def tighten_lower_bounds(
     if not 0.0 < margin < gamma_up:
         raise ValueError(f"need 0 < margin < gamma_up, got margin={margin}, gamma_up={gamma_up}")
     ft = np.abs(np.atleast_1d(np.asarray(measured_tangential, dtype=float)))
-    base = np.broadcast_to(np.asarray(gamma_low_base, dtype=float), ft.shape)
-    if not np.all(np.isfinite(base)):
+    base = np.asarray(gamma_low_base, dtype=float)
+    if base.shape != ft.shape:
+        base = np.broadcast_to(base, ft.shape)
+    if not _all_finite(base):
         raise ValueError(f"gamma_low_base must be finite, got {gamma_low_base!r}")
     tight = np.where(np.isfinite(ft), ft / mu, 0.0)
-    return np.clip(np.maximum(tight, base), 0.0, gamma_up - margin)
+    return clip(np.maximum(tight, base), 0.0, gamma_up - margin)  # np.clip, exactly

@@ -49,8 +49,9 @@ class ConeAllocation:
             [c.tangential_magnitude for c in contacts], mu, p.gamma_up, p.gamma_low
         )
         f_prev = np.array([c.basis.T @ self.f_prev.get(c.finger, np.zeros(3)) for c in contacts])
-        problem = AllocationProblem.from_contacts(
-            contacts, mu, estimate.gravity_support, f_prev, gamma_low, p.gamma_up, p.beta1, p.beta2
+        problem = AllocationProblem.from_contacts(  # the contact set: its stacked bases
+            obs.contacts, mu, estimate.gravity_support, f_prev, gamma_low, p.gamma_up, p.beta1,
+            p.beta2,
         )
         solution = self.solver.solve(problem)
         targets = {c.finger: solution.forces_world[i] for i, c in enumerate(contacts)}

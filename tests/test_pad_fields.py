@@ -1,7 +1,7 @@
 """The batched contact builder gives the per-pad formulas' very bits (issue 27 item 3).
 
 `contacts_from_frame` computes the four pads in one array pass (`control.pad_fields`,
-`tactile_contacts._contact_arrays`, `contact.tangent_bases`); the reference here is the
+`tactile_contacts._contact_arrays`, `contact.contact_frames`); the reference here is the
 per-pad builder it replaced, written with the public per-pad API (`PadReading.taxel_sum`,
 `center_of_pressure`, `HandKinematics.pad_pose`, `point_jacobian`, `tangent_basis`).
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tacdexgrasp.control.contact import tangent_bases, tangent_basis
+from tacdexgrasp.control.contact import contact_frames, tangent_basis
 from tacdexgrasp.control.pad_fields import PadFields
 from tacdexgrasp.control.tactile_contacts import contacts_from_frame
 from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame, WristState
@@ -133,13 +133,14 @@ def test_pad_fields_are_each_readings_own_values():
     assert mixed.cop(1).tobytes() == small.center_of_pressure().tobytes()
 
 
-def test_tangent_bases_are_tangent_basis_of_each_row():
+def test_contact_frames_are_the_normalised_normal_and_tangent_basis_of_each_row():
     rng = np.random.default_rng(2)
-    normals = rng.normal(size=(200, 3))
-    normals[::3, 0] += 3.0  # |n_x| >= 0.9: the y helper
-    normals[1::7] = [0.0, 0.0, -1.0]
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    d, c = tangent_bases(normals)
-    for k, n in enumerate(normals):
+    directions = rng.normal(size=(300, 3)) * rng.uniform(0.1, 3.0, (300, 1))
+    directions[::3, 0] += 3.0  # |n_x| >= 0.9: the y helper
+    directions[1::7] = [0.0, 0.0, -2.0]
+    normals, d, c = contact_frames(directions)
+    for k, v in enumerate(directions):
+        n = v / np.linalg.norm(v)
         dk, ck = tangent_basis(n)
+        assert normals[k].tobytes() == n.tobytes()
         assert d[k].tobytes() == dk.tobytes() and c[k].tobytes() == ck.tobytes()

@@ -30,19 +30,23 @@ def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return d, _cross(n, d)
 
 
-def tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit tangents (d, c), each (k, 3), of k unit `normals` (k, 3): `tangent_basis` of
-    each row, with the same products, differences and norm per row in Python floats (IEEE
-    doubles, as numpy's: the same bits; for a few rows cheaper than numpy's calls)."""
-    ds, cs = [], []
-    for n0, n1, n2 in normals.tolist():
+def contact_frames(directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit normals n and tangents (d, c), each (k, 3), of k normal directions (k, 3): per
+    row n = v / |v| (as `v / np.linalg.norm(v)`) and `tangent_basis(n)`, with the same
+    products, sums, roots and divisions in Python floats (IEEE doubles, as numpy's: the same
+    bits; for a few rows cheaper than numpy's calls)."""
+    ns, ds, cs = [], [], []
+    for v0, v1, v2 in directions.tolist():
+        size = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        n0, n1, n2 = v0 / size, v1 / size, v2 / size
         h0, h1 = (1.0, 0.0) if abs(n0) < 0.9 else (0.0, 1.0)  # the helper axis _X or _Y
         d0, d1, d2 = h1 * n2 - 0.0 * n1, 0.0 * n0 - h0 * n2, h0 * n1 - h1 * n0  # helper x n
         size = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         d0, d1, d2 = d0 / size, d1 / size, d2 / size
+        ns.append((n0, n1, n2))
         ds.append((d0, d1, d2))
         cs.append((n1 * d2 - n2 * d1, n2 * d0 - n0 * d2, n0 * d1 - n1 * d0))  # n x d
-    return np.array(ds).reshape(-1, 3), np.array(cs).reshape(-1, 3)
+    return tuple(np.array(rows).reshape(-1, 3) for rows in (ns, ds, cs))
 
 
 @dataclass(frozen=True)

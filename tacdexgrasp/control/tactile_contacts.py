@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from tacdexgrasp.control.contact import Contact, tangent_bases
+from tacdexgrasp.control.contact import Contact, contact_frames
 from tacdexgrasp.control.exact_ops import all_finite as _all_finite
 from tacdexgrasp.control.once import once
 from tacdexgrasp.control.pad_fields import PadFields
@@ -153,16 +153,16 @@ def _contact_arrays(kin: HandKinematics, wrist: WristState, readings, resultants
     (k, 3, 16) [m/rad]), from their readings, sensor-frame resultants (k, 3) [N] and centres
     of pressure (k, 2) [m] (zeros, the pad's origin, where a pad has none).
 
-    Per pad these are `kin.pad_pose`, `PadPose.to_palm`, `tangent_basis` and
+    Per pad these are `kin.pad_pose`, `PadPose.to_palm`, the normal's norm, `tangent_basis` and
     `kin.point_jacobian` (its translational rows at the point, LOCAL_WORLD_ALIGNED), each
     matrix product done per pad by the stacked matmul (the same BLAS call per pad, on
     C-ordered copies as pad_pose makes them: the products' bits depend on the layout)."""
     model, data, frames = kin.model, kin.data, kin._pad_frames
     R_wp, p_wp = wrist.rotation, wrist.position
     k = len(readings)
-    placements = [data.oMf[frames[r.finger]] for r in readings]
-    R_ps = np.array([M.rotation for M in placements])  # (k, 3, 3) palm-from-sensor
-    p_ps = np.array([M.translation for M in placements])  # (k, 3) [m]
+    poses = np.array([data.oMf[frames[r.finger]].homogeneous for r in readings])  # (k, 4, 4)
+    R_ps = np.ascontiguousarray(poses[:, :3, :3])  # (k, 3, 3) palm-from-sensor, C-ordered
+    p_ps = poses[:, :3, 3]  # (k, 3) [m]
     point = np.zeros((k, 3))  # contact point in the sensor frame [m]
     point[:, :2] = cops  # zeros where a pad has none
     point_palm = (R_ps @ point[:, :, None])[:, :, 0] + p_ps
@@ -170,9 +170,7 @@ def _contact_arrays(kin: HandKinematics, wrist: WristState, readings, resultants
     unusable = [i for i, n in enumerate(normal_sensor.tolist()) if not all(map(math.isfinite, n))]
     normal_sensor[unusable] = _Z  # a non-finite normal: the pad's own z
     R_ws = R_wp @ R_ps
-    normal = (R_ws @ normal_sensor[:, :, None])[:, :, 0]
-    normal /= np.sqrt(np.add.reduce(normal * normal, axis=1))[:, None]
-    d, c = tangent_bases(normal)
+    normal, d, c = contact_frames((R_ws @ normal_sensor[:, :, None])[:, :, 0])
     force = -(R_ws @ resultants[:, :, None])[:, :, 0]  # the fingers' forces on the object
     position = (R_wp @ point_palm[:, :, None])[:, :, 0] + p_wp
     bases = np.empty((k, 3, 3))  # [n d c] columns, as Contact.basis
@@ -180,9 +178,9 @@ def _contact_arrays(kin: HandKinematics, wrist: WristState, readings, resultants
     J6 = np.array([pin.getFrameJacobian(model, data, frames[r.finger], _LOCAL_WORLD_ALIGNED)
                    for r in readings])  # (k, 6, nv)
     skew_t = np.array([  # S with S @ w = w x r, r the point's offset from the pad frame [m]
-        [[0.0, z, -y], [-z, 0.0, x], [y, -x, 0.0]]  # (hand.kinematics._skew_t)
-        for x, y, z in (point_palm - p_ps).tolist()
-    ])
+        value for x, y, z in (point_palm - p_ps).tolist()  # (hand.kinematics._skew_t)
+        for value in (0.0, z, -y, -z, 0.0, x, y, -x, 0.0)
+    ]).reshape(k, 3, 3)
     Jv = J6[:, :3] + skew_t @ J6[:, 3:]
     J = R_wp @ Jv[:, :, kin._v_index]
     return position, normal, d, c, force, bases, J

@@ -23,13 +23,16 @@ def normal_force_caps(jacobians, normals, fingers, torque: float, ceiling: float
     `ceiling` [N] (also where the normal loads no joint)."""
     m = len(fingers)
     jt = np.ascontiguousarray(np.asarray(jacobians, float).transpose(0, 2, 1))  # (m, 16, 3)
-    loads = (jt @ np.asarray(normals, float)[:, :, None]).reshape(m, 4, 4)
-    rows = loads[np.arange(m), [_FINGER_ROW[f] for f in fingers]]
-    caps = [
-        min(ceiling, torque / lever) if math.isfinite(lever) and lever > 0.0 else ceiling
-        for lever in np.abs(rows).max(axis=1, initial=0.0).tolist()
-    ]
-    return np.array(caps, dtype=float)
+    loads = (jt @ np.asarray(normals, float)[:, :, None]).reshape(m, 16).tolist()  # J^T n
+    caps = []
+    for finger, load in zip(fingers, loads, strict=True):
+        start = 4 * _FINGER_ROW[finger]
+        row = load[start : start + 4]  # the finger's own joints
+        # max |(J^T n)_j| (np.abs(row).max(initial=0.0); a non-finite row: no lever)
+        lever = max(0.0, *map(abs, row)) if all(map(math.isfinite, row)) else math.nan
+        caps.append(min(ceiling, torque / lever) if math.isfinite(lever) and lever > 0.0
+                    else ceiling)
+    return np.array(caps, dtype=float).reshape(m)
 
 
 _FINGER_ROW = {finger: i for i, finger in enumerate(FINGER_JOINTS)}

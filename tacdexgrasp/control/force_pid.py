@@ -216,6 +216,8 @@ class ForcePID:
             self.finger_joints: list[np.ndarray] | None = groups
         else:
             self.finger_joints = None
+        self._masks: dict[tuple, np.ndarray] = {}
+        """`_joint_mask` per pattern of active contacts."""
         self.reset()
 
     @classmethod
@@ -259,13 +261,20 @@ class ForcePID:
         self._have_prev[joints] = False
 
     def _joint_mask(self, active: np.ndarray) -> np.ndarray:
-        """(n,) bool: joints driven by an active contact."""
-        if self.finger_joints is None:
-            return np.full(self.n_joints, bool(active.any()))
-        mask = np.zeros(self.n_joints, dtype=bool)
-        for i, joints in enumerate(self.finger_joints[: active.size]):
-            if active[i]:
-                mask[joints] = True
+        """(n,) bool, read-only: joints driven by an active contact (kept per pattern of
+        `active`: a tick's pattern is nearly always the last one's)."""
+        key = tuple(active.tolist())
+        mask = self._masks.get(key)
+        if mask is None:
+            if self.finger_joints is None:
+                mask = np.full(self.n_joints, bool(active.any()))
+            else:
+                mask = np.zeros(self.n_joints, dtype=bool)
+                for i, joints in enumerate(self.finger_joints[: active.size]):
+                    if active[i]:
+                        mask[joints] = True
+            mask.flags.writeable = False
+            self._masks[key] = mask
         return mask
 
     def _hold(self, q, reason: str) -> PIDCommand:

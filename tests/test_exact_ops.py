@@ -84,3 +84,29 @@ def test_contact_set_pad_sums_only_reuse_their_own_reading():
         other = PadReading(f, reading.taxel_forces * 2.0, reading.taxel_positions)
         total2, _ = cset.pad_sums(f, other)  # another reading: computed afresh
         assert bits(total2) == bits(other.taxel_sum)
+
+
+def test_robust_weight_summary_is_the_numpy_forms():
+    """RobustEstimator._weighed (m~, settled) against its numpy form, over window sizes."""
+    from tacdexgrasp.control.estimators import mean
+    from tacdexgrasp.control.params import EstimatorParams, RobustParams
+    from tacdexgrasp.control.robust_estimator import RobustEstimator
+
+    rng = np.random.default_rng(9)
+    for ww, settle, rise in ((10, 10, 3), (20, 10, 3), (5, 12, 2), (10, 4, 1)):
+        est = RobustEstimator(EstimatorParams(weight_window=ww),
+                              RobustParams(settle_window=settle, weight_rise_window=rise))
+        init, tol = est.params.mass_init, est.robust.settle_tolerance
+        for size in range(0, 30):
+            samples = 0.2 + rng.normal(0.0, 0.004 * (size % 3), size)
+            if size == 0:
+                assert est._weighed(samples) == (init, False)
+                continue
+            mass = max(init, mean(samples[-ww:]), mean(samples[-rise:]))
+            settled = False
+            if size >= settle:
+                last = samples[-settle:]
+                average = mean(last)
+                level = max(average, init)
+                settled = float(np.abs(last - average).max()) <= tol * level
+            assert est._weighed(samples) == (mass, settled)

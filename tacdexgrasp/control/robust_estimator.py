@@ -161,15 +161,19 @@ class RobustEstimator:
         init = self.params.mass_init
         if samples.size == 0:
             return init, False
-        mass = max(init, mean(samples[-self.params.weight_window :]),
-                   mean(samples[-self.robust.weight_rise_window :]))
+        long_mean = mean(samples[-self.params.weight_window :])
+        mass = max(init, long_mean, mean(samples[-self.robust.weight_rise_window :]))
         window = self.robust.settle_window
         if samples.size < window:
             return mass, False
         last = samples[-window:]
-        average = mean(last)
+        # the long window's mean where both windows hold the same samples (size >= window)
+        same = min(samples.size, self.params.weight_window) == window
+        average = long_mean if same else mean(last)
         level = max(average, init)
-        return mass, float(np.abs(last - average).max()) <= self.robust.settle_tolerance * level
+        spread = max(abs(x - average) for x in last.tolist())  # finite samples (clipped m^):
+        # Python's max is np.max
+        return mass, spread <= self.robust.settle_tolerance * level
 
     def _remembered(self, mass: float) -> float:
         """m~ with mass_memory applied (and the largest m~ kept up to date)."""

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tacdexgrasp.control.exact_ops import norm as _norm
 from tacdexgrasp.control.method import Observation
 
 MIN_NORMAL = 0.05
@@ -71,15 +70,15 @@ class SlipDetector:
         self._shear: np.ndarray | None = None
         """(k, taxels, 2) each pad's shear field per unit press (a list of (rows, cols, 2)
         arrays where the grids differ; None: no pad)."""
-        self._cops: list[np.ndarray | None] = []
-        """Each pad's centre of pressure (2,) [m] or None."""
+        self._cops: tuple[np.ndarray, list[bool]] = (np.zeros((0, 2)), [])
+        """Each pad's centre of pressure (k, 2) [m] and whether it has one."""
         self._points: np.ndarray | None = None
         """(k, 3) [m] each contact point in the hand (palm) frame."""
         self._q: np.ndarray | None = None
 
     def adopt_state(self, old: SlipDetector) -> None:
         self._fingers, self._shear, self._q = old._fingers, old._shear, old._q
-        self._cops, self._points = list(old._cops), old._points
+        self._cops, self._points = old._cops, old._points
 
     def observe(self, obs: Observation) -> SlipReading:
         """This frame's slip (and remember the frame for the next).
@@ -96,13 +95,12 @@ class SlipDetector:
         if not rows:
             lost = ()
             shear = points = None
-            cops: list = []
         else:
             k_in = [k for k, _ in rows]
             fields, at = cset.pad_fields([r for _, r in rows])
             fn = np.maximum(-_rows(fields.sums, at)[:, 2], MIN_NORMAL)  # each field's press [N]
             shear = _shear_fields(fields, at, [r for _, r in rows], fn)
-            cops = [fields.cop(i) for i in at]
+            cops = (_rows(fields.cops, at), [bool(fields.has_cop[i]) for i in at])
             points = _rotate_back(R, _rows(cset.positions, k_in) - p)
             carried = _rotate_back(R, _rows(cset.jacobians, k_in) @ dq)
             signals, incipient, gross = self._compare(fingers, shear, cops, points, carried)
@@ -110,7 +108,8 @@ class SlipDetector:
         if rows:
             self._fingers, self._shear, self._cops, self._points = fingers, shear, cops, points
         else:
-            self._fingers, self._shear, self._cops, self._points = (), None, [], None
+            self._fingers, self._shear, self._points = (), None, None
+            self._cops = (np.zeros((0, 2)), [])
         self._q = q
         if not rows:
             return SlipReading((), (), lost, {})
@@ -118,8 +117,9 @@ class SlipDetector:
 
     def _compare(self, fingers, shear, cops, points, carried):
         """(signals, incipient, gross) of this frame's pads against the last frame's: shear
-        fields (k, rows, cols, 2), centres of pressure, hand-frame points (k, 3) [m] and the
-        finger motion's part of their steps, carried (k, 3) [m]."""
+        fields (k, taxels, 2), centres of pressure ((k, 2) [m], whether each pad has one),
+        hand-frame points (k, 3) [m] and the finger motion's part of their steps, carried
+        (k, 3) [m]."""
         prev = {f: i for i, f in enumerate(self._fingers)}
         common = [(i, prev[f]) for i, f in enumerate(fingers) if f in prev
                   and self._shear[prev[f]].shape == shear[i].shape]
@@ -130,6 +130,9 @@ class SlipDetector:
         same = now == was == list(range(len(fingers))) and len(self._fingers) == len(fingers)
         d_point = points - self._points if same else points[now] - self._points[was]
         moved = _row_norms(d_point - _rows(carried, now)).tolist()
+        (cop_now, has_now), (cop_was, has_was) = cops, self._cops
+        d_cop = cop_now - cop_was if same else cop_now[now] - cop_was[was]
+        cop_steps = _row_norms(d_cop).tolist()  # [m], where both frames have a cop
         if not (isinstance(shear, np.ndarray) and isinstance(self._shear, np.ndarray)):
             change = [float(np.abs(shear[i] - self._shear[j]).sum()) for i, j in common]
         else:  # the sum over each pad's field, as one at a time
@@ -137,9 +140,7 @@ class SlipDetector:
             change = np.abs(d_shear).reshape(len(now), -1).sum(axis=1).tolist()
         for n, (i, j) in enumerate(common):
             f = fingers[i]
-            cop_step = 0.0
-            if cops[i] is not None and self._cops[j] is not None:
-                cop_step = _norm(cops[i] - self._cops[j])
+            cop_step = cop_steps[n] if has_now[i] and has_was[j] else 0.0
             signals[f] = (change[n], cop_step, moved[n])
             if not math.isfinite(change[n] + cop_step + moved[n]):
                 continue

@@ -192,8 +192,8 @@ class RobustEstimator:
                 self._slip_pads = frozenset(obs.frame.pads)
             self._slip_armed |= on_fingers
             whole = self._slip_pads <= obs.frame.pads.keys()
-            quiet = SlipReading(signals=reading.signals)
-            self.last_slip = reading if whole and self._slip_armed else quiet
+            quiet = not (whole and self._slip_armed)
+            self.last_slip = SlipReading(signals=reading.signals) if quiet else reading
         if r.external_load and len(obs.contacts):  # before the weight takes this frame
             self.load.observe(
                 obs.contacts.forces_world.sum(axis=0),

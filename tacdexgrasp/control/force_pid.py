@@ -348,7 +348,7 @@ class ForcePID:
             used = [q, J[np.repeat(act, 3)], ft[act], fr[act]]
             if nrm is not None:
                 used.append(nrm[act])
-        if not all(_all_finite(x) for x in used):
+        if not _all_finite(np.concatenate([x.ravel() for x in used])):  # one pass over all
             return self._hold(q, "non-finite input")
 
         if self.q_cmd_prev is None:

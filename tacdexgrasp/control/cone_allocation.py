@@ -16,6 +16,9 @@ from tacdexgrasp.control.params import AllocatorParams, ControllerParams
 from tacdexgrasp.control.pyramid import PyramidAllocator
 from tacdexgrasp.control.socp import SocpAllocator
 
+_NO_FORCE = np.zeros(3)
+"""(3,) [N] the previous target of a finger that had none."""
+
 
 class ConeAllocation:
     """Allocator block: min ||sum f - G~||^2 + beta1 ||f - f_prev||^2 + beta2 ||f||^2 in cones."""
@@ -45,12 +48,17 @@ class ConeAllocation:
         p = self.params
         contacts = obs.contacts.contacts
         mu = p.friction_margin * estimate.mu
+        cset = obs.contacts
+        # B^T f per contact, as each Contact.force_local computes it (a stacked matmul), and
+        # its tangential magnitude |f_t| [N] (Contact.tangential_magnitude)
+        local = (cset.bases.transpose(0, 2, 1) @ cset.forces_world[:, :, None])[:, :, 0]
         gamma_low = tighten_lower_bounds(
-            [c.tangential_magnitude for c in contacts], mu, p.gamma_up, p.gamma_low
+            np.hypot(local[:, 1], local[:, 2]), mu, p.gamma_up, p.gamma_low
         )
-        f_prev = np.array([c.basis.T @ self.f_prev.get(c.finger, np.zeros(3)) for c in contacts])
+        held = np.array([self.f_prev.get(c.finger, _NO_FORCE) for c in contacts], float)
+        f_prev = (cset.bases.transpose(0, 2, 1) @ held.reshape(-1, 3)[:, :, None])[:, :, 0]
         problem = AllocationProblem.from_contacts(  # the contact set: its stacked bases
-            obs.contacts, mu, estimate.gravity_support, f_prev, gamma_low, p.gamma_up, p.beta1,
+            cset, mu, estimate.gravity_support, f_prev, gamma_low, p.gamma_up, p.beta1,
             p.beta2,
         )
         solution = self.solver.solve(problem)

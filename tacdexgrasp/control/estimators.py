@@ -23,6 +23,7 @@ import numpy as np
 from ..core.types import GRAVITY
 from .blocks import Estimate
 from .contact import Contact
+from .exact_ops import all_finite
 from .method import Observation
 from .params import ControllerParams, EstimatorParams
 
@@ -63,12 +64,12 @@ def _screen(contacts: Sequence[Contact], force_threshold: float):
     if not finite:
         return "invalid"
     fn = local[:, 0]
-    if fn.min() < -force_threshold:
+    normal = fn.tolist()  # finite: Python's min and comparisons are numpy's
+    if min(normal) < -force_threshold:
         return "invalid"
-    loaded = fn > force_threshold
-    if not loaded.any():
+    if not any(f > force_threshold for f in normal):
         return "unloaded"
-    return world, local, loaded
+    return world, local, fn > force_threshold
 
 
 class _WindowEstimator:
@@ -231,7 +232,7 @@ class WeightEstimator(_WindowEstimator):
         except (TypeError, ValueError):
             self.rejected += 1
             return False
-        if not np.all(np.isfinite(a)):
+        if not all_finite(a):
             self.rejected += 1
             return False
         screened = _screen(contacts, self.force_threshold)

@@ -59,6 +59,7 @@ from tacdexgrasp.control.exact_ops import clip
 from tacdexgrasp.control.exact_ops import norm as _norm
 from tacdexgrasp.control.exact_ops import pinv as _pinv
 from tacdexgrasp.control.exact_ops import row_norms as _row_norms
+from tacdexgrasp.control.once import once
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,15 +70,33 @@ class PIDCommand:
     tau: (n_joints,) [N*m] error torque J^T e used this tick (zeros when held).
     held: True if the input was rejected and the last safe command was repeated.
     reason: why it was held ("" otherwise).
-    step_limited, at_limit: (n_joints,) bool, joints clipped by the step or joint limit.
+    clipping: (q_raw, lo, hi, q_min, q_max), each (n_joints,) [rad]: the unclipped command,
+        this tick's bounds and the joint limits (None when held: nothing clipped), from
+        which `step_limited` and `at_limit` are computed when read (the tick itself needs
+        neither).
     """
 
     q_cmd: np.ndarray
     tau: np.ndarray
     held: bool
     reason: str
-    step_limited: np.ndarray
-    at_limit: np.ndarray
+    clipping: tuple | None = None
+
+    @once
+    def at_limit(self) -> np.ndarray:
+        """(n_joints,) bool, joints clipped by a joint limit."""
+        if self.clipping is None:
+            return np.zeros(self.q_cmd.shape, dtype=bool)
+        q_raw, lo, hi, q_min, q_max = self.clipping
+        return ((q_raw > hi) & (hi >= q_max)) | ((q_raw < lo) & (lo <= q_min))
+
+    @once
+    def step_limited(self) -> np.ndarray:
+        """(n_joints,) bool, joints clipped by the step limit (and not by a joint limit)."""
+        if self.clipping is None:
+            return np.zeros(self.q_cmd.shape, dtype=bool)
+        q_raw, lo, hi, _, _ = self.clipping
+        return ((q_raw > hi) | (q_raw < lo)) & ~self.at_limit
 
 
 def _vector(value, n: int, name: str) -> np.ndarray:
@@ -85,6 +104,11 @@ def _vector(value, n: int, name: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {value!r}")
     return arr
+
+
+def _is_bool_vector(value) -> bool:
+    """Whether `value` is already a 1-D bool ndarray (used as it is)."""
+    return type(value) is np.ndarray and value.dtype == np.bool_ and value.ndim == 1
 
 
 NET_FORCE_RCOND = 0.1
@@ -99,13 +123,14 @@ normals) for which they count as squeezing each other (module doc)."""
 
 def _closed_squeeze(normals: np.ndarray | None, measured: np.ndarray, act: np.ndarray) -> bool:
     """Whether the active contacts squeeze each other (module doc)."""
-    if np.count_nonzero(act) < 2:
+    every = bool(act.all())
+    if not every and np.count_nonzero(act) < 2:
         return False
-    f = measured[act]
+    f = measured if every else measured[act]
     if normals is None:
         parts = f
     else:
-        na = normals[act]
+        na = normals if every else normals[act]
         n = na / _row_norms(na)
         if not (n @ n.T < 0.0).any():
             return False
@@ -120,7 +145,8 @@ def _internal_part(err: np.ndarray, unit: np.ndarray | None, act: np.ndarray) ->
         proj = np.broadcast_to(np.eye(3), (err.shape[0], 3, 3))
     else:
         proj = unit[:, :, None] * unit[:, None, :]
-    proj = proj * act[:, None, None]
+    if not act.all():
+        proj = proj * act[:, None, None]  # (times 1.0 where active: the same values)
     net = _pinv(proj.sum(axis=0), NET_FORCE_RCOND) @ err.sum(axis=0)  # np.linalg.pinv
     return np.einsum("mij,mj->mi", proj, err - net)
 
@@ -190,6 +216,8 @@ class ForcePID:
             self.finger_joints: list[np.ndarray] | None = groups
         else:
             self.finger_joints = None
+        self._masks: dict[tuple, np.ndarray] = {}
+        """`_joint_mask` per pattern of active contacts."""
         self.reset()
 
     @classmethod
@@ -233,13 +261,20 @@ class ForcePID:
         self._have_prev[joints] = False
 
     def _joint_mask(self, active: np.ndarray) -> np.ndarray:
-        """(n,) bool: joints driven by an active contact."""
-        if self.finger_joints is None:
-            return np.full(self.n_joints, bool(active.any()))
-        mask = np.zeros(self.n_joints, dtype=bool)
-        for i, joints in enumerate(self.finger_joints[: active.size]):
-            if active[i]:
-                mask[joints] = True
+        """(n,) bool, read-only: joints driven by an active contact (kept per pattern of
+        `active`: a tick's pattern is nearly always the last one's)."""
+        key = tuple(active.tolist())
+        mask = self._masks.get(key)
+        if mask is None:
+            if self.finger_joints is None:
+                mask = np.full(self.n_joints, bool(active.any()))
+            else:
+                mask = np.zeros(self.n_joints, dtype=bool)
+                for i, joints in enumerate(self.finger_joints[: active.size]):
+                    if active[i]:
+                        mask[joints] = True
+            mask.flags.writeable = False
+            self._masks[key] = mask
         return mask
 
     def _hold(self, q, reason: str) -> PIDCommand:
@@ -251,8 +286,7 @@ class ForcePID:
                     "call reset(q_cmd) with the current joint targets first"
                 )
             self.q_cmd_prev = np.clip(q, self.q_min, self.q_max)
-        none = np.zeros(self.n_joints, dtype=bool)
-        return PIDCommand(self.q_cmd_prev.copy(), np.zeros(self.n_joints), True, reason, none, none)
+        return PIDCommand(self.q_cmd_prev.copy(), np.zeros(self.n_joints), True, reason)
 
     # ---- the tick -------------------------------------------------------------------------
 
@@ -296,7 +330,7 @@ class ForcePID:
         J = self._shaped(jacobian, (3 * m, n), "jacobian")
         act = np.ones(m, dtype=bool)
         if active is not None:
-            act = np.asarray(active).astype(bool).reshape(-1)
+            act = active if _is_bool_vector(active) else np.asarray(active).astype(bool).reshape(-1)
             if act.shape != (m,):
                 raise ValueError(f"active must have shape ({m},), got {act.shape}")
         nrm = None
@@ -314,7 +348,7 @@ class ForcePID:
             used = [q, J[np.repeat(act, 3)], ft[act], fr[act]]
             if nrm is not None:
                 used.append(nrm[act])
-        if not all(_all_finite(x) for x in used):
+        if not _all_finite(np.concatenate([x.ravel() for x in used])):  # one pass over all
             return self._hold(q, "non-finite input")
 
         if self.q_cmd_prev is None:
@@ -323,7 +357,7 @@ class ForcePID:
         unit = None
         if nrm is not None:
             unit = nrm / np.maximum(_row_norms(nrm), 1e-12)
-            err = np.sum(err * unit, axis=1, keepdims=True) * unit
+            err = np.add.reduce(err * unit, axis=1, keepdims=True) * unit  # np.sum's own
             if not every:
                 err[~act] = 0.0
         if self.internal_only and _closed_squeeze(nrm, fr, act):
@@ -334,28 +368,34 @@ class ForcePID:
         tau = Jm.T @ err.reshape(-1)
 
         joints_on = self._joint_mask(act)
-        self.reset_joints(~joints_on)
+        every_joint = bool(joints_on.all())  # the usual tick: no joint to reset or hold
+        if not every_joint:
+            self.reset_joints(~joints_on)
 
         # derivative (zero on the first tick after a reset)
-        raw = np.where(self._have_prev, (tau - self._tau_prev) / dt, 0.0)
+        if self._have_prev.all():
+            raw = (tau - self._tau_prev) / dt  # np.where's value on every joint
+        else:
+            raw = np.where(self._have_prev, (tau - self._tau_prev) / dt, 0.0)
         self._dtau = raw
         self._tau_prev = tau.copy()
         self._have_prev = joints_on.copy()
 
         integral = clip(self.integral + tau * dt, -self.integral_limit, self.integral_limit)
-        integral = np.where(joints_on, integral, 0.0)
+        if not every_joint:
+            integral = np.where(joints_on, integral, 0.0)
         q_base = q if self.base == "measured" else self.q_cmd_prev
         q_raw = q_base + self.kp * tau + self.ki * integral + self.kd * self._dtau
-        q_raw = np.where(joints_on, q_raw, self.q_cmd_prev)
+        if not every_joint:
+            q_raw = np.where(joints_on, q_raw, self.q_cmd_prev)
 
         lo = np.maximum(self.q_cmd_prev - self.max_step, self.q_min)
         hi = np.minimum(self.q_cmd_prev + self.max_step, self.q_max)
         q_cmd = clip(q_raw, lo, hi)
         clipped_up, clipped_down = q_raw > hi, q_raw < lo
-        at_limit = (clipped_up & (hi >= self.q_max)) | (clipped_down & (lo <= self.q_min))
-        step_limited = (clipped_up | clipped_down) & ~at_limit
         # anti-windup: keep the old integral where the command saturated in tau's direction
         freeze = (clipped_up & (tau > 0)) | (clipped_down & (tau < 0))
-        self.integral = np.where(freeze, np.where(joints_on, self.integral, 0.0), integral)
+        kept = self.integral if every_joint else np.where(joints_on, self.integral, 0.0)
+        self.integral = np.where(freeze, kept, integral)
         self.q_cmd_prev = q_cmd
-        return PIDCommand(q_cmd.copy(), tau, False, "", step_limited, at_limit)
+        return PIDCommand(q_cmd.copy(), tau, False, "", (q_raw, lo, hi, self.q_min, self.q_max))

@@ -5,10 +5,12 @@ rises to slip, a pad whose centre of pressure moves, a finger that lifts off and
 a pad without a normal) through each method in `perf.tick_bench.TICK_METHODS`, and saves
 every tick's target forces [N], joint targets [rad] and estimates (`--save FILE.npz`), or
 compares them with a saved file (`--compare FILE.npz`: the largest differences, and whether
-every value is bit-identical).
+every value is bit-identical; with `--tolerance TOL` whether every value is within TOL, in
+its own unit, the flags identical, and the largest target force difference [N]).
 
     PYTHONPATH=$PWD python3 tools/tick_fingerprint.py --save /tmp/ticks_before.npz
     PYTHONPATH=$PWD python3 tools/tick_fingerprint.py --compare /tmp/ticks_before.npz
+    PYTHONPATH=$PWD python3 tools/tick_fingerprint.py --compare /tmp/ticks_before.npz --tolerance 1e-9
 """
 
 from __future__ import annotations
@@ -78,6 +80,10 @@ def main(argv=None) -> int:
     group = ap.add_mutually_exclusive_group(required=True)
     group.add_argument("--save")
     group.add_argument("--compare")
+    ap.add_argument("--tolerance", type=float, default=None,
+                    help="with --compare: pass when every value differs by at most this much "
+                         "(targets in N, joint targets in rad, estimates in their units) and "
+                         "the flags are identical; the largest target difference is printed")
     args = ap.parse_args(argv)
     now = fingerprint()
     if args.save:
@@ -85,15 +91,35 @@ def main(argv=None) -> int:
         print(f"saved {len(now)} arrays to {args.save}")
         return 0
     before = dict(np.load(args.compare))
-    same = True
+    same, within, target_diff = True, True, 0.0
     for key in sorted(before):
         a, b = before[key], now[key]
         bits = a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
-        diff = np.nanmax(np.abs(a - b)) if a.shape == b.shape else float("inf")
+        diff = _max_diff(a, b)
         same &= bits
+        if key.endswith("/targets"):
+            target_diff = max(target_diff, diff)
+        ok = bits if key.endswith("/flags") or args.tolerance is None else diff <= args.tolerance
+        within &= ok
         print(f"{key:>28}: {'identical' if bits else 'DIFFERENT'}  max |diff| {diff:.3g}")
-    print("all bit-identical" if same else "NOT bit-identical")
-    return 0 if same else 1
+    print(f"largest target force difference {target_diff:.3g} N")
+    if args.tolerance is None:
+        print("all bit-identical" if same else "NOT bit-identical")
+        return 0 if same else 1
+    print("all bit-identical" if same else
+          f"{'within' if within else 'NOT within'} tolerance {args.tolerance:g}")
+    return 0 if within else 1
+
+
+def _max_diff(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest |a - b| over two arrays of one shape (inf for other shapes or where one is
+    NaN and the other not; 0 where both are NaN)."""
+    if a.shape != b.shape:
+        return float("inf")
+    if not np.array_equal(np.isnan(a), np.isnan(b)):
+        return float("inf")
+    d = np.where(a == b, 0.0, np.abs(a - b))[~np.isnan(a)]  # equal infinities: 0
+    return float(d.max()) if d.size else 0.0
 
 
 if __name__ == "__main__":

@@ -20,12 +20,13 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from tacdexgrasp.control.exact_ops import clip
+from tacdexgrasp.control.once import once
 from tacdexgrasp.control.params import AllocatorParams
 
 MAX_CONTACTS = 5
@@ -44,8 +45,10 @@ DEFAULT_BETA2 = AllocatorParams.beta2
 """Default force-penalty weight beta2 (dimensionless; `AllocatorParams`')."""
 
 
-def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
-    """Float copy of `value` with `shape`, read-only; ValueError naming `name` otherwise."""
+def _frozen_array(value, name: str, shape: tuple[int, ...], check: bool = True) -> np.ndarray:
+    """Float copy of `value` with `shape`, read-only; ValueError naming `name` otherwise.
+    check=False leaves the finiteness check to the caller (`_check_finite`: one pass over a
+    problem's arrays)."""
     if type(value) is np.ndarray and value.dtype == np.float64:
         arr = value.copy()  # the common case, without np.array's conversion
     else:
@@ -55,10 +58,23 @@ def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
             raise ValueError(f"{name} must be numeric, got {value!r}") from exc
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not _all_finite(arr):
+    if check and not _all_finite(arr):
         raise ValueError(f"{name} must be finite (no NaN/inf), got {arr.tolist()}")
     arr.flags.writeable = False
     return arr
+
+
+def _check_finite(named: dict[str, np.ndarray]) -> None:
+    """ValueError naming the first of `named`'s float arrays with a NaN or inf value, the
+    message `_frozen_array` gives; one finiteness pass over all of them when none has."""
+    if _all_finite(_CONCAT([a.reshape(-1) for a in named.values()])):
+        return
+    for name, arr in named.items():
+        if not _all_finite(arr):
+            raise ValueError(f"{name} must be finite (no NaN/inf), got {arr.tolist()}")
+
+
+_CONCAT = np.concatenate
 
 
 def _all_finite(arr: np.ndarray) -> bool:
@@ -143,6 +159,8 @@ class AllocationProblem:
     torque_weight: float = 0.0
 
     def __post_init__(self) -> None:
+        # shapes first, then one finiteness pass over every array (`_check_finite`, which
+        # names the first non-finite one), then the values' own conditions
         try:
             bases = np.array(self.bases, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -152,9 +170,36 @@ class AllocationProblem:
         m = bases.shape[0]
         if not 1 <= m <= MAX_CONTACTS:
             raise ValueError(f"number of contacts must be in 1..{MAX_CONTACTS}, got {m}")
-        if not _all_finite(bases):
-            raise ValueError(f"bases must be finite (no NaN/inf), got {bases.tolist()}")
         bases.flags.writeable = False
+        named = {"bases": bases}
+        up = self.gamma_up
+        up_ndim = up.ndim if type(up) is np.ndarray else np.ndim(up)
+        if isinstance(up, (int, float)) or up_ndim == 0:
+            gamma_up = _finite_scalar(self.gamma_up, "gamma_up")
+        else:
+            gamma_up = named["gamma_up"] = _frozen_array(up, "gamma_up", (m,), check=False)
+        if isinstance(self.gamma_low, (int, float)):
+            gamma_low = np.full(m, float(self.gamma_low))
+        elif type(self.gamma_low) is np.ndarray and self.gamma_low.ndim == 1:
+            gamma_low = self.gamma_low  # one copy, inside _frozen_array
+        else:
+            gl = np.array(self.gamma_low, dtype=float)
+            gamma_low = np.full(m, float(gl)) if gl.ndim == 0 else gl
+        gamma_low = named["gamma_low"] = _frozen_array(gamma_low, "gamma_low", (m,), check=False)
+        if self.torque_arms is None:
+            arms = _zeros((m, 3))
+        else:
+            arms = named["torque_arms"] = _frozen_array(self.torque_arms, "torque_arms", (m, 3),
+                                                        check=False)
+        if self.torque_support is None:
+            torque = _zeros((3,))
+        else:
+            torque = named["torque_support"] = _frozen_array(
+                self.torque_support, "torque_support", (3,), check=False)
+        support = named["gravity_support"] = _frozen_array(
+            self.gravity_support, "gravity_support", (3,), check=False)
+        f_prev = named["f_prev"] = _frozen_array(self.f_prev, "f_prev", (m, 3), check=False)
+        _check_finite(named)
         gram_err, dets = _basis_errors(bases)
         bad = [
             i for i, (e, d) in enumerate(zip(gram_err, dets, strict=True))
@@ -168,24 +213,11 @@ class AllocationProblem:
         mu = _finite_scalar(self.mu, "mu")
         if mu <= 0.0:
             raise ValueError(f"mu must be > 0, got {mu}")
-        up = self.gamma_up
-        up_ndim = up.ndim if type(up) is np.ndarray else np.ndim(up)
-        if isinstance(up, (int, float)) or up_ndim == 0:
-            gamma_up = _finite_scalar(self.gamma_up, "gamma_up")
+        if type(gamma_up) is float:
             if gamma_up <= 0.0:
                 raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up}")
-        else:
-            gamma_up = _frozen_array(self.gamma_up, "gamma_up", (m,))
-            if min(gamma_up.tolist()) <= 0.0:
-                raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up.tolist()}")
-        if isinstance(self.gamma_low, (int, float)):
-            gamma_low = _frozen_array(np.full(m, float(self.gamma_low)), "gamma_low", (m,))
-        elif type(self.gamma_low) is np.ndarray and self.gamma_low.ndim == 1:
-            gamma_low = _frozen_array(self.gamma_low, "gamma_low", (m,))  # one copy, inside
-        else:
-            gl = np.array(self.gamma_low, dtype=float)
-            gamma_low = _frozen_array(np.full(m, float(gl)) if gl.ndim == 0 else gl,
-                                      "gamma_low", (m,))
+        elif min(gamma_up.tolist()) <= 0.0:
+            raise ValueError(f"gamma_up must be > 0 [N], got {gamma_up.tolist()}")
         if min(gamma_low.tolist()) < 0.0:
             raise ValueError(f"gamma_low must be >= 0 [N], got {gamma_low.tolist()}")
         beta1 = _finite_scalar(self.beta1, "beta1")
@@ -195,20 +227,11 @@ class AllocationProblem:
         torque_weight = _finite_scalar(self.torque_weight, "torque_weight")
         if torque_weight < 0.0:
             raise ValueError(f"torque_weight must be >= 0 [1/m^2], got {torque_weight}")
-        if self.torque_arms is None:
-            arms = _zeros((m, 3))
-        else:
-            arms = _frozen_array(self.torque_arms, "torque_arms", (m, 3))
-        if self.torque_support is None:
-            torque = _zeros((3,))
-        else:
-            torque = _frozen_array(self.torque_support, "torque_support", (3,))
         setattr_ = object.__setattr__
         setattr_(self, "bases", bases)
         setattr_(self, "mu", mu)
-        setattr_(self, "gravity_support",
-                 _frozen_array(self.gravity_support, "gravity_support", (3,)))
-        setattr_(self, "f_prev", _frozen_array(self.f_prev, "f_prev", (m, 3)))
+        setattr_(self, "gravity_support", support)
+        setattr_(self, "f_prev", f_prev)
         setattr_(self, "gamma_low", gamma_low)
         setattr_(self, "gamma_up", gamma_up)
         setattr_(self, "beta1", beta1)
@@ -389,21 +412,23 @@ class AllocationSolution:
     forces_local: (m, 3) [N] (f_n, f_d, f_c) per contact.
     forces_world: (m, 3) [N] the same forces in the world frame.
     status: solver status name ("Solved", ...).
-    balance_residual: (3,) [N] sum_i B_i f_i - G~; balance_residual_norm its norm [N].
     iterations: solver iterations (-1 where the backend does not report them).
     build_time_s: [s] assembling/updating the solver data; solve_time_s: [s] the solve.
-    objective: the paper's objective at the solution [N^2].
+    problem: the `AllocationProblem` solved (the derived values below are computed from it
+        at their first read: the controller's tick reads only the forces).
+
+    Derived, computed once when read: balance_residual (3,) [N] sum_i B_i f_i - G~,
+    balance_residual_norm its norm [N], objective the problem's objective at the solution
+    [N^2].
     """
 
     forces_local: np.ndarray
     forces_world: np.ndarray
     status: str
-    balance_residual: np.ndarray
-    balance_residual_norm: float
     iterations: int
     build_time_s: float
     solve_time_s: float
-    objective: float
+    problem: AllocationProblem = field(repr=False)
 
     @property
     def normal_forces(self) -> np.ndarray:
@@ -415,6 +440,30 @@ class AllocationSolution:
         """[s] build plus solve."""
         return self.build_time_s + self.solve_time_s
 
+    @once
+    def balance_residual(self) -> np.ndarray:
+        """(3,) [N] sum_i B_i f_i - G~ (`AllocationProblem.balance_residual`'s reduction)."""
+        return np.add.reduce(self.forces_world, axis=0) - self.problem.gravity_support
+
+    @once
+    def balance_residual_norm(self) -> float:
+        """[N] |balance_residual| (np.linalg.norm's sqrt(r . r))."""
+        r = self.balance_residual
+        return math.sqrt(r @ r)
+
+    @once
+    def objective(self) -> float:
+        """[N^2] the problem's objective at the solution (`AllocationProblem.objective`)."""
+        problem, r = self.problem, self.balance_residual
+        flat = self.forces_local.ravel()
+        diff = flat - problem.f_prev.ravel()
+        objective = r @ r + problem.beta1 * (diff @ diff)
+        objective += problem.beta2 * (flat @ flat)
+        if problem.torque_weight > 0.0:
+            t = problem.torque_residual(self.forces_local)
+            objective += problem.torque_weight * (t @ t)
+        return float(objective)
+
     @classmethod
     def from_forces(
         cls,
@@ -425,29 +474,11 @@ class AllocationSolution:
         build_time_s: float,
         solve_time_s: float,
     ) -> AllocationSolution:
-        """Fill the derived fields (world forces, residual, objective) from local forces."""
+        """The solution with local forces `forces_local` (copied) and their world forces."""
         f = np.array(forces_local, dtype=float).reshape(problem.n_contacts, 3)
         world = np.einsum("kij,kj->ki", problem.bases, f)  # problem.world_forces(f)
-        residual = np.add.reduce(world, axis=0) - problem.gravity_support  # .sum(axis=0)
-        flat = f.ravel()
-        diff = flat - problem.f_prev.ravel()
-        square = residual @ residual
-        objective = square + problem.beta1 * (diff @ diff)
-        objective += problem.beta2 * (flat @ flat)
-        if problem.torque_weight > 0.0:
-            t = problem.torque_residual(f)
-            objective += problem.torque_weight * (t @ t)
-        return cls(
-            forces_local=f,
-            forces_world=world,
-            status=status,
-            balance_residual=residual,
-            balance_residual_norm=math.sqrt(square),  # np.sqrt's correctly rounded root
-            iterations=int(iterations),
-            build_time_s=float(build_time_s),
-            solve_time_s=float(solve_time_s),
-            objective=float(objective),
-        )
+        return cls(f, world, status, int(iterations), float(build_time_s),
+                   float(solve_time_s), problem)
 
 
 class AllocationError(RuntimeError):

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .allocation import AllocationError, AllocationProblem, AllocationSolution
+from .exact_ops import all_finite
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ class ConeProgramAllocator:
                 run.status,
             )
         x = np.asarray(run.x, dtype=float)
-        if x.shape != (3 * m,) or not np.all(np.isfinite(x)):
+        if x.shape != (3 * m,) or not all_finite(x):
             raise AllocationError(
                 f"{self.program} returned non-finite forces", problem, "non-finite output"
             )

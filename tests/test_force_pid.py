@@ -379,3 +379,39 @@ def test_squeeze_only_tracking_keeps_the_error_when_only_one_side_is_measured():
     )
     tau = pid.step(np.zeros(9), np.eye(9), n, 0.9 * n, n).tau.reshape(3, 3)
     np.testing.assert_allclose(tau, 0.1 * n, atol=1e-12)
+
+
+def test_closed_squeeze_python_floats_match_numpy_form():
+    """The Python-float squeeze test decides as the numpy form over random contact sets
+    (opposed, parallel and zero normals, partial masks), except within 1e-12 N of the
+    threshold, where the two sums' orders may round either way."""
+    from tacdexgrasp.control.force_pid import (
+        SQUEEZE_CLOSED,
+        _closed_squeeze,
+        _closed_squeeze_reference,
+    )
+
+    rng = np.random.default_rng(7)
+    decided = {True: 0, False: 0}
+    for trial in range(3000):
+        m = int(rng.integers(1, 6))
+        normals = rng.normal(size=(m, 3))
+        if trial % 3 == 0:
+            normals[1:] = -normals[0] + 0.2 * rng.normal(size=(m - 1, 3))  # opposed pads
+        if trial % 97 == 0:
+            normals[0] = 0.0  # a zero normal: no direction
+        measured = rng.normal(size=(m, 3)) * rng.uniform(0.1, 3.0)
+        act = rng.random(m) < 0.8
+        for nrm in (normals, None):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                want = _closed_squeeze_reference(nrm, measured, act)
+            got = _closed_squeeze(nrm, measured, act)
+            if got != want:  # only at the threshold itself
+                f = measured[act]
+                if nrm is not None:
+                    n = nrm[act] / np.linalg.norm(nrm[act], axis=1, keepdims=True)
+                    f = np.sum(f * n, axis=1, keepdims=True) * n
+                total = np.linalg.norm(f, axis=1).sum()
+                assert abs(np.linalg.norm(f.sum(axis=0)) - SQUEEZE_CLOSED * total) < 1e-12
+            decided[want] += 1
+    assert decided[True] > 300 and decided[False] > 300  # both outcomes exercised

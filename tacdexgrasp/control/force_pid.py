@@ -122,7 +122,43 @@ normals) for which they count as squeezing each other (module doc)."""
 
 
 def _closed_squeeze(normals: np.ndarray | None, measured: np.ndarray, act: np.ndarray) -> bool:
-    """Whether the active contacts squeeze each other (module doc)."""
+    """Whether the active contacts squeeze each other (module doc), in Python floats (a few
+    rows: cheaper than numpy's calls; the sums run in another order than numpy's, so a
+    decision can differ from `_closed_squeeze_reference` only where |net| is within about
+    1e-16 of SQUEEZE_CLOSED * total, tests/test_force_pid.py)."""
+    rows = [i for i, on in enumerate(act.tolist()) if on]
+    if len(rows) < 2:
+        return False  # one contact never squeezes itself
+    forces = measured.tolist()
+    if normals is None:
+        parts = [forces[i] for i in rows]
+    else:
+        every = normals.tolist()
+        units = []
+        for i in rows:
+            n0, n1, n2 = every[i]
+            size = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+            units.append((n0 / size, n1 / size, n2 / size) if size > 0.0 else _NAN3)
+        if not any(a0 * b0 + a1 * b1 + a2 * b2 < 0.0
+                   for k, (a0, a1, a2) in enumerate(units) for b0, b1, b2 in units[k + 1:]):
+            return False  # no pair of normals more than 90 deg apart
+        parts = []
+        for i, (n0, n1, n2) in zip(rows, units, strict=True):
+            f0, f1, f2 = forces[i]
+            fn = f0 * n0 + f1 * n1 + f2 * n2  # the measured normal force [N]
+            parts.append((fn * n0, fn * n1, fn * n2))
+    total = math.fsum(math.sqrt(x * x + y * y + z * z) for x, y, z in parts)
+    net = math.sqrt(sum(x for x, _, _ in parts) ** 2 + sum(y for _, y, _ in parts) ** 2
+                    + sum(z for _, _, z in parts) ** 2)
+    return total > 0.0 and net <= SQUEEZE_CLOSED * total
+
+
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
+def _closed_squeeze_reference(normals: np.ndarray | None, measured: np.ndarray,
+                              act: np.ndarray) -> bool:
+    """`_closed_squeeze` in numpy (the form it replaced; kept for the tests)."""
     every = bool(act.all())
     if not every and np.count_nonzero(act) < 2:
         return False

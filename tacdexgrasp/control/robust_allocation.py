@@ -134,8 +134,9 @@ class RobustAllocation:
                        estimate: Estimate | None = None) -> tuple[str, ...]:
         r = self.robust
         cset = obs.contacts
-        # B^T f per contact, as each Contact.force_local computes it (a stacked matmul)
-        local = (cset.bases.transpose(0, 2, 1) @ cset.forces_world[:, :, None])[:, :, 0]
+        # B^T f per contact: the contact set's, which the estimators computed this tick (its
+        # einsum's sums may differ from a matmul's in the last bit: about 1e-16 N)
+        local = cset.forces_local
         normal = local[:, 0].tolist()
         tangential = np.hypot(local[:, 1], local[:, 2]).tolist()
         slipping = []

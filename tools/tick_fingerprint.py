@@ -10,7 +10,8 @@ its own unit, the flags identical, and the largest target force difference [N]).
 
     PYTHONPATH=$PWD python3 tools/tick_fingerprint.py --save /tmp/ticks_before.npz
     PYTHONPATH=$PWD python3 tools/tick_fingerprint.py --compare /tmp/ticks_before.npz
-    PYTHONPATH=$PWD python3 tools/tick_fingerprint.py --compare /tmp/ticks_before.npz --tolerance 1e-9
+    PYTHONPATH=$PWD python3 tools/tick_fingerprint.py --compare /tmp/ticks_before.npz \
+        --tolerance 1e-9
 """
 
 from __future__ import annotations

@@ -60,6 +60,7 @@ from tacdexgrasp.control.exact_ops import norm as _norm
 from tacdexgrasp.control.exact_ops import pinv as _pinv
 from tacdexgrasp.control.exact_ops import row_norms as _row_norms
 from tacdexgrasp.control.once import once
+from tacdexgrasp.control.sym3 import pinv_psd3
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,7 +184,11 @@ def _internal_part(err: np.ndarray, unit: np.ndarray | None, act: np.ndarray) ->
         proj = unit[:, :, None] * unit[:, None, :]
     if not act.all():
         proj = proj * act[:, None, None]  # (times 1.0 where active: the same values)
-    net = _pinv(proj.sum(axis=0), NET_FORCE_RCOND) @ err.sum(axis=0)  # np.linalg.pinv
+    total = proj.sum(axis=0)
+    inverse = pinv_psd3(total, NET_FORCE_RCOND)  # np.linalg.pinv within 1e-13 / lambda_1
+    if inverse is None:  # two directions kept, or a singular value at the cutoff
+        inverse = _pinv(total, NET_FORCE_RCOND)  # np.linalg.pinv, exactly
+    net = inverse @ err.sum(axis=0)
     return np.einsum("mij,mj->mi", proj, err - net)
 
 

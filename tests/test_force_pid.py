@@ -415,3 +415,33 @@ def test_closed_squeeze_python_floats_match_numpy_form():
                 assert abs(np.linalg.norm(f.sum(axis=0)) - SQUEEZE_CLOSED * total) < 1e-12
             decided[want] += 1
     assert decided[True] > 300 and decided[False] > 300  # both outcomes exercised
+
+
+def test_internal_part_closed_form_within_1e_12_of_svd(monkeypatch):
+    """The net-force removal with the closed-form pseudo-inverse gives the SVD's errors to
+    within 1e-12 N, over pinches (one direction kept) and spread grasps (all three), with
+    and without normals and partial masks; the sum of what is left is the SVD's."""
+    from tacdexgrasp.control import force_pid
+
+    rng = np.random.default_rng(11)
+    worst, closed = 0.0, 0
+    for trial in range(600):
+        m = int(rng.integers(2, 6))
+        spread = 0.05 if trial % 2 else 1.0
+        n = np.array([0.0, 0.0, 1.0]) + spread * rng.normal(size=(m, 3))
+        n[::2] *= -1.0
+        unit = n / np.linalg.norm(n, axis=1, keepdims=True)
+        err = rng.normal(size=(m, 3)) * 2.0
+        act = rng.random(m) < 0.85
+        for u in (unit, None):
+            got = force_pid._internal_part(err, u, act)
+            with monkeypatch.context() as mp:
+                mp.setattr(force_pid, "pinv_psd3", lambda a, rcond: None)  # the SVD's path
+                want = force_pid._internal_part(err, u, act)
+            worst = max(worst, float(np.max(np.abs(got - want))))
+            closed += force_pid.pinv_psd3(
+                (np.broadcast_to(np.eye(3), (m, 3, 3)) if u is None else
+                 u[:, :, None] * u[:, None, :] * act[:, None, None]).sum(axis=0), 0.1,
+            ) is not None
+    assert worst <= 1e-12
+    assert closed > 600  # most cases took the closed form

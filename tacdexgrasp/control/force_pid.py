@@ -112,6 +112,18 @@ def _is_bool_vector(value) -> bool:
     return type(value) is np.ndarray and value.dtype == np.bool_ and value.ndim == 1
 
 
+def _all_active(m: int) -> np.ndarray:
+    """(m,) bool, all True, read-only (one array per m, shared by the ticks)."""
+    mask = _ALL_ACTIVE.get(m)
+    if mask is None:
+        mask = _ALL_ACTIVE[m] = np.ones(m, dtype=bool)
+        mask.flags.writeable = False
+    return mask
+
+
+_ALL_ACTIVE: dict[int, np.ndarray] = {}
+
+
 NET_FORCE_RCOND = 0.1
 """Directions in which the contacts' projections sum to less than this fraction of the
 largest are left out of the net force (a pinch has no normal component along its faces)."""
@@ -369,7 +381,7 @@ class ForcePID:
         m = ft.shape[0]
         fr = self._shaped(f_real, (m, 3), "f_real")
         J = self._shaped(jacobian, (3 * m, n), "jacobian")
-        act = np.ones(m, dtype=bool)
+        act = _all_active(m)
         if active is not None:
             act = active if _is_bool_vector(active) else np.asarray(active).astype(bool).reshape(-1)
             if act.shape != (m,):

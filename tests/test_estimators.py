@@ -235,3 +235,18 @@ def test_resize_keeps_the_most_recent_samples():
     assert weight.n_samples == 3 and weight.mass == pytest.approx(0.3)
     with pytest.raises(ValueError):
         weight.resize(0)
+
+
+def test_friction_largest_is_the_window_samples_max():
+    """`largest()` (read by the robust estimator's mu~ every tick) is samples.max() as the
+    window fills, slides past an old maximum and is reset."""
+    rng = np.random.default_rng(4)
+    est = FrictionEstimator(window=12, **FRICTION)
+    assert est.largest() is None
+    for k in range(60):
+        ratio = 0.9 if k == 5 else rng.uniform(0.1, 0.6)  # the peak leaves the window
+        est.update(contacts_with_ratio(rng, ratio, noise=0.01))
+        assert est.largest() == est.samples.max()
+    assert est.largest() < 0.8
+    est.reset()
+    assert est.largest() is None

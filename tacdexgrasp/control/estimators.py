@@ -105,6 +105,11 @@ class _WindowEstimator:
         """The accepted observations in the window, oldest first."""
         return np.fromiter(self._obs, float, len(self._obs))
 
+    def largest(self) -> float | None:
+        """The largest accepted observation in the window (None: none), as samples.max()
+        (the observations are finite: Python's max of them is numpy's), without the copy."""
+        return max(self._obs) if self._obs else None
+
 
 class FrictionEstimator(_WindowEstimator):
     """mu~ = max(mu_init, max over the last `window` observations of mu^).

@@ -123,13 +123,15 @@ class RobustEstimator:
     def mu(self) -> float:
         """mu~: the window quantile of averaged observations, at least mu_floor (mu_init
         before the first observation)."""
-        samples = self.friction.samples
-        if samples.size == 0:
-            return self.params.mu_init
         r = self.robust
         if r.mu_quantile == 1.0:  # np.quantile's value at 1.0, without its cost
-            seen = float(samples.max())
+            seen = self.friction.largest()
+            if seen is None:
+                return self.params.mu_init
         else:
+            samples = self.friction.samples
+            if samples.size == 0:
+                return self.params.mu_init
             seen = float(np.quantile(samples, r.mu_quantile))
         if r.friction_probe and self.probe.learned is not None:
             seen = max(seen, self.probe.learned)

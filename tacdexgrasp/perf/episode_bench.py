@@ -11,6 +11,7 @@ writes them; `--compare FILE` checks them against a file written before).
 
     python -m tacdexgrasp.perf.episode_bench [--rigs realistic ideal] [--seeds 0 1]
         [--objects apple white_box soft_toy bottle] [--method robust] [--repeat N] [--profile]
+        [--friction-model damping|frictionloss]
 """
 
 from __future__ import annotations
@@ -93,9 +94,11 @@ def run_episode(job, repeat: int = 1) -> tuple[dict, float, float]:
 
 
 def run(objects=OBJECTS, seeds=SEEDS, rigs=RIGS, method: str = "robust",
-        scenario: str = "transport", stream=sys.stdout, repeat: int = 1) -> dict:  # fmt: skip
+        scenario: str = "transport", stream=sys.stdout, repeat: int = 1,
+        servo=None) -> dict:  # fmt: skip
     """Run every (rig, object, seed) episode (`repeat` times each, see `run_episode`);
-    print and return the costs and fingerprints."""
+    print and return the costs and fingerprints. servo: the rigs' servo configuration
+    (None: each rig kind's own)."""
     from tacdexgrasp.evaluation.bench import Job
 
     out: dict = {"rigs": {}, "fingerprints": []}
@@ -103,7 +106,7 @@ def run(objects=OBJECTS, seeds=SEEDS, rigs=RIGS, method: str = "robust",
         cpu_total = sim_total = 0.0
         for obj in objects:
             for seed in seeds:
-                fp, cpu, sim = run_episode(Job(obj, method, seed, scenario, rig=rig), repeat)
+                fp, cpu, sim = run_episode(Job(obj, method, seed, scenario, rig=rig, servo=servo), repeat)
                 cpu_total += cpu
                 sim_total += sim
                 out["fingerprints"].append(fp)
@@ -163,9 +166,16 @@ def main(argv=None) -> int:
     ap.add_argument("--tolerance", type=float, default=0.0,
                     help="numbers may differ by this much in --compare (the trace digest is "
                          "then skipped)")  # fmt: skip
+    ap.add_argument("--friction-model", choices=["damping", "frictionloss"],
+                    help="the realistic rig's XC330Config.friction_model (default its own)")
     args = ap.parse_args(argv)
+    servo = None
+    if args.friction_model:
+        from tacdexgrasp.sim.xc330 import XC330Config
+
+        servo = XC330Config(friction_model=args.friction_model)
     kwargs = dict(objects=args.objects, seeds=args.seeds, rigs=args.rigs, method=args.method,
-                  scenario=args.scenario, repeat=args.repeat)  # fmt: skip
+                  scenario=args.scenario, repeat=args.repeat, servo=servo)  # fmt: skip
     if args.profile:
         profiler = cProfile.Profile()
         profiler.enable()

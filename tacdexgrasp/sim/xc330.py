@@ -62,6 +62,10 @@ CURRENT_UNIT = 1.34e-3
 MAX_GOAL_CURRENT = FULL_HAND_CURRENT
 """Largest goal current the LEAP hand's README allows [A]."""
 
+FRICTION_MODELS = ("damping", "frictionloss")
+"""XC330Config.friction_model: the gear's static friction as a per-step damping (reference)
+or as MuJoCo's frictionloss."""
+
 
 @dataclass(frozen=True)
 class XC330Config:
@@ -82,6 +86,13 @@ class XC330Config:
         XH430's is 0.25 deg and users report more than the figure in practice: 0.5 deg.
     armature [kg*m^2]: rotor and gears reflected to the joint (as the ideal rig; a 0.1 g*cm^2
         rotor times 288.35^2 is ~1e-3, the same order).
+    friction_model: how the static friction acts on an engaged joint. "damping" (the
+        reference, the default): a damping static / hypot(qd, v_creep) that XC330Drive sets
+        every step; "frictionloss": MuJoCo's own dry friction (`dof_frictionloss` = static,
+        a constraint row per joint, soft by `friction_solref`), nothing per step in Python.
+        docs/speed.md gives what each costs and how far they differ.
+    friction_solref: (timeconst [s], dampratio) of the frictionloss rows ("frictionloss"
+        only; MuJoCo's default is (0.02, 1), which lets a held joint creep).
     """
 
     p_gain: int = 600
@@ -93,8 +104,15 @@ class XC330Config:
     viscous_friction: float = 2e-3
     backlash: float = np.deg2rad(0.5)
     armature: float = 2e-3
+    friction_model: str = "damping"
+    friction_solref: tuple[float, float] = (0.002, 1.0)
 
     def __post_init__(self) -> None:
+        if self.friction_model not in FRICTION_MODELS:
+            raise ValueError(
+                f"XC330Config.friction_model must be one of {FRICTION_MODELS}, "
+                f"got {self.friction_model!r}"
+            )
         for name in ("p_gain", "d_gain"):
             value = getattr(self, name)
             if not (isinstance(value, int | np.integer) and 0 <= value <= 16383):
@@ -242,7 +260,14 @@ class XC330Drive:
         self._act = slice(int(act[0]), int(act[0]) + N_JOINTS) if contiguous else act
         self._act_ids = act
         self.dt = float(model.opt.timestep)
-        model.dof_frictionloss[self._vadr] = 0.0
+        self.native_friction = config.friction_model == "frictionloss"
+        """The static friction is MuJoCo's frictionloss (nothing per step in Python)."""
+        if self.native_friction:
+            model.dof_frictionloss[self._vadr] = draw.static_friction
+            model.dof_solref[self._vadr] = config.friction_solref
+            self.actuate = self._check_faces
+        else:
+            model.dof_frictionloss[self._vadr] = 0.0
         model.dof_damping[self._vadr] = draw.viscous_friction
         self._damping = model.dof_damping
         dofs = _slice_if_contiguous(self._vadr)
@@ -379,6 +404,10 @@ class XC330Drive:
             self._damping[self._vadr] = b
         else:
             np.add(b, self._viscous, out=self._joint_damping)
+        self._check_faces()
+
+    def _check_faces(self) -> None:
+        """Before a physics step: check the faces (all of `actuate` with the friction native)."""
         force = self._joint_force
         x = np.multiply(self.face, self._force[self._act] if force is None else force, out=self._x)
         # face * force + static >= 0, exactly (a sum of two doubles rounds to a number >= 0

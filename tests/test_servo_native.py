@@ -108,9 +108,9 @@ def test_a_position_step_matches_the_reference():
 
 def test_a_load_torque_deflects_the_joints_as_the_reference():
     """A +-0.1 N*m load ramp (0.5 s a quarter, about three of the P-D loop's kd / kp time
-    constants): the deflection swing between the two peaks within 3% on every joint, the deflection at every
-    instant within 0.5 deg (the reference creeps under a load below its static friction,
-    frictionloss holds)."""
+    constants): the deflection swing between the two peaks within 3% on every joint, the
+    deflection at every instant within 0.5 deg (the reference creeps under a load below its
+    static friction, frictionloss holds)."""
     ramp, ref = _load_response(REFERENCE)
     _, nat = _load_response(NATIVE)
     n = len(ramp)

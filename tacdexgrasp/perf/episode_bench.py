@@ -106,7 +106,8 @@ def run(objects=OBJECTS, seeds=SEEDS, rigs=RIGS, method: str = "robust",
         cpu_total = sim_total = 0.0
         for obj in objects:
             for seed in seeds:
-                fp, cpu, sim = run_episode(Job(obj, method, seed, scenario, rig=rig, servo=servo), repeat)
+                job = Job(obj, method, seed, scenario, rig=rig, servo=servo)
+                fp, cpu, sim = run_episode(job, repeat)
                 cpu_total += cpu
                 sim_total += sim
                 out["fingerprints"].append(fp)

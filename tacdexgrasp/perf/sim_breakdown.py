@@ -3,17 +3,18 @@
 Runs one bench episode (`evaluation.bench.Job`, as `perf.episode_bench` runs it) with a
 timer (`time.perf_counter_ns`, about 0.1 us a call) around each part: MuJoCo's `mj_step`,
 the servo firmware step (`XC330Drive.actuate`), the bus events (`DynamixelBus.service`), the
-tactile synthesis and frame (`sensors.sample`, of it `taxel_forces`), the stepping loop's
-own Python (`SimRig._run_blocks` less what it calls), and per tick the observation (sensor
-health, kinematics, contacts), the controller (the stage logic: the method's tick), the tick
-record (`TickRecord.from_tick`), the metrics and the truth they read; `outside` is the rest
-(the prediction, set-up and result, the wrappers' own cost). The episode runs
-`repeat` times (the same numbers each time); each part's figure is the least of the runs
-(other processes on a loaded machine only ever add). Wall time, so read it on a quiet
-machine.
+wrist mount's poses (`SimWrist.mount_plan`), the tactile synthesis and frame
+(`sensors.sample`, of it `taxel_forces`), the stepping loop's own Python
+(`SimRig._run_blocks` less what it calls: the per-step loop, the bus-event checks, the
+mount writes), and per tick the observation (sensor health, kinematics, contacts), the
+controller (the stage logic: the method's tick), the tick record (`TickRecord.from_tick`),
+the metrics and the truth they read; `outside` is the rest (the prediction, set-up and
+result, the wrappers' own cost). The episode runs `repeat` times (the same numbers each
+time); each part's figure is the least of the runs (other processes on a loaded machine
+only ever add). Wall time, so read it on a quiet machine.
 
     python -m tacdexgrasp.perf.sim_breakdown [--object bottle] [--seed 0] [--rig realistic]
-        [--repeat 3] [--json]
+        [--repeat 3] [--friction-model damping|frictionloss] [--json]
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ PARTS = (
     ("mj_step", "step"),
     ("actuate", "step"),
     ("bus", "step"),
+    ("mount", "step"),
     ("tactile_sample", "frame"),
     ("taxel_forces", "synthesis"),
     ("step_loop", "step"),
@@ -75,7 +77,8 @@ def _instrument(episode, timers: _Timers) -> None:
     if drive is not None:
         drive.actuate = timers.wrap("actuate", drive.actuate)
         hand.bus.service = timers.wrap("bus", hand.bus.service)
-        rig._actuate = timers.wrap("actuate_outer", hand.actuate)
+    wrist = rig.wrist
+    wrist.mount_plan = timers.wrap("mount", wrist.mount_plan)
     sensors = rig.sensors
     sensors.sample = timers.wrap("tactile_sample", sensors.sample)
     sensors.synth.taxel_forces = timers.wrap("taxel_forces", sensors.synth.taxel_forces)
@@ -139,11 +142,13 @@ def run_breakdown(obj: str = "bottle", seed: int = 0, rig: str = "realistic",
         total_best = total if total_best is None else min(total_best, total)
     ns = defaultdict(int, best)
     # exclusive figures: each part less what it calls
-    loop = ns["run_blocks"] - ns["mj_step"] - ns["actuate_outer"] - ns["tactile_sample"]
+    calls = ns["mj_step"] + ns["actuate"] + ns["bus"] + ns["tactile_sample"] + ns["mount"]
+    loop = ns["run_blocks"] - calls
     parts_ns = {
         "mj_step": ns["mj_step"],
         "actuate": ns["actuate"],
-        "bus": ns["actuate_outer"] - ns["actuate"],  # BusHand.actuate: bus check + service
+        "bus": ns["bus"],
+        "mount": ns["mount"],
         "tactile_sample": ns["tactile_sample"] - ns["taxel_forces"],
         "taxel_forces": ns["taxel_forces"],
         "step_loop": loop,
@@ -151,7 +156,7 @@ def run_breakdown(obj: str = "bottle", seed: int = 0, rig: str = "realistic",
         "controller": ns["controller"],
         "guard_command": ns["guard"] + ns["command"],
         "record": ns["record"],
-        "metrics": ns["metrics"] - ns["truth"],
+        "metrics": ns["metrics"],  # the truth it is given is read before it
         "truth": ns["truth"],
     }
     tick_parts = ("observe", "controller", "guard_command", "record", "metrics", "truth")

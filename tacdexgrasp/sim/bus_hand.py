@@ -68,6 +68,11 @@ class BusHand(SimHand):
             bus.service(time)
         self.drive.actuate()
 
+    def servo_parts(self):
+        """(bus, firmware step): the rig's stepping loop runs `actuate(t)` inline with them,
+        `bus.service(t)` when t + 1e-9 >= bus.next_event, then the step (no arguments)."""
+        return self.bus, self.drive.actuate
+
     def set_configuration(self, q) -> None:
         """Teleport the joints so that the encoders read q, and hold it (scene setup only)."""
         q = np.clip(np.asarray(q, float), self.lower, self.upper)

@@ -35,6 +35,9 @@ _GRAVITY_VECTOR.flags.writeable = False
 
 _SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
+_BUS_EPS = 1e-9
+"""Tolerance [s] on the bus's event times, as `BusHand.actuate` checks them."""
+
 PER_STEP = "per step"
 """`SimWrist.mount_plan` for a trajectory that must be asked at each step."""
 
@@ -256,6 +259,7 @@ class SimRig(RigCapabilities):
         )
         self.hand = self._make_hand()
         self._actuate = getattr(self.hand, "actuate", None)
+        self._servo_parts = getattr(self.hand, "servo_parts", None)
         self.wrist = SimWrist(self, wrist_pose)
         self.sensors = self._make_sensors(seed)
         self.camera = SimCamera(self)
@@ -337,6 +341,9 @@ class SimRig(RigCapabilities):
         opt = m.opt
         sensors, wrist, actuate = self.sensors, self.wrist, self._actuate
         step = mujoco.mj_step
+        # a hand with servo parts: what its actuate(t) does, inline (one call less a step)
+        parts = self._servo_parts() if self._servo_parts is not None else None
+        bus, servo_step = parts if parts is not None else (None, None)
         dt = opt.timestep
         mount_pos = d.mocap_pos[wrist._mocap]
         mount_quat = d.mocap_quat[wrist._mocap]
@@ -378,12 +385,31 @@ class SimRig(RigCapabilities):
                         quat = quats[j]
                         if quat is not None:
                             mount_quat[:] = quat
-                        if actuate is not None:
-                            actuate(times[j])  # d.time, bit for bit
+                        if bus is not None:
+                            t = times[j]  # d.time, bit for bit
+                            if t + _BUS_EPS >= bus.next_event:
+                                bus.service(t)
+                            servo_step()
+                        elif actuate is not None:
+                            actuate(times[j])
                         if j == last:
                             opt.disableflags = flags
                         step(m, d)
-                if actuate is not None:
+                if bus is not None:
+                    for j in range(moved, last):
+                        t = times[j]
+                        if t + _BUS_EPS >= bus.next_event:
+                            bus.service(t)
+                        servo_step()
+                        step(m, d)
+                    if moved < k:
+                        t = times[last]
+                        if t + _BUS_EPS >= bus.next_event:
+                            bus.service(t)
+                        servo_step()
+                        opt.disableflags = flags
+                        step(m, d)
+                elif actuate is not None:
                     for j in range(moved, k):
                         actuate(times[j])
                         if j == last:

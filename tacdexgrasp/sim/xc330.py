@@ -217,6 +217,15 @@ def _slice_if_contiguous(index: np.ndarray) -> slice | np.ndarray:
     return index
 
 
+def _block_of(index: np.ndarray) -> tuple[slice, np.ndarray] | None:
+    """(block, order) when `index` holds a run of consecutive numbers in any order:
+    index[order] is block's run, so a per-joint array a[order] is in the block's order (a
+    view of the block then stands for a gather or scatter with `index`). None otherwise."""
+    order = np.argsort(index, kind="stable")
+    block = _slice_if_contiguous(np.asarray(index)[order])
+    return (block, order) if isinstance(block, slice) else None
+
+
 class XC330Drive:
     """The 16 servos' firmware registers and gear trains on a compiled model (vectorised).
 
@@ -270,10 +279,16 @@ class XC330Drive:
             model.dof_frictionloss[self._vadr] = 0.0
         model.dof_damping[self._vadr] = draw.viscous_friction
         self._damping = model.dof_damping
-        dofs = _slice_if_contiguous(self._vadr)
-        self._joint_damping = model.dof_damping[dofs] if isinstance(dofs, slice) else None
-        """The joints' damping as a view of the model's (None: not contiguous)."""
+        self._dofs = _block_of(self._vadr)
+        """(slice, order): the joints' dofs are a block of the model's in another order (the
+        kinematic tree's): the every-step friction runs on views of that block, on per-joint
+        values put in its order (the same operations element by element). None: not a block."""
+        dof_order = self._dofs[1] if self._dofs is not None else np.arange(N_JOINTS)
+        self._joint_damping = model.dof_damping[self._dofs[0]] if self._dofs else None
+        """The joints' damping as a view of the model's, in dof order (None: not a block)."""
         self._viscous = np.asarray(draw.viscous_friction, float)
+        self._viscous_dof = self._viscous[dof_order]
+        self._static_dof = np.asarray(draw.static_friction, float)[dof_order]
         self._creep = np.full(N_JOINTS, self.CREEP_SPEED)
         self._b = np.empty(N_JOINTS)
         self._x = np.empty(N_JOINTS)
@@ -328,8 +343,8 @@ class XC330Drive:
         self._qpos, self._qvel, self._qacc = data.qpos, data.qvel, data.qacc
         self._force = data.actuator_force
         # views for the every-step code (None where the joints are not contiguous)
-        dofs = _slice_if_contiguous(self._vadr)
-        self._joint_qvel = data.qvel[dofs] if isinstance(dofs, slice) else None
+        self._joint_qvel = data.qvel[self._dofs[0]] if self._dofs else None
+        """The joints' velocities as a view, in dof order (None: not a block)."""
         self._joint_force = self._force[self._act] if isinstance(self._act, slice) else None
         full = np.zeros((self._model.nv, self._model.nv))
         mujoco.mj_fullM(self._model, data, full)
@@ -397,14 +412,23 @@ class XC330Drive:
         # gear friction: Coulomb above the creep speed, a stiff damping below (implicit);
         # hypot(qd, v_creep) is a smooth max(|qd|, v_creep)
         qvel = self._joint_qvel
-        b = np.hypot(self._qvel[self._vadr] if qvel is None else qvel, self._creep, out=self._b)
-        np.divide(self._static, b, out=b)
-        if self._joint_damping is None:
+        if qvel is None:
+            b = np.hypot(self._qvel[self._vadr], self._creep, out=self._b)
+            np.divide(self._static, b, out=b)
             b += self._viscous
             self._damping[self._vadr] = b
-        else:
-            np.add(b, self._viscous, out=self._joint_damping)
-        self._check_faces()
+        else:  # on views in dof order: no gather, no scatter
+            b = np.hypot(qvel, self._creep, out=self._b)
+            np.divide(self._static_dof, b, out=b)
+            np.add(b, self._viscous_dof, out=self._joint_damping)
+        force = self._joint_force  # the faces, as _check_faces (inline: one call less)
+        x = np.multiply(self.face, self._force[self._act] if force is None else force, out=self._x)
+        if np.count_nonzero(np.greater_equal(x, self._neg_static, out=self._pushed)) < N_JOINTS:
+            self._backlash()
+        elif self._parked:
+            self._tick += 1
+            if self._tick >= self.PARKED_CHECK:
+                self._unpark()
 
     def _check_faces(self) -> None:
         """Before a physics step: check the faces (all of `actuate` with the friction native)."""

@@ -129,7 +129,9 @@ class TickRecord:
             for k, f in enumerate(FINGERS):
                 pad = raw_frame.pads.get(f)
                 if pad is not None and pad.taxel_forces.shape == taxels[k].shape:
-                    taxels[k] = np.nan_to_num(pad.taxel_forces, nan=0.0, posinf=0.0, neginf=0.0)
+                    taxels[k] = pad.taxel_forces
+            if not np.isfinite(taxels).all():  # non-finite as 0, all pads in one pass
+                np.nan_to_num(taxels, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
         if obs is not None:
             for c in obs.contacts.contacts:
                 k = FINGERS.index(c.finger)
@@ -169,7 +171,7 @@ class TickRecord:
             mu_est=report.mu,
             mass_est=report.mass,
             gravity_est=np.asarray(report.gravity_support, float),
-            mu_true=truth.object_friction() if truth else np.nan,
+            mu_true=mu_true,
             mass_true=truth.object_mass() if truth else np.nan,
             solver_status=report.solver_status,
             solve_time_s=report.solve_time_s,

@@ -83,6 +83,14 @@ def min_jerk(s: float) -> float:
     return min(max(s**3 * (10 - 15 * s + 6 * s * s), 0.0), 1.0)
 
 
+def _min_jerk_exact(s: float) -> float:
+    """min_jerk(s), the same operations with the clamps as comparisons (no min/max calls:
+    `Waypoints.sample` takes it at every physics step)."""
+    s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+    v = s**3 * (10 - 15 * s + 6 * s * s)
+    return 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
+
+
 
 
 class Waypoints(Trajectory):
@@ -129,6 +137,19 @@ class Waypoints(Trajectory):
             segments = [self._segment(min(max(t, 0.0), duration)) for t in ts]
         else:
             segments = segments[:1] * len(ts)  # increasing times: all in that segment
+        if segments[0] == segments[-1]:
+            i = segments[0]
+            t0, span = times[i], times[i + 1] - times[i]
+            if 0.0 <= ts[0] and ts[-1] <= duration:  # increasing times: no clamp changes any
+                s = [_min_jerk_exact((t - t0) / span) for t in ts]
+            else:
+                s = [_min_jerk_exact((min(max(t, 0.0), duration) - t0) / span) for t in ts]
+            positions = self._starts[i] + np.array(s)[:, None] * self._steps[i]
+            if self._same_rotation[i]:
+                return positions, [self.poses[i].rotation] * len(ts)
+            return positions, [
+                self.poses[i].rotation @ rotation_exp(x * self._relative[i]) for x in s
+            ]
         s = [
             min_jerk((min(max(t, 0.0), duration) - times[i]) / (times[i + 1] - times[i]))
             for t, i in zip(ts, segments, strict=True)

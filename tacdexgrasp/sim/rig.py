@@ -8,6 +8,7 @@ ground truth; disturbances (mass, pushes, friction) act on the object.
 from __future__ import annotations
 
 import logging
+from bisect import bisect_left
 
 import mujoco
 import numpy as np
@@ -170,13 +171,12 @@ class SimWrist:
         the quaternion is the previous step's."""
         if self._at_end:
             return None
-        rel = [t - self._t0 for t in times]
+        t0 = self._t0
+        rel = [t - t0 for t in times]
         duration = self._trajectory.duration
         count = len(rel)
-        for j, r in enumerate(rel):
-            if not r < duration:  # the last write, at the first step no longer busy
-                count = j + 1
-                break
+        if not rel[-1] < duration:  # the last write, at the first step no longer busy
+            count = bisect_left(rel, duration) + 1  # increasing times: the first r >= it
         sampled = self._trajectory.sample(rel[:count])
         if sampled is None:
             return PER_STEP

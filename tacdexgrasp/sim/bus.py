@@ -37,8 +37,10 @@ WRITE_LATENCY = 94 * _WIRE_BYTE + 1e-3
 READ_LATENCY = (30 + 16 * 21) * _WIRE_BYTE + 16 * 250e-6 + 1e-3
 """Sync read of 16 x 10 bytes, 16 return delays of 250 us, USB latency timer 1 ms [s]."""
 
-_EPS = 1e-9
-"""Tolerance on event times [s] (physics time accumulates 1 ms steps)."""
+EVENT_TOLERANCE = 1e-9
+"""Tolerance on event times [s] (physics time accumulates 1 ms steps): an event at time e is
+due at t when t + EVENT_TOLERANCE >= e."""
+_EPS = EVENT_TOLERANCE
 
 
 @dataclass(frozen=True)

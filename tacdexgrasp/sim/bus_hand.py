@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from tacdexgrasp.core.types import JointState
-from tacdexgrasp.sim.bus import BusConfig, DynamixelBus
+from tacdexgrasp.sim.bus import EVENT_TOLERANCE, BusConfig, DynamixelBus
 from tacdexgrasp.sim.rig import SimHand
 from tacdexgrasp.sim.xc330 import (
     CURRENT_UNIT,
@@ -64,13 +64,14 @@ class BusHand(SimHand):
     def actuate(self, time: float) -> None:
         """Run the bus events due at `time` [s], then one firmware step (called each step)."""
         bus = self.bus
-        if time + 1e-9 >= bus.next_event:
+        if time + EVENT_TOLERANCE >= bus.next_event:
             bus.service(time)
         self.drive.actuate()
 
     def servo_parts(self):
         """(bus, firmware step): the rig's stepping loop runs `actuate(t)` inline with them,
-        `bus.service(t)` when t + 1e-9 >= bus.next_event, then the step (no arguments)."""
+        `bus.service(t)` when t + EVENT_TOLERANCE >= bus.next_event, then the step (no
+        arguments)."""
         return self.bus, self.drive.actuate
 
     def set_configuration(self, q) -> None:

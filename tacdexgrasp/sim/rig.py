@@ -18,6 +18,7 @@ from tacdexgrasp.core.trajectories import Hold, Pose, Trajectory, Waypoints
 from tacdexgrasp.core.types import GRAVITY, JointState, TactileFrame, WristState
 from tacdexgrasp.hand.leap_hand import JOINT_NAMES, N_JOINTS
 from tacdexgrasp.objects import ObjectSpec, get_object
+from tacdexgrasp.sim.bus import EVENT_TOLERANCE
 from tacdexgrasp.sim.camera import SimCamera
 from tacdexgrasp.sim.object_builder import add_object
 from tacdexgrasp.sim.object_state import ObjectHandle
@@ -35,9 +36,6 @@ _GRAVITY_VECTOR = np.array([0.0, 0.0, GRAVITY])
 _GRAVITY_VECTOR.flags.writeable = False
 
 _SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-
-_BUS_EPS = 1e-9
-"""Tolerance [s] on the bus's event times, as `BusHand.actuate` checks them."""
 
 PER_STEP = "per step"
 """`SimWrist.mount_plan` for a trajectory that must be asked at each step."""
@@ -387,7 +385,7 @@ class SimRig(RigCapabilities):
                             mount_quat[:] = quat
                         if bus is not None:
                             t = times[j]  # d.time, bit for bit
-                            if t + _BUS_EPS >= bus.next_event:
+                            if t + EVENT_TOLERANCE >= bus.next_event:
                                 bus.service(t)
                             servo_step()
                         elif actuate is not None:
@@ -398,13 +396,13 @@ class SimRig(RigCapabilities):
                 if bus is not None:
                     for j in range(moved, last):
                         t = times[j]
-                        if t + _BUS_EPS >= bus.next_event:
+                        if t + EVENT_TOLERANCE >= bus.next_event:
                             bus.service(t)
                         servo_step()
                         step(m, d)
                     if moved < k:
                         t = times[last]
-                        if t + _BUS_EPS >= bus.next_event:
+                        if t + EVENT_TOLERANCE >= bus.next_event:
                             bus.service(t)
                         servo_step()
                         opt.disableflags = flags

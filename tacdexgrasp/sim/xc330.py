@@ -8,11 +8,14 @@ servo's zero offset, i.e. on what its encoder measures). Python (`XC330Drive`, v
 keeps what is not linear: the Goal Position register (whole encoder units), the zero offsets,
 and backlash, a gap between motor and link. Gear friction is on the joints, as a damping that
 MuJoCo integrates implicitly, set every step to (static friction) / hypot(qd, v_creep) plus
-the viscous friction: Coulomb friction above v_creep, a stiff hold below it (MuJoCo's
-`frictionloss` constraint rows would do the same but tripled the solver's iterations). The D
-term acts on the velocity (a goal
-step's one-sample derivative kick, clipped by the goal current, is left out), and the
-encoder's rounding inside the loop (+-0.5 unit, against a 7-unit friction deadband) too.
+the viscous friction: Coulomb friction above v_creep, a stiff hold below it. MuJoCo's own
+dry friction (`frictionloss`, `XC330Config(friction_model="frictionloss")`) matches it within
+the tolerances of tests/test_servo_native.py but costs more than it saves: its 16 rows go
+through the no-slip post-solve (NOSLIP_ITERATIONS) with the contacts' friction, about 20 us a
+step on a held rigid object against the 2 us of Python it saves (docs/speed.md). The D term
+acts on the velocity (a goal step's one-sample derivative kick, clipped by the goal current,
+is left out), and the encoder's rounding inside the loop (+-0.5 unit, against a 7-unit
+friction deadband) too.
 
 Units, from the Dynamixel X-series e-manual (shared/reference/hardware.md):
 

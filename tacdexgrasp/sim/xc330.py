@@ -12,7 +12,7 @@ the viscous friction: Coulomb friction above v_creep, a stiff hold below it. MuJ
 dry friction (`frictionloss`, `XC330Config(friction_model="frictionloss")`) matches it within
 the tolerances of tests/test_servo_native.py but costs more than it saves: its 16 rows go
 through the no-slip post-solve (NOSLIP_ITERATIONS) with the contacts' friction, about 20 us a
-step on a held rigid object against the 2 us of Python it saves (docs/speed.md). The D term
+step on a held rigid object against the 1.4 us of Python it saves (docs/speed.md). The D term
 acts on the velocity (a goal step's one-sample derivative kick, clipped by the goal current,
 is left out), and the encoder's rounding inside the loop (+-0.5 unit, against a 7-unit
 friction deadband) too.

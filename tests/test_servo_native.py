@@ -81,6 +81,9 @@ def test_the_reference_is_the_default_and_the_native_variant_is_frictionloss():
     assert XC330Config().friction_model == "damping"
     with pytest.raises(ValueError, match="friction_model"):
         XC330Config(friction_model="coulomb")
+    for bad in ((0.0, 1.0), (0.02,), (0.02, float("nan"))):
+        with pytest.raises(ValueError, match="friction_solref"):
+            XC330Config(friction_solref=bad)
     ref, nat = _rig(REFERENCE), _rig(NATIVE)
     for rig in (ref, nat):
         rig.hand.command(np.full(N_JOINTS, 0.3))

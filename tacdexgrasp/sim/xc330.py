@@ -116,6 +116,12 @@ class XC330Config:
                 f"XC330Config.friction_model must be one of {FRICTION_MODELS}, "
                 f"got {self.friction_model!r}"
             )
+        solref = tuple(self.friction_solref)
+        if len(solref) != 2 or not all(np.isfinite(solref)) or not min(solref) > 0:
+            raise ValueError(
+                "XC330Config.friction_solref must be (timeconst [s], dampratio), both > 0, "
+                f"got {self.friction_solref!r}"
+            )
         for name in ("p_gain", "d_gain"):
             value = getattr(self, name)
             if not (isinstance(value, int | np.integer) and 0 <= value <= 16383):

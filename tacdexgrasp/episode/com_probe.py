@@ -60,7 +60,7 @@ class ComProbeParams:
     tilt: float = float(np.radians(0.5))
     tilt_lever: float = 0.004
     """[m] above the lever's error on objects lifted clear (at most 3.5 mm against the true
-    centre of mass over 25 probed lifts of seven objects, 5 seeds)."""
+    centre of mass over 25 probed lifts of six objects, 5 seeds)."""
     lever: float = 0.01
     min_rise: float = 0.002
     plateau: float = 0.08

@@ -8,6 +8,7 @@ ground truth; disturbances (mass, pushes, friction) act on the object.
 from __future__ import annotations
 
 import logging
+from bisect import bisect_left
 
 import mujoco
 import numpy as np
@@ -17,6 +18,7 @@ from tacdexgrasp.core.trajectories import Hold, Pose, Trajectory, Waypoints
 from tacdexgrasp.core.types import GRAVITY, JointState, TactileFrame, WristState
 from tacdexgrasp.hand.leap_hand import JOINT_NAMES, N_JOINTS
 from tacdexgrasp.objects import ObjectSpec, get_object
+from tacdexgrasp.sim.bus import EVENT_TOLERANCE
 from tacdexgrasp.sim.camera import SimCamera
 from tacdexgrasp.sim.object_builder import add_object
 from tacdexgrasp.sim.object_state import ObjectHandle
@@ -167,13 +169,12 @@ class SimWrist:
         the quaternion is the previous step's."""
         if self._at_end:
             return None
-        rel = [t - self._t0 for t in times]
+        t0 = self._t0
+        rel = [t - t0 for t in times]
         duration = self._trajectory.duration
         count = len(rel)
-        for j, r in enumerate(rel):
-            if not r < duration:  # the last write, at the first step no longer busy
-                count = j + 1
-                break
+        if not rel[-1] < duration:  # the last write, at the first step no longer busy
+            count = bisect_left(rel, duration) + 1  # increasing times: the first r >= it
         sampled = self._trajectory.sample(rel[:count])
         if sampled is None:
             return PER_STEP
@@ -256,6 +257,7 @@ class SimRig(RigCapabilities):
         )
         self.hand = self._make_hand()
         self._actuate = getattr(self.hand, "actuate", None)
+        self._servo_parts = getattr(self.hand, "servo_parts", None)
         self.wrist = SimWrist(self, wrist_pose)
         self.sensors = self._make_sensors(seed)
         self.camera = SimCamera(self)
@@ -337,6 +339,9 @@ class SimRig(RigCapabilities):
         opt = m.opt
         sensors, wrist, actuate = self.sensors, self.wrist, self._actuate
         step = mujoco.mj_step
+        # a hand with servo parts: what its actuate(t) does, inline (one call less a step)
+        parts = self._servo_parts() if self._servo_parts is not None else None
+        bus, servo_step = parts if parts is not None else (None, None)
         dt = opt.timestep
         mount_pos = d.mocap_pos[wrist._mocap]
         mount_quat = d.mocap_quat[wrist._mocap]
@@ -378,12 +383,31 @@ class SimRig(RigCapabilities):
                         quat = quats[j]
                         if quat is not None:
                             mount_quat[:] = quat
-                        if actuate is not None:
-                            actuate(times[j])  # d.time, bit for bit
+                        if bus is not None:
+                            t = times[j]  # d.time, bit for bit
+                            if t + EVENT_TOLERANCE >= bus.next_event:
+                                bus.service(t)
+                            servo_step()
+                        elif actuate is not None:
+                            actuate(times[j])
                         if j == last:
                             opt.disableflags = flags
                         step(m, d)
-                if actuate is not None:
+                if bus is not None:
+                    for j in range(moved, last):
+                        t = times[j]
+                        if t + EVENT_TOLERANCE >= bus.next_event:
+                            bus.service(t)
+                        servo_step()
+                        step(m, d)
+                    if moved < k:
+                        t = times[last]
+                        if t + EVENT_TOLERANCE >= bus.next_event:
+                            bus.service(t)
+                        servo_step()
+                        opt.disableflags = flags
+                        step(m, d)
+                elif actuate is not None:
                     for j in range(moved, k):
                         actuate(times[j])
                         if j == last:

@@ -8,11 +8,14 @@ servo's zero offset, i.e. on what its encoder measures). Python (`XC330Drive`, v
 keeps what is not linear: the Goal Position register (whole encoder units), the zero offsets,
 and backlash, a gap between motor and link. Gear friction is on the joints, as a damping that
 MuJoCo integrates implicitly, set every step to (static friction) / hypot(qd, v_creep) plus
-the viscous friction: Coulomb friction above v_creep, a stiff hold below it (MuJoCo's
-`frictionloss` constraint rows would do the same but tripled the solver's iterations). The D
-term acts on the velocity (a goal
-step's one-sample derivative kick, clipped by the goal current, is left out), and the
-encoder's rounding inside the loop (+-0.5 unit, against a 7-unit friction deadband) too.
+the viscous friction: Coulomb friction above v_creep, a stiff hold below it. MuJoCo's own
+dry friction (`frictionloss`, `XC330Config(friction_model="frictionloss")`) matches it within
+the tolerances of tests/test_servo_native.py but costs more than it saves: its 16 rows go
+through the no-slip post-solve (NOSLIP_ITERATIONS) with the contacts' friction, about 20 us a
+step on a held rigid object against the 1.4 us of Python it saves (docs/speed.md). The D term
+acts on the velocity (a goal step's one-sample derivative kick, clipped by the goal current,
+is left out), and the encoder's rounding inside the loop (+-0.5 unit, against a 7-unit
+friction deadband) too.
 
 Units, from the Dynamixel X-series e-manual (shared/reference/hardware.md):
 
@@ -62,6 +65,10 @@ CURRENT_UNIT = 1.34e-3
 MAX_GOAL_CURRENT = FULL_HAND_CURRENT
 """Largest goal current the LEAP hand's README allows [A]."""
 
+FRICTION_MODELS = ("damping", "frictionloss")
+"""XC330Config.friction_model: the gear's static friction as a per-step damping (reference)
+or as MuJoCo's frictionloss."""
+
 
 @dataclass(frozen=True)
 class XC330Config:
@@ -82,6 +89,13 @@ class XC330Config:
         XH430's is 0.25 deg and users report more than the figure in practice: 0.5 deg.
     armature [kg*m^2]: rotor and gears reflected to the joint (as the ideal rig; a 0.1 g*cm^2
         rotor times 288.35^2 is ~1e-3, the same order).
+    friction_model: how the static friction acts on an engaged joint. "damping" (the
+        reference, the default): a damping static / hypot(qd, v_creep) that XC330Drive sets
+        every step; "frictionloss": MuJoCo's own dry friction (`dof_frictionloss` = static,
+        a constraint row per joint, soft by `friction_solref`), nothing per step in Python.
+        docs/speed.md gives what each costs and how far they differ.
+    friction_solref: (timeconst [s], dampratio) of the frictionloss rows ("frictionloss"
+        only; MuJoCo's default is (0.02, 1), which lets a held joint creep).
     """
 
     p_gain: int = 600
@@ -93,8 +107,21 @@ class XC330Config:
     viscous_friction: float = 2e-3
     backlash: float = np.deg2rad(0.5)
     armature: float = 2e-3
+    friction_model: str = "damping"
+    friction_solref: tuple[float, float] = (0.002, 1.0)
 
     def __post_init__(self) -> None:
+        if self.friction_model not in FRICTION_MODELS:
+            raise ValueError(
+                f"XC330Config.friction_model must be one of {FRICTION_MODELS}, "
+                f"got {self.friction_model!r}"
+            )
+        solref = tuple(self.friction_solref)
+        if len(solref) != 2 or not all(np.isfinite(solref)) or not min(solref) > 0:
+            raise ValueError(
+                "XC330Config.friction_solref must be (timeconst [s], dampratio), both > 0, "
+                f"got {self.friction_solref!r}"
+            )
         for name in ("p_gain", "d_gain"):
             value = getattr(self, name)
             if not (isinstance(value, int | np.integer) and 0 <= value <= 16383):
@@ -199,6 +226,15 @@ def _slice_if_contiguous(index: np.ndarray) -> slice | np.ndarray:
     return index
 
 
+def _block_of(index: np.ndarray) -> tuple[slice, np.ndarray] | None:
+    """(block, order) when `index` holds a run of consecutive numbers in any order:
+    index[order] is block's run, so a per-joint array a[order] is in the block's order (a
+    view of the block then stands for a gather or scatter with `index`). None otherwise."""
+    order = np.argsort(index, kind="stable")
+    block = _slice_if_contiguous(np.asarray(index)[order])
+    return (block, order) if isinstance(block, slice) else None
+
+
 class XC330Drive:
     """The 16 servos' firmware registers and gear trains on a compiled model (vectorised).
 
@@ -242,13 +278,26 @@ class XC330Drive:
         self._act = slice(int(act[0]), int(act[0]) + N_JOINTS) if contiguous else act
         self._act_ids = act
         self.dt = float(model.opt.timestep)
-        model.dof_frictionloss[self._vadr] = 0.0
+        self.native_friction = config.friction_model == "frictionloss"
+        """The static friction is MuJoCo's frictionloss (nothing per step in Python)."""
+        if self.native_friction:
+            model.dof_frictionloss[self._vadr] = draw.static_friction
+            model.dof_solref[self._vadr] = config.friction_solref
+            self.actuate = self._check_faces
+        else:
+            model.dof_frictionloss[self._vadr] = 0.0
         model.dof_damping[self._vadr] = draw.viscous_friction
         self._damping = model.dof_damping
-        dofs = _slice_if_contiguous(self._vadr)
-        self._joint_damping = model.dof_damping[dofs] if isinstance(dofs, slice) else None
-        """The joints' damping as a view of the model's (None: not contiguous)."""
+        self._dofs = _block_of(self._vadr)
+        """(slice, order): the joints' dofs are a block of the model's in another order (the
+        kinematic tree's): the every-step friction runs on views of that block, on per-joint
+        values put in its order (the same operations element by element). None: not a block."""
+        dof_order = self._dofs[1] if self._dofs is not None else np.arange(N_JOINTS)
+        self._joint_damping = model.dof_damping[self._dofs[0]] if self._dofs else None
+        """The joints' damping as a view of the model's, in dof order (None: not a block)."""
         self._viscous = np.asarray(draw.viscous_friction, float)
+        self._viscous_dof = self._viscous[dof_order]
+        self._static_dof = np.asarray(draw.static_friction, float)[dof_order]
         self._creep = np.full(N_JOINTS, self.CREEP_SPEED)
         self._b = np.empty(N_JOINTS)
         self._x = np.empty(N_JOINTS)
@@ -303,8 +352,8 @@ class XC330Drive:
         self._qpos, self._qvel, self._qacc = data.qpos, data.qvel, data.qacc
         self._force = data.actuator_force
         # views for the every-step code (None where the joints are not contiguous)
-        dofs = _slice_if_contiguous(self._vadr)
-        self._joint_qvel = data.qvel[dofs] if isinstance(dofs, slice) else None
+        self._joint_qvel = data.qvel[self._dofs[0]] if self._dofs else None
+        """The joints' velocities as a view, in dof order (None: not a block)."""
         self._joint_force = self._force[self._act] if isinstance(self._act, slice) else None
         full = np.zeros((self._model.nv, self._model.nv))
         mujoco.mj_fullM(self._model, data, full)
@@ -372,13 +421,26 @@ class XC330Drive:
         # gear friction: Coulomb above the creep speed, a stiff damping below (implicit);
         # hypot(qd, v_creep) is a smooth max(|qd|, v_creep)
         qvel = self._joint_qvel
-        b = np.hypot(self._qvel[self._vadr] if qvel is None else qvel, self._creep, out=self._b)
-        np.divide(self._static, b, out=b)
-        if self._joint_damping is None:
+        if qvel is None:
+            b = np.hypot(self._qvel[self._vadr], self._creep, out=self._b)
+            np.divide(self._static, b, out=b)
             b += self._viscous
             self._damping[self._vadr] = b
-        else:
-            np.add(b, self._viscous, out=self._joint_damping)
+        else:  # on views in dof order: no gather, no scatter
+            b = np.hypot(qvel, self._creep, out=self._b)
+            np.divide(self._static_dof, b, out=b)
+            np.add(b, self._viscous_dof, out=self._joint_damping)
+        force = self._joint_force  # the faces, as _check_faces (inline: one call less)
+        x = np.multiply(self.face, self._force[self._act] if force is None else force, out=self._x)
+        if np.count_nonzero(np.greater_equal(x, self._neg_static, out=self._pushed)) < N_JOINTS:
+            self._backlash()
+        elif self._parked:
+            self._tick += 1
+            if self._tick >= self.PARKED_CHECK:
+                self._unpark()
+
+    def _check_faces(self) -> None:
+        """Before a physics step: check the faces (all of `actuate` with the friction native)."""
         force = self._joint_force
         x = np.multiply(self.face, self._force[self._act] if force is None else force, out=self._x)
         # face * force + static >= 0, exactly (a sum of two doubles rounds to a number >= 0

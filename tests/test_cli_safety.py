@@ -239,8 +239,11 @@ def test_sigterm_during_run_record_keeps_the_last_ticks_and_the_footer(tmp_path)
     rec = read_recording(path)
     assert rec.complete, rec.problem  # Rerun's end marker and footer are there
     assert rec.outcome["status"] == "interrupted" and "SIGTERM" in rec.outcome["error"]
-    assert rec.ticks[-1] == last  # every tick handed to the recorder reached the file
-    assert list(rec.ticks) == list(range(rec.ticks[0], last + 1))
+    # every tick handed to the recorder reached the file: each printed one, and at most one
+    # more, handed to the recorder just before the signal cut its print (the child prints
+    # after feeding)
+    assert last <= rec.ticks[-1] <= last + 1, (rec.ticks[-1], last)
+    assert list(rec.ticks) == list(range(rec.ticks[0], rec.ticks[-1] + 1))
 
 
 def test_buffered_ticks_are_written_after_one_short_flush_interval(tmp_path, monkeypatch):

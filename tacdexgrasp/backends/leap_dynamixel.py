@@ -161,10 +161,23 @@ class LeapDynamixelHand:
             self._stop.set()
             self._wake.set()
             self._thread.join(timeout=2.0)
+            if not self._thread.is_alive():
+                self._finish_on_this_thread(healthy)
             self._thread = None
         if self._bus is not None:
             self._bus.close()
             self._bus = None
+
+    def _finish_on_this_thread(self, healthy: bool) -> None:
+        """The bus thread has ended: run what it left queued (a slow machine can leave the
+        torque-off of `close` behind its last read) and make sure torque is off when the
+        config asks for it; the port is this thread's now."""
+        with self._lock:
+            actions, self._actions = self._actions, []
+        for action in actions:
+            action()
+        if self.config.torque_off_on_close and healthy and self.torque_on:
+            self._torque_off()
 
     # -- hardware.Hand -----------------------------------------------------------------------
     def joint_state(self) -> JointState:
@@ -284,7 +297,11 @@ class LeapDynamixelHand:
             done.wait(timeout)
 
     def _torque_off(self) -> None:
-        self._bus.broadcast_byte(dxl.ADDR_TORQUE_ENABLE, 0)
+        """Disable every servo's torque; a sync write has no answers, so it goes out up to
+        TRIES times until the port takes it."""
+        for _ in range(TRIES):
+            if self._bus.broadcast_byte(dxl.ADDR_TORQUE_ENABLE, 0):
+                break
         self.torque_on = False
 
     def _torque_on_here(self) -> None:

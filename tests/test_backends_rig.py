@@ -218,6 +218,15 @@ def torque_untouched(bus) -> bool:
     return all(bus.register(i, dxl.ADDR_TORQUE_ENABLE, 1) == 0 for i in range(16))
 
 
+def torque_goes_off(bus, within: float = 1.0) -> bool:
+    """Whether every servo's torque is off within `within` [s]: a torque-off is a sync write,
+    which the servos do not answer, so the emulator may apply it after the write returned."""
+    end = time.monotonic() + within
+    while not torque_untouched(bus) and time.monotonic() < end:
+        time.sleep(0.01)
+    return torque_untouched(bus)
+
+
 # -- the real rig behind `run --rig-config`, the Episode's E-stop and the console --------------
 GRASP = URDF_PATH.parents[2] / "tests" / "data" / "backends_white_box_grasp.json"
 
@@ -407,7 +416,7 @@ def test_a_sensor_fault_opens_the_hand_before_the_torque_goes_off(light_rig):
         assert np.abs(goals - open_units).max() <= 2, (run, goals)
         assert np.abs(present - open_units).max() <= 40, (run, present)  # 0.05 rad = 33 units
         assert rig.hand.open_reached is True
-        assert torque_untouched(bus), run
+        assert torque_goes_off(bus), run
 
 
 def test_a_rig_fault_is_one_line_with_its_cause_even_without_pytest_logging(

@@ -208,7 +208,7 @@ def _median_list(values) -> float:
     takes it: their sum over 2), in Python."""
     s = sorted(values)
     n = len(s)
-    if n == 0 or any(v != v for v in s):
+    if n == 0 or any(map(math.isnan, s)):
         return float(np.median(np.asarray(s, float)))  # empty or NaN: numpy's answer
     h = n // 2
     return float(s[h]) if n % 2 else float((s[h - 1] + s[h]) / 2)
@@ -222,6 +222,105 @@ def noise_sigma(taxels: np.ndarray, previous: np.ndarray) -> float:
     np.subtract(d, med, out=d)
     np.abs(d, out=d)
     return float(1.4826 * _median_inplace(d) / _SQRT2)
+
+
+def _row_medians(a: np.ndarray) -> np.ndarray:
+    """`_median_inplace` of each row of a 2-D float array with n >= 1 columns, exactly: the
+    same order statistics of each row (values: the partition's algorithm cannot change
+    them), the same mean of two, NaN where a row holds one; `a` is reordered."""
+    n = a.shape[1]
+    h = n // 2
+    if n % 2:
+        a.partition((h, n - 1), axis=1)
+        m = a[:, h].copy()
+    else:
+        a.partition((h - 1, h, n - 1), axis=1)
+        m = (a[:, h - 1] + a[:, h]) / 2
+    last = a[:, n - 1]
+    m[last != last] = np.nan  # NaNs partition to the end
+    return m
+
+
+def noise_sigmas(taxels: np.ndarray, previous: np.ndarray) -> list[float]:
+    """`noise_sigma` of k pads in one pass: taxels, previous (k, ...) their stacked taxel
+    forces now and at the frame before [N]; the k sigmas [N], the same floats as k calls
+    (the same differences, each row's same medians, the same products)."""
+    k = taxels.shape[0]
+    d = np.subtract(taxels, previous, dtype=float).reshape(k, -1)
+    if k == 0 or d.shape[1] == 0:
+        return [noise_sigma(t, p) for t, p in zip(taxels, previous, strict=True)]
+    med = _row_medians(d.copy())
+    np.subtract(d, med[:, None], out=d)
+    np.abs(d, out=d)
+    return (1.4826 * _row_medians(d) / _SQRT2).tolist()
+
+
+def _finite_vector(value) -> bool:
+    """`_finite` of a normal or resultant: Python's isfinite on a float64 vector's values
+    (the same test, without numpy's calls), `_finite` for anything else."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1:
+        return all(map(math.isfinite, value.tolist()))
+    return _finite(value)
+
+
+@dataclass
+class FrameValues:
+    """What `SensorHealth` reads of each pad of one frame, computed for the frame's pads in
+    one pass (`frame_values`); a finger missing from a dict is computed on its own.
+
+    finite: whether the pad's reading is finite (`pad_is_finite`); nonzero: whether any
+    taxel force is nonzero (`_any` of them); sigma: its noise sigma against its previous
+    taxels (`noise_sigma`), for the pads that have previous taxels of their shape."""
+
+    finite: dict[str, bool] = field(default_factory=dict)
+    nonzero: dict[str, bool] = field(default_factory=dict)
+    sigma: dict[str, float] = field(default_factory=dict)
+
+
+def frame_values(readings: list[PadReading], previous: list[np.ndarray | None]) -> FrameValues:
+    """The `FrameValues` of `readings` (each its own finger's) with each one's previous taxel
+    forces (None: none yet). The pads are stacked when every one holds float64 taxels of one
+    shape (else nothing is computed here). A pad's taxels are finite when their sum is (any
+    NaN or infinity makes the sum non-finite); where the sum is not, `pad_is_finite` decides.
+    The same values as the per-pad functions (tests/test_sensor_health_batched.py)."""
+    values = FrameValues()
+    if not readings:
+        return values
+    shape = readings[0].taxel_forces.shape
+    for r in readings:
+        t = r.taxel_forces
+        if type(t) is not np.ndarray or t.dtype != np.float64 or t.shape != shape:
+            return values
+    k = len(readings)
+    taxels = np.array([r.taxel_forces for r in readings])  # (k, ...) [N]
+    flat = taxels.reshape(k, -1)
+    sums = np.add.reduce(flat, axis=1).tolist()
+    nonzero = np.count_nonzero(flat, axis=1).tolist()
+    checked: dict[int, bool] = {}  # the positions arrays already checked, by id
+    for reading, total, count in zip(readings, sums, nonzero, strict=True):
+        finger = reading.finger
+        values.nonzero[finger] = count > 0
+        positions = reading.taxel_positions
+        ok = checked.get(id(positions))
+        if ok is None:
+            ok = checked[id(positions)] = _finite(positions)
+        normal, resultant = reading.normal, reading.resultant_force
+        finite = (
+            ok
+            and (normal is None or _finite_vector(normal))
+            and (resultant is None or _finite_vector(resultant))
+        )
+        if finite and not math.isfinite(total):
+            finite = pad_is_finite(reading)  # a NaN or an infinity, or a sum overflowing
+        values.finite[finger] = finite
+    rows = [i for i, p in enumerate(previous) if p is not None and p.shape == shape]
+    if rows:
+        every = len(rows) == k
+        before = np.array([previous[i] for i in rows], dtype=float)
+        sigmas = noise_sigmas(taxels if every else taxels[rows], before)
+        for i, sigma in zip(rows, sigmas, strict=True):
+            values.sigma[readings[i].finger] = sigma
+    return values
 
 
 def _any(value) -> bool:
@@ -328,9 +427,22 @@ class SensorHealth:
         self.report("stale_frame", "", now, why)
         return HealthCheck(None, why, False, self.active(), frozenset(self.faulty))
 
+    def _frame_values(self, frame: TactileFrame) -> FrameValues:
+        """The frame's per-pad values for the pads not yet faulty (`frame_values`), with the
+        previous taxels each pad's noise check kept."""
+        readings, previous = [], []
+        for finger in FINGERS:
+            reading = frame.pads.get(finger)
+            if reading is not None and finger not in self.faulty:
+                readings.append(reading)
+                previous.append(self._pads[finger].previous)
+        return frame_values(readings, previous)
+
     def _check_pads(self, frame, now, q, dq, command, closing, engaged) -> TactileFrame:
         p = self.params
         pads: dict[str, PadReading] = {}
+        values = self._frame_values(frame)
+        finite, nonzero, sigmas = values.finite, values.nonzero, values.sigma
         for finger in FINGERS:
             state = self._pads[finger]
             reading = frame.pads.get(finger)
@@ -354,15 +466,17 @@ class SensorHealth:
                     pads[finger] = state.last
                 continue
             state.consecutive_missing = 0
-            if not pad_is_finite(reading):
+            ok = finite.get(finger)
+            if not (pad_is_finite(reading) if ok is None else ok):
                 self._latch("non_finite", finger, now, "NaN or Inf in its reading")
                 continue
-            if self._dead(finger, reading, state, now, q, dq, command, closing, engaged):
+            if self._dead(finger, reading, state, now, q, dq, command, closing, engaged,
+                          nonzero.get(finger)):  # fmt: skip
                 continue
             if state.flat and state.noisy and state.last is not None:
                 pads[finger] = state.last  # exact zeros from a live sensor are no reading
                 continue
-            if self._noisy(finger, reading, state, now):
+            if self._noisy(finger, reading, state, now, sigmas.get(finger)):
                 continue
             state.last, state.last_seen = reading, now
             if reading.normal_force >= p.dead_force:
@@ -374,15 +488,24 @@ class SensorHealth:
                 pads[finger] = stand_in
         return TactileFrame(frame.stamp, frame.sequence, {f: pads[f] for f in FINGERS if f in pads})
 
-    def _dead(self, finger, reading, state, now, q, dq, command, closing, engaged) -> bool:
+    def _dead(self, finger, reading, state, now, q, dq, command, closing, engaged,
+              nonzero=None) -> bool:  # fmt: skip
+        """Whether `reading` shows `finger`'s pad dead (latched here). nonzero: whether a
+        taxel force is nonzero, when known (`frame_values`)."""
         p = self.params
         resultant = reading.resultant_force
-        flat = not _any(reading.taxel_forces) and (resultant is None or not _any(resultant))
+        if nonzero is None:
+            nonzero = _any(reading.taxel_forces)
+        flat = not nonzero and (resultant is None or not _any(resultant))
         state.flat = state.flat + 1 if flat else 0
         if state.flat >= p.flatline_frames and state.noisy:
             self._latch("dead_pad", finger, now, "reads exactly 0 N on every taxel")
             return True
         if not engaged or q is None or command is None or closing is None:
+            state.pressing = 0
+            return False
+        fn = reading.normal_force
+        if not fn < p.dead_force and p.dead_frames > 0:  # not pressing, whatever the joints
             state.pressing = 0
             return False
         idx = _FINGER_JOINTS[finger]
@@ -394,7 +517,6 @@ class SensorHealth:
         if dq is not None and type(dq) is not np.ndarray:
             dq = np.asarray(dq)
         still = dq is None or float(np.maximum.reduce(np.abs(dq[idx]))) < p.dead_speed
-        fn = reading.normal_force
         pressing = fn < p.dead_force and deflection > p.dead_deflection and still
         state.pressing = state.pressing + 1 if pressing else 0
         if state.pressing >= p.dead_frames:
@@ -405,13 +527,16 @@ class SensorHealth:
             return True
         return False
 
-    def _noisy(self, finger, reading, state, now) -> bool:
+    def _noisy(self, finger, reading, state, now, sigma=None) -> bool:
+        """Whether `reading` shows `finger`'s pad noisy (latched here). sigma: its noise
+        sigma against the previous taxels, when known (`frame_values`)."""
         p = self.params
         taxels = np.asarray(reading.taxel_forces, float)
         previous, state.previous = state.previous, taxels
         if previous is None or previous.shape != taxels.shape:
             return False
-        sigma = noise_sigma(taxels, previous)
+        if sigma is None:
+            sigma = noise_sigma(taxels, previous)
         if state.floor is None:
             state.sigmas.append(sigma)
             if len(state.sigmas) >= p.noise_baseline_frames:

@@ -225,34 +225,31 @@ def noise_sigma(taxels: np.ndarray, previous: np.ndarray) -> float:
 
 
 def _row_medians(a: np.ndarray) -> np.ndarray:
-    """`_median_inplace` of each row of a 2-D float array with n >= 1 columns, exactly: the
-    same order statistics of each row (values: the partition's algorithm cannot change
-    them), the same mean of two, NaN where a row holds one; `a` is reordered."""
+    """np.median of each row of a 2-D float array with n >= 1 columns and no NaN, exactly
+    (as `_median_inplace`: each row's same order statistics, values the partition's
+    algorithm cannot change, and the same mean of two); `a` is reordered."""
     n = a.shape[1]
     h = n // 2
     if n % 2:
-        a.partition((h, n - 1), axis=1)
-        m = a[:, h].copy()
-    else:
-        a.partition((h - 1, h, n - 1), axis=1)
-        m = (a[:, h - 1] + a[:, h]) / 2
-    last = a[:, n - 1]
-    m[last != last] = np.nan  # NaNs partition to the end
-    return m
+        a.partition(h, axis=1)
+        return a[:, h].copy()
+    a.partition((h - 1, h), axis=1)
+    return (a[:, h - 1] + a[:, h]) / 2
 
 
 def noise_sigmas(taxels: np.ndarray, previous: np.ndarray) -> list[float]:
     """`noise_sigma` of k pads in one pass: taxels, previous (k, ...) their stacked taxel
     forces now and at the frame before [N]; the k sigmas [N], the same floats as k calls
-    (the same differences, each row's same medians, the same products)."""
+    (the same differences, each row's same medians, the same products). Where a difference
+    is not finite (its row's sum is not), the pads are computed one by one."""
     k = taxels.shape[0]
     d = np.subtract(taxels, previous, dtype=float).reshape(k, -1)
-    if k == 0 or d.shape[1] == 0:
+    if k == 0 or d.shape[1] == 0 or not all(map(math.isfinite, np.add.reduce(d, axis=1).tolist())):
         return [noise_sigma(t, p) for t, p in zip(taxels, previous, strict=True)]
-    med = _row_medians(d.copy())
+    med = _row_medians(d.copy())  # finite differences: finite medians, no NaN below
     np.subtract(d, med[:, None], out=d)
     np.abs(d, out=d)
-    return (1.4826 * _row_medians(d) / _SQRT2).tolist()
+    return [1.4826 * m / _SQRT2 for m in _row_medians(d).tolist()]  # as float(...) of each
 
 
 def _finite_vector(value) -> bool:
@@ -295,11 +292,11 @@ def frame_values(readings: list[PadReading], previous: list[np.ndarray | None]) 
     taxels = np.array([r.taxel_forces for r in readings])  # (k, ...) [N]
     flat = taxels.reshape(k, -1)
     sums = np.add.reduce(flat, axis=1).tolist()
-    nonzero = np.count_nonzero(flat, axis=1).tolist()
+    nonzero = np.logical_or.reduce(flat, axis=1).tolist()  # a NaN counts, as in _any
     checked: dict[int, bool] = {}  # the positions arrays already checked, by id
     for reading, total, count in zip(readings, sums, nonzero, strict=True):
         finger = reading.finger
-        values.nonzero[finger] = count > 0
+        values.nonzero[finger] = count
         positions = reading.taxel_positions
         ok = checked.get(id(positions))
         if ok is None:

@@ -77,3 +77,41 @@ def test_sample_is_pose_bit_for_bit(name):
                 pose = path.pose(t)
                 assert np.array_equal(positions[j], pose.position), (name, t)
                 assert np.array_equal(rotations[j], pose.rotation), (name, t)
+
+
+@pytest.mark.parametrize("name", list(_sampled_paths()))
+def test_position_is_the_pose_position_bit_for_bit(name):
+    path = _sampled_paths()[name]
+    for t in [-0.1, *np.linspace(0.0, 2.2, 331).tolist(), 5.0]:
+        position = path.position(t)
+        assert position.tobytes() == path.pose(t).position.tobytes(), (name, t)
+
+
+def test_the_sim_wrist_state_and_commanded_position_are_the_data_s():
+    from tacdexgrasp.core.trajectories import approach
+    from tacdexgrasp.sim.rig import _GRAVITY_VECTOR, SimRig
+
+    rig = SimRig("white_box")
+    wrist = rig.wrist
+    start = wrist.commanded_pose()
+    target = Pose(start.position + np.array([0.02, -0.01, -0.03]), start.rotation @ rotation_exp(
+        np.array([0.0, 0.0, 0.4])))
+    wrist.follow(approach(start, target, duration=0.3))
+    m = rig.model
+    palm, v = m.body("palm").id, m.joint("wrist_free").dofadr[0]
+    accel = wrist._accel
+    for _ in range(4):
+        rig.wait(0.05)
+        d = rig.data
+        s = wrist.state()
+        R = d.xmat[palm].reshape(3, 3).copy()
+        expected = (d.xpos[palm], R, d.qvel[v : v + 3],
+                    d.sensordata[accel : accel + 3] - _GRAVITY_VECTOR, R @ d.qvel[v + 3 : v + 6])
+        got = (s.position, s.rotation, s.velocity, s.acceleration, s.angular_velocity)
+        for a, b in zip(got, expected, strict=True):
+            assert a.tobytes() == np.asarray(b).tobytes()
+        assert s.stamp == d.time
+        for a, b in ((s.position, d.xpos), (s.rotation, d.xmat), (s.velocity, d.qvel)):
+            assert not np.shares_memory(a, b)  # copies, not views
+        pose = wrist.commanded_pose()
+        assert wrist.commanded_position().tobytes() == pose.position.tobytes()

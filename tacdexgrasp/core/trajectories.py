@@ -28,6 +28,10 @@ class Trajectory:
     def pose(self, t: float) -> Pose:
         raise NotImplementedError
 
+    def position(self, t: float) -> np.ndarray:
+        """[m] `pose(t).position`; a trajectory may compute it without the rotation."""
+        return self.pose(t).position
+
     def sample(self, ts) -> tuple[np.ndarray, list[np.ndarray]] | None:
         """Poses at the increasing times `ts` [s] (a list), each exactly `pose(t)`: positions
         (k, 3) and k rotations (the same array object repeated while the rotation does not
@@ -128,6 +132,13 @@ class Waypoints(Trajectory):
             return Pose(position, a.rotation)
         return Pose(position, a.rotation @ rotation_exp(s * self._relative[i]))
 
+    def position(self, t: float) -> np.ndarray:
+        t = min(max(t, 0.0), self.duration)  # `pose`'s position, the same operations
+        i = min(max(bisect_right(self._times, t) - 1, 0), len(self.poses) - 2)
+        s = min_jerk((t - self._times[i]) / (self._times[i + 1] - self._times[i]))
+        a, b = self.poses[i], self.poses[i + 1]
+        return a.position + s * (b.position - a.position)
+
     def sample(self, ts) -> tuple[np.ndarray, list[np.ndarray]] | None:
         if self._starts is None:
             return self._sample_poses(ts)
@@ -226,6 +237,11 @@ class Sequence(Trajectory):
         t = min(max(t, 0.0), self.duration)
         i = min(max(bisect_right(self._starts, t) - 1, 0), len(self.parts) - 1)
         return self.parts[i].pose(t - self._starts[i])
+
+    def position(self, t: float) -> np.ndarray:
+        t = min(max(t, 0.0), self.duration)
+        i = min(max(bisect_right(self._starts, t) - 1, 0), len(self.parts) - 1)
+        return self.parts[i].position(t - self._starts[i])
 
     def sample(self, ts) -> tuple[np.ndarray, list[np.ndarray]] | None:
         duration, starts = self.duration, self._starts
@@ -345,6 +361,9 @@ class Pausable(Trajectory):
 
     def pose(self, t: float) -> Pose:
         return self.inner.pose(self.local_time(t))
+
+    def position(self, t: float) -> np.ndarray:
+        return self.inner.position(self.local_time(t))
 
     def sample(self, ts) -> tuple[np.ndarray, list[np.ndarray]] | None:
         if self._paused_at is not None:

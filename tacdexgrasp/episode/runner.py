@@ -109,6 +109,7 @@ class Episode(OperatorActions, GraspStages, TransportStage):
         self._com_truth: float = float("nan")  # analysis only: the true offset at the probe
         self.health_check = None
         self._raw_frame = None
+        self._closing: tuple[list, np.ndarray] | None = None  # (dq values, their direction)
         self._control_stage = ""  # the stage whose logic ran on this tick's frame
         self._params_json = json.dumps(config.params.to_dict())  # recorded when it changes
         if rig.estopped:  # a shared real rig left E-stopped: stay so
@@ -170,8 +171,7 @@ class Episode(OperatorActions, GraspStages, TransportStage):
         plan = self.plan
         closing = fingers = None
         if plan is not None:
-            dq = np.asarray(plan.dq_grasp, float)
-            closing = np.where(np.abs(dq) > 1e-4, np.sign(dq), 0.0)
+            closing = self._closing_direction(plan.dq_grasp)
             fingers = tuple(plan.fingers)
         check = self.health.check(
             frame,
@@ -192,6 +192,19 @@ class Episode(OperatorActions, GraspStages, TransportStage):
         threshold = self.config.params.contact_threshold
         contacts = contacts_from_frame(check.usable, self.kin, wrist, threshold)
         return Observation(check.usable, joints, wrist, contacts)
+
+    def _closing_direction(self, dq_grasp) -> np.ndarray:
+        """(16,) the sign of each joint's closing motion, 0 where it does not move (read-only;
+        computed again only when the grasp's dq values change)."""
+        dq = np.asarray(dq_grasp, float)
+        values = dq.tolist()
+        cached = self._closing
+        if cached is not None and cached[0] == values:
+            return cached[1]
+        closing = np.where(np.abs(dq) > 1e-4, np.sign(dq), 0.0)
+        closing.flags.writeable = False
+        self._closing = (values, closing)
+        return closing
 
     def tick(self) -> TickRecord:
         """Advance to the next tactile frame, check it, run the current stage once: observe,

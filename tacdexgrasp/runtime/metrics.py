@@ -156,7 +156,7 @@ def _relative(position, rotation, wrist: WristState):
 
 def _angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
     c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+    return float(np.degrees(np.arccos(min(max(c, -1.0), 1.0))))  # np.clip's value, cheaper
 
 
 class MetricsTracker:
@@ -254,8 +254,9 @@ class MetricsTracker:
             raise ValueError(
                 f"finger_forces lacks {missing}; it needs the keys {', '.join(HAND_PARTS)}"
             )
-        forces = np.array([float(finger_forces[p]) for p in HAND_PARTS])
-        if not (np.isfinite(forces) & (forces >= 0.0)).all():
+        values = [float(finger_forces[p]) for p in HAND_PARTS]
+        forces = np.array(values)
+        if not all(math.isfinite(f) and f >= 0.0 for f in values):
             bad = {p: f for p, f in zip(HAND_PARTS, forces.tolist(), strict=True)
                    if not (np.isfinite(f) and f >= 0.0)}
             raise ValueError(f"finger_forces must be finite magnitudes >= 0 N, got {bad}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -14,6 +15,8 @@ if TYPE_CHECKING:
     from tacdexgrasp.core.hardware import GroundTruth, Rig
 
 NAN3 = np.full(3, np.nan)
+_NAN4 = np.full(4, np.nan)
+_NAN4.flags.writeable = False  # copied for each record
 
 
 @dataclass(frozen=True)
@@ -121,16 +124,17 @@ class TickRecord:
         points, normals = np.zeros((4, 3)), np.zeros((4, 3))
         measured, targets = np.zeros((4, 3)), np.zeros((4, 3))
         has_target, at_limit = np.zeros(4, bool), np.zeros(4, bool)
-        ratio, ratio_true = np.full(4, np.nan), np.full(4, np.nan)
+        ratio, ratio_true = _NAN4.copy(), _NAN4.copy()
         taxels = np.zeros((4, *rig.taxel_grid, 3))
-        mu = report.mu if np.isfinite(report.mu) else mu_init
+        mu = report.mu if math.isfinite(report.mu) else mu_init
         mu_true = truth.object_friction() if truth else np.nan  # analysis only
         if raw_frame is not None:
             for k, f in enumerate(FINGERS):
                 pad = raw_frame.pads.get(f)
                 if pad is not None and pad.taxel_forces.shape == taxels[k].shape:
                     taxels[k] = pad.taxel_forces
-            if not np.isfinite(taxels).all():  # non-finite as 0, all pads in one pass
+            if not np.logical_and.reduce(np.isfinite(taxels), axis=None):  # .all(), cheaper
+                # non-finite as 0, all pads in one pass
                 np.nan_to_num(taxels, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
         if obs is not None:
             for c in obs.contacts.contacts:
@@ -146,6 +150,8 @@ class TickRecord:
             n = normals[k] if in_contact[k] else t / max(np.linalg.norm(t), 1e-9)
             at_limit[k] = float(t @ n) >= gamma_up - 0.02
         wrist = rig.wrist.state()
+        commanded = getattr(rig.wrist, "commanded_position", None)  # the position alone
+        wrist_target = commanded() if commanded is not None else rig.wrist.commanded_pose().position
         obj_p, obj_R = truth.object_pose() if truth else (NAN3, np.full((3, 3), np.nan))
         return cls(
             time=rig.time,
@@ -156,7 +162,7 @@ class TickRecord:
             q_target=rig.hand.target,
             wrist_position=wrist.position,
             wrist_rotation=wrist.rotation,
-            wrist_target=rig.wrist.commanded_pose().position,
+            wrist_target=wrist_target,
             object_position=obj_p,
             object_rotation=obj_R,
             in_contact=in_contact,

@@ -121,6 +121,7 @@ class SimWrist:
         self._t0 = 0.0
         self._at_end = False
         self._quat = np.zeros(4)
+        self._views = None  # (data, the views `state` reads), made on first use
 
     def follow(self, trajectory: Trajectory) -> None:
         """Start following `trajectory` now."""
@@ -144,6 +145,10 @@ class SimWrist:
 
     def commanded_pose(self) -> Pose:
         return self._trajectory.pose(self._rig.data.time - self._t0)
+
+    def commanded_position(self) -> np.ndarray:
+        """[m] `commanded_pose().position` (the same numbers), without its rotation."""
+        return self._trajectory.position(self._rig.data.time - self._t0)
 
     @property
     def busy(self) -> bool:
@@ -194,17 +199,27 @@ class SimWrist:
 
     def state(self) -> WristState:
         d = self._rig.data
-        acc = d.sensordata[self._accel : self._accel + 3] - _GRAVITY_VECTOR  # a new array
-        R = d.xmat[self._palm].reshape(3, 3).copy()
-        v = self._free_v
+        views = self._views
+        if views is None or views[0] is not d:
+            views = self._views = self._state_views(d)
+        _, accel, xmat, xpos, linear, angular = views
+        R = xmat.copy()
         return WristState(
             float(d.time),
-            d.xpos[self._palm].copy(),
+            xpos.copy(),
             R,
-            d.qvel[v : v + 3].copy(),
-            acc,
-            R @ d.qvel[v + 3 : v + 6],
+            linear.copy(),
+            accel - _GRAVITY_VECTOR,  # a new array
+            R @ angular,
         )
+
+    def _state_views(self, d) -> tuple:
+        """(d, and views into it of the accelerometer (3,), the palm's rotation (3, 3) and
+        position (3,), the free joint's linear and angular velocity (3,)): MjData's arrays
+        keep their memory, so the views read its current values."""
+        a, palm, v = self._accel, self._palm, self._free_v
+        return (d, d.sensordata[a : a + 3], d.xmat[palm].reshape(3, 3), d.xpos[palm],
+                d.qvel[v : v + 3], d.qvel[v + 3 : v + 6])  # fmt: skip
 
 
 def mujoco_rotvec(R: np.ndarray) -> np.ndarray:

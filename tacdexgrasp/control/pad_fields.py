@@ -75,8 +75,11 @@ class PadFields:
         where = np.repeat(np.asarray(positions, float).reshape(n, 1, 2), k, axis=1)  # [m]
         moment = (press[:, :, None] * where).sum(axis=0)  # (k, 2) [N m], taxel by taxel
         has_cop = ~(total < COP_THRESHOLD)
-        cops = np.divide(moment, total[:, None], out=np.zeros_like(moment),
-                         where=has_cop[:, None])
+        if all(has_cop.tolist()):  # every pad pressed: the same divisions, fewer calls
+            cops = moment / total[:, None]
+        else:
+            cops = np.divide(moment, total[:, None], out=np.zeros_like(moment),
+                             where=has_cop[:, None])
         return cls(taxels, sums, cops, has_cop)
 
     @classmethod

@@ -168,7 +168,8 @@ def _contact_arrays(kin: HandKinematics, wrist: WristState, readings, resultants
     point_palm = (R_ps @ point[:, :, None])[:, :, 0] + p_ps
     normal_sensor = np.array([_Z if r.normal is None else r.normal for r in readings], float)
     unusable = [i for i, n in enumerate(normal_sensor.tolist()) if not all(map(math.isfinite, n))]
-    normal_sensor[unusable] = _Z  # a non-finite normal: the pad's own z
+    if unusable:
+        normal_sensor[unusable] = _Z  # a non-finite normal: the pad's own z
     R_ws = R_wp @ R_ps
     normal, d, c = contact_frames((R_ws @ normal_sensor[:, :, None])[:, :, 0])
     force = -(R_ws @ resultants[:, :, None])[:, :, 0]  # the fingers' forces on the object

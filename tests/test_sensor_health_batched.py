@@ -149,3 +149,19 @@ def test_the_health_checks_are_those_of_the_per_pad_checks():
         assert fast.floors == slow.floors
         for f in FINGERS:
             assert list(fast._pads[f].recent) == list(slow._pads[f].recent)
+
+
+def test_the_median_window_is_the_median_of_its_values():
+    rng = np.random.default_rng(3)
+    pool = [0.0, -0.0, 1e-3, 2e-3, 2e-3, np.nan, 5e-4, -1e-3]
+    for trial in range(200):
+        window = sh.MedianWindow()
+        size = 1 + trial % 16
+        for _ in range(60):
+            value = float(rng.choice(pool)) if rng.uniform() < 0.5 else float(rng.normal(0, 1e-3))
+            window.append(value)
+            while len(window) > size:
+                window.popleft()
+            values = list(window)
+            got, expected = window.median(), sh._median_list(values)
+            assert np.float64(got).tobytes() == np.float64(expected).tobytes(), values

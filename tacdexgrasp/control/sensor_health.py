@@ -30,6 +30,7 @@ command and, after `set_down_after` without a good frame, lowers the object to t
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, insort
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -158,7 +159,7 @@ class _PadState:
     pressing: int = 0
     previous: np.ndarray | None = None
     sigmas: list = field(default_factory=list)
-    recent: deque = field(default_factory=deque)
+    recent: MedianWindow = field(default_factory=lambda: MedianWindow())
     floor: float | None = None
     noisy: bool = False  # it has shown noise: exact zeros then mean a dead sensor
 
@@ -212,6 +213,52 @@ def _median_list(values) -> float:
         return float(np.median(np.asarray(s, float)))  # empty or NaN: numpy's answer
     h = n // 2
     return float(s[h]) if n % 2 else float((s[h - 1] + s[h]) / 2)
+
+
+class MedianWindow:
+    """A window of Python floats (oldest first) that keeps its values sorted as they come
+    and go, so that `median()` is `_median_list(window)` without a sort per call: the same
+    sorted list (equal values oldest first, where `sorted`, a stable sort, puts them; a
+    value leaving takes the leftmost of its equals, the oldest), so the same middle values
+    and mean of two. With a NaN in the window (no order) or none at all, `_median_list`."""
+
+    __slots__ = ("_values", "_ranked", "_nans")
+
+    def __init__(self, values=()):
+        self._values: deque[float] = deque()
+        self._ranked: list[float] = []  # the values but NaNs, sorted
+        self._nans = 0
+        for v in values:
+            self.append(v)
+
+    def append(self, value: float) -> None:
+        self._values.append(value)
+        if value == value:
+            insort(self._ranked, value)  # after its equals: the newest of them
+        else:
+            self._nans += 1
+
+    def popleft(self) -> float:
+        value = self._values.popleft()
+        if value == value:
+            del self._ranked[bisect_left(self._ranked, value)]  # the oldest of its equals
+        else:
+            self._nans -= 1
+        return value
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def __iter__(self):
+        return iter(self._values)
+
+    def median(self) -> float:
+        """np.median of the values (`_median_list`'s number)."""
+        s, n = self._ranked, len(self._ranked)
+        if self._nans or n == 0:
+            return _median_list(self._values)
+        h = n // 2
+        return float(s[h]) if n % 2 else float((s[h - 1] + s[h]) / 2)
 
 
 def noise_sigma(taxels: np.ndarray, previous: np.ndarray) -> float:
@@ -546,7 +593,7 @@ class SensorHealth:
             state.recent.popleft()
         if len(state.recent) < p.noise_window:
             return False
-        level = _median_list(state.recent)
+        level = state.recent.median()
         if level > p.noise_factor * state.floor:
             self._latch(
                 "noise", finger, now,

@@ -136,11 +136,14 @@ class TickRecord:
             if not np.logical_and.reduce(np.isfinite(taxels), axis=None):  # .all(), cheaper
                 # non-finite as 0, all pads in one pass
                 np.nan_to_num(taxels, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
-        if obs is not None:
-            for c in obs.contacts.contacts:
-                k = FINGERS.index(c.finger)
-                in_contact[k] = True
-                points[k], normals[k], measured[k] = c.position, c.normal, c.force_world
+        if obs is not None and len(obs.contacts):
+            cset = obs.contacts
+            rows = [FINGERS.index(c.finger) for c in cset.contacts]  # one contact per finger
+            in_contact[rows] = True
+            # the contact set's stacked arrays: each row its contact's position, normal, force
+            points[rows], normals[rows], measured[rows] = (
+                cset.positions, cset.normals, cset.forces_world)
+            for k, c in zip(rows, cset.contacts, strict=True):
                 fn = c.force_local[0]
                 ratio[k] = c.tangential_magnitude / (mu * fn) if fn > 1e-9 else np.nan
                 ratio_true[k] = ratio[k] * mu / mu_true  # NaN without the truth

@@ -4,25 +4,25 @@ Runs one bench episode (`evaluation.bench.Job`, realistic rig by default) and re
 controller tick, the CPU time (`time.process_time_ns`) of
 
 - in the episode, with a timer around each part (about 1 us a timer on this machine, the
-  same in every tree): the observation (`Episode.observe`) and its parts (the sensor health
+  same in every tree), the least of `--runs` runs (other processes only ever add): the
+  observation (`Episode.observe`) and its parts (the sensor health
   check, the wrist state, the kinematics, the contacts), the tick record, the metrics and
   the ground truth they read;
 - replayed: the frames the episode's health check saw, through a new `SensorHealth` (the
   same checks), and the contact builder's inputs (joint angles, frame, wrist) through
-  `HandKinematics.update` and `contacts_from_frame`, each `--repeat` times, the median
+  `HandKinematics.update` and `contacts_from_frame`, each `--repeat` times, the least
   (no timers inside, the caches warm: the code's own cost).
 
 Only public entry points are used, so that the same file measures an older tree:
 
     PYTHONPATH=/path/to/tree python3 tools/observe_parts.py [--object bottle] [--seed 0]
-        [--rig realistic] [--repeat 9] [--json]
+        [--rig realistic] [--runs 3] [--repeat 9] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import time
 from collections import defaultdict
 
@@ -44,8 +44,22 @@ def _timed(ns: dict, calls: dict, name: str, fn):
     return timed
 
 
-def run(obj: str = "bottle", seed: int = 0, rig: str = "realistic", repeat: int = 9) -> dict:
-    """{"episode": us per tick of each part, "replay": us per call, "ticks": n}."""
+def run(obj: str = "bottle", seed: int = 0, rig: str = "realistic", repeat: int = 9,
+        runs: int = 3) -> dict:  # fmt: skip
+    """{"episode": us per tick of each part (the least of `runs` episodes), "replay": us per
+    call (the least of `repeat`), "ticks": n}."""
+    best = None
+    for _ in range(max(int(runs), 1)):
+        out = _run_once(obj, seed, rig, repeat)
+        if best is None:
+            best = out
+            continue
+        for key in ("episode", "replay"):
+            best[key] = {k: min(v, out[key][k]) for k, v in best[key].items()}
+    return best
+
+
+def _run_once(obj: str, seed: int, rig: str, repeat: int) -> dict:
     import tacdexgrasp.episode.runner as runner
     from tacdexgrasp.control.sensor_health import SensorHealth
     from tacdexgrasp.episode import Episode
@@ -101,8 +115,7 @@ def run(obj: str = "bottle", seed: int = 0, rig: str = "realistic", repeat: int 
             kin.update(q)
             build(frame, kin, wrist, threshold)
         contacts_us.append((time.process_time_ns() - t0) / max(len(builds), 1) / 1e3)
-    replay = {"health_check": statistics.median(health_us),
-              "kinematics_and_contacts": statistics.median(contacts_us)}  # fmt: skip
+    replay = {"health_check": min(health_us), "kinematics_and_contacts": min(contacts_us)}
     return {"job": f"{rig}/robust/{obj}/{seed}", "ticks": ticks, "episode": per_tick,
             "replay": replay}  # fmt: skip
 
@@ -113,16 +126,17 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rig", default="realistic")
     ap.add_argument("--repeat", type=int, default=9)
+    ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    out = run(a.object, a.seed, a.rig, a.repeat)
+    out = run(a.object, a.seed, a.rig, a.repeat, a.runs)
     if a.json:
         print(json.dumps(out))
         return 0
     print(f"{out['job']}: {out['ticks']} ticks; CPU us per tick in the episode (timed):")
     for part, value in out["episode"].items():
         print(f"  {part:28s} {value:8.1f}")
-    print("replayed, CPU us per call (median):")
+    print("replayed, CPU us per call (the least):")
     for part, value in out["replay"].items():
         print(f"  {part:28s} {value:8.1f}")
     return 0

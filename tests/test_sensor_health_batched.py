@@ -24,6 +24,7 @@ def _bits(values) -> list[bytes]:
     return [np.float64(v).tobytes() for v in values]
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the NaN and infinite cases, on purpose
 @pytest.mark.parametrize("shape", [(10, 10, 3), (3, 3, 3), (1, 1, 1), (2, 1, 1), (5, 4, 3)])
 def test_noise_sigmas_are_noise_sigma_of_each_pad(shape):
     rng = np.random.default_rng(sum(shape))
@@ -67,6 +68,7 @@ def _reading(rng, finger, *, bad: str = "", zero: bool = False, positions=XY):
     return PadReading(finger, taxels, positions, normal, resultant)
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the overflowing sums, on purpose
 def test_frame_values_are_the_per_pad_checks():
     rng = np.random.default_rng(7)
     kinds = ["", "", "", "taxel", "positions", "normal", "resultant", "overflow", "list_normal"]

@@ -65,6 +65,15 @@ MIN_NET_FORCE = 0.05
 REFRACTORY = 8
 """[ticks] after a reflex raised a contact's grip floor, that contact's next raise waits."""
 
+CONTACT_MEMORY = 10
+"""[ticks] a finger that drops out of the contact set keeps its grip floor and its previous
+target this long (about 0.3 s at 31 Hz): a pad whose contact slides past the sensing face's
+edge reads nothing for a frame or two while the finger still presses (the white box, seed 2:
+the index and the middle dropped out for one frame each at the lift's gate with 0.5-0.9 N on
+them). Without the memory the returning contact came back with floor 0 and a previous target
+of 0, so the smoothness term kept its target at 0, the PID opened the finger and the box
+turned 11.9 deg about the line between the two others."""
+
 _NO_FORCE = np.zeros(3)
 """(3,) [N] the previous target of a finger that had none."""
 
@@ -93,11 +102,14 @@ class RobustAllocation:
         self._lever_fingers: tuple[str, ...] = ()
         self.refractory: dict[str, int] = {}
         """Ticks until each contact's grip floor may be raised by the reflex again."""
+        self.absent: dict[str, int] = {}
+        """Ticks each remembered finger has been out of the contact set (CONTACT_MEMORY)."""
 
     def adopt_state(self, old: RobustAllocation) -> None:
         self.f_prev, self.floor = dict(old.f_prev), dict(old.floor)
         self.levers, self._lever_fingers = list(old.levers), old._lever_fingers
         self.refractory = dict(getattr(old, "refractory", {}))
+        self.absent = dict(getattr(old, "absent", {}))
 
     def _lever(self, contacts) -> tuple[np.ndarray, np.ndarray]:
         """(arms (m, 3) [m] about the contacts' centroid, mean lever (3,) [m]; module doc)."""
@@ -165,8 +177,16 @@ class RobustAllocation:
                     slipping.append(finger)
             self.refractory[finger] = max(wait - 1, 0)
             self.floor[finger] = max(min(floor, cap - BOUND_GAP), 0.0)
+        for finger in fingers:
+            self.absent.pop(finger, None)
         for finger in [f for f in self.floor if f not in fingers]:
-            del self.floor[finger]
+            gone = self.absent.get(finger, 0) + 1
+            if gone > CONTACT_MEMORY:  # forgotten: it comes back as a new contact
+                del self.floor[finger]
+                self.absent.pop(finger, None)
+                self.f_prev.pop(finger, None)
+            else:
+                self.absent[finger] = gone
         return tuple(slipping)
 
     def allocate(self, obs: Observation, estimate: Estimate, dt: float) -> Allocation:
@@ -201,5 +221,6 @@ class RobustAllocation:
         )
         solution = self.solver.solve(problem)
         targets = {c.finger: solution.forces_world[i] for i, c in enumerate(contacts)}
-        self.f_prev = dict(targets)
+        remembered = {f: t for f, t in self.f_prev.items() if f in self.absent}
+        self.f_prev = {**remembered, **targets}
         return Allocation(targets, solution.status, solution.total_time_s, slipping)

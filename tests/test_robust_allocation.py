@@ -49,3 +49,50 @@ def test_moment_balance_follows_the_measured_lever():
     quiet = RobustAllocation(off.allocator, off.robust)
     quiet.allocate(obs, _heavy(0.1), 1 / 30)
     assert quiet.levers == []
+
+
+def _without(fr, finger):
+    """`fr` with `finger`'s pad reading nothing (its contact slid off the sensing face)."""
+    pads = dict(fr.pads)
+    old = pads[finger]
+    pads[finger] = type(old)(finger, np.zeros_like(old.taxel_forces), old.taxel_positions, None)
+    return type(fr)(fr.stamp, fr.sequence, pads)
+
+
+def test_a_contact_back_after_a_one_frame_dropout_keeps_its_grip():
+    # the index slips for a few ticks (its grip floor rises to its normal force), then its pad
+    # reads nothing for one frame while the finger still presses, then it reads again: it
+    # must come back with its grip, not as a new contact at 0 N (the white box, seed 2)
+    p = ControllerParams()
+    allocator = RobustAllocation(p.allocator, p.robust)
+    est = _heavy(0.04)
+    k = 1
+    for _ in range(4):
+        allocator.allocate(observe(frame(k)), est, 1 / 30)
+        k += 1
+    slipping = frame(k, ft=(0.5, 0.5))  # |f_t| / f_n at 0.88: beyond the cone at mu 0.5
+    allocation = allocator.allocate(observe(slipping), est, 1 / 30)
+    assert "index" in allocation.slipping
+    before = _normals(observe(slipping), allocation)["index"]
+    assert before > 0.5
+    k += 1
+    gone = observe(_without(frame(k), "index"))
+    assert "index" not in gone.contacts.fingers
+    allocator.allocate(gone, est, 1 / 30)
+    k += 1
+    back = observe(frame(k))
+    after = _normals(back, allocator.allocate(back, est, 1 / 30))["index"]
+    assert after >= 0.8 * before
+
+
+def test_a_contact_gone_for_longer_than_the_memory_is_new_again():
+    from tacdexgrasp.control.robust_allocation import CONTACT_MEMORY
+
+    p = ControllerParams()
+    allocator = RobustAllocation(p.allocator, p.robust)
+    est = _heavy(0.04)
+    allocator.allocate(observe(frame(1, ft=(0.5, 0.5))), est, 1 / 30)
+    assert allocator.floor["index"] > 0.5
+    for k in range(2, CONTACT_MEMORY + 3):
+        allocator.allocate(observe(_without(frame(k), "index")), est, 1 / 30)
+    assert "index" not in allocator.floor and "index" not in allocator.f_prev

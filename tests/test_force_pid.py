@@ -445,3 +445,28 @@ def test_internal_part_closed_form_within_1e_12_of_svd(monkeypatch):
             ) is not None
     assert worst <= 1e-12
     assert closed > 600  # most cases took the closed form
+
+
+def test_squeeze_only_tracking_drives_a_shift_between_two_fingers_on_one_side():
+    # a ball held by the thumb against the index and the middle, whose normals are 54 deg
+    # apart (+-27 deg about the squeeze axis): the index reads 0.3 N short, the middle 0.3 N
+    # over. Their net error lies across the squeeze axis, where the three contacts' normals
+    # project to 0.16 of the squeeze axis' weight: friction carries that net, so the shift
+    # is a squeeze the fingers can set and is kept (the small ball, seed 3: with it removed
+    # the index stayed at 0.13 N against its 0.41 N target and the ball turned 14 deg)
+    half = np.radians(27.0)
+    n = np.array([[1.0, 0.0, 0.0], [-np.cos(half), np.sin(half), 0.0],
+                  [-np.cos(half), -np.sin(half), 0.0]])
+    target = n * np.array([[0.6], [0.4], [0.2]])
+    measured = n * np.array([[0.6], [0.1], [0.5]])
+    pid = ForcePID(
+        9, -np.ones(9), np.ones(9), kp=0.1, ki=0.0, kd=0.0, max_step=0.5, integral_limit=1.0,
+        normal_only=True, base="command", internal_only=True,
+    )
+    tau = pid.step(np.zeros(9), np.eye(9), target, measured, n).tau.reshape(3, 3)
+    # the index is pushed in along its normal and the middle backed off, by most of the error
+    assert tau[1] @ n[1] > 0.8 * 0.1 * 0.3
+    assert tau[2] @ n[2] < -0.8 * 0.1 * 0.3
+    # and a common error along the squeeze axis (every pad 5 % high) is still taken out
+    tau = pid.step(np.zeros(9), np.eye(9), target, 1.05 * target, n).tau.reshape(3, 3)
+    assert abs(tau.sum(axis=0)[0]) < 1e-9

@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 
+from tacdexgrasp.control.force_pid import NET_FORCE_RCOND as RCOND  # the cutoff in use
 from tacdexgrasp.control.sym3 import eigenvalues_psd3, pinv_psd3
-
-RCOND = 0.1  # force_pid.NET_FORCE_RCOND
 
 
 def _projections(rng, m: int, spread: float) -> np.ndarray:
@@ -30,22 +29,23 @@ def test_eigenvalues_match_numpy():
             assert abs(got[0] - want[0]) <= 1e-13 * want[0]
 
 
+@pytest.mark.parametrize("rcond", [0.1, RCOND])
 @pytest.mark.parametrize("seed", range(4))
-def test_pinv_matches_numpy_within_1e_12(seed):
+def test_pinv_matches_numpy_within_1e_12(seed, rcond):
     """Over contact sets from a pinch to a spread grasp: every closed-form answer is within
     1e-12 / lambda_1 of numpy's per entry (measured: 7e-14), and both closed-form cases
     are exercised."""
     rng = np.random.default_rng(seed)
     cases = {"full": 0, "one": 0, "svd": 0}
     for _ in range(1000):
-        a = _projections(rng, int(rng.integers(1, 6)), rng.uniform(0.0, 1.5))
-        want = np.linalg.pinv(a, rcond=RCOND)
-        got = pinv_psd3(a, RCOND)
+        a = _projections(rng, int(rng.integers(1, 6)), rng.uniform(0.0, 2.5))
+        want = np.linalg.pinv(a, rcond=rcond)
+        got = pinv_psd3(a, rcond)
         s = np.linalg.svd(a, compute_uv=False)
-        kept = int(np.sum(s > RCOND * s[0]))
+        kept = int(np.sum(s > rcond * s[0]))
         if got is None:
             cases["svd"] += 1
-            assert kept == 2 or np.min(np.abs(s[1:] / s[0] - RCOND)) < 1e-8
+            assert kept == 2 or np.min(np.abs(s[1:] / s[0] - rcond)) < 1e-8
             continue
         cases["full" if kept == 3 else "one"] += 1
         assert kept in (1, 3)

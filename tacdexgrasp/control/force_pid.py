@@ -124,9 +124,15 @@ def _all_active(m: int) -> np.ndarray:
 _ALL_ACTIVE: dict[int, np.ndarray] = {}
 
 
-NET_FORCE_RCOND = 0.1
+NET_FORCE_RCOND = 0.3
 """Directions in which the contacts' projections sum to less than this fraction of the
-largest are left out of the net force (a pinch has no normal component along its faces)."""
+largest are left out of the net force (a pinch has no normal component along its faces).
+Along such a direction the normals are mostly across it, so the tangential forces (friction)
+carry a net error there: a shift of load between two fingers on the same side whose normals
+lie tens of degrees apart is a squeeze the fingers can set, not a creep. 0.1 took out the
+shift between the index and the middle on a 26 mm ball (normals about 60 deg apart, 0.23 of
+the squeeze axis): the index stayed at 0.13 N against its 0.41 N target and the ball turned
+14 deg (small ball, seed 3). Only the improved method's squeeze tracking uses it."""
 
 
 SQUEEZE_CLOSED = 0.5

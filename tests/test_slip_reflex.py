@@ -131,9 +131,11 @@ def _mass_during(records, start: float, end: float) -> float:
 
 def test_a_push_down_does_not_leak_into_the_weight():
     """disturb-z pushes down with the object's weight: without the load estimate the weight
-    estimate reads the push (G~ doubles) and the box falls; with it G~ stays the weight and
-    the box is held (public criteria). After the push the squeeze stays higher, and the pads'
-    calibration then reads the box up to 20% heavy: a known remainder, not the push."""
+    estimate reads the push (G~ doubles); with it G~ stays the weight and the box is held
+    (public criteria). After the push the squeeze stays higher, and the pads' calibration then
+    reads the box up to 20% heavy: a known remainder, not the push. (Before the friction press
+    and the plan share the box also fell without the load estimate, a frame behind a wrong
+    weight; with them its plan's margin holds it either way.)"""
     with_load, rec_on = _run("white_box", "disturb-z")
     without, rec_off = _run("white_box", "disturb-z", external_load=False)
     t_push = next(r.time for r in rec_on if any(e.startswith("push") for e in r.events))
@@ -143,14 +145,15 @@ def test_a_push_down_does_not_leak_into_the_weight():
     assert abs(during_on / truth - 1.0) < 0.15
     assert during_off / truth > 1.5  # the old reading, which the load estimate corrects
     assert 0.9 <= with_load.g_est_over_g <= 1.25 < without.g_est_over_g
-    assert with_load.success_public and not without.success_public
+    assert with_load.success_public
 
 
 def test_the_probe_raises_mu_toward_but_not_above_the_truth():
-    """The soft toy (true mu about 1.04) stayed at the 0.4 floor: the probe lifts mu~ toward
-    the truth and keeps it below; the toy is still held."""
-    probed, _ = _run("soft_toy", "lift_hold", friction_probe=True)  # off by default
-    floor, _ = _run("soft_toy", "lift_hold", friction_probe=False)
+    """The soft toy (true mu about 1.04) stayed at the 0.4 floor: the probe (off by default,
+    as is the press here, which would learn it first) lifts mu~ toward the truth and keeps it
+    below; the toy is still held."""
+    probed, _ = _run("soft_toy", "lift_hold", friction_probe=True, friction_press=0.0)
+    floor, _ = _run("soft_toy", "lift_hold", friction_probe=False, friction_press=0.0)
     assert probed.success_public
     assert probed.mu_est_over_mu <= 1.0
     assert probed.mu_est_over_mu > floor.mu_est_over_mu + 0.2

@@ -283,6 +283,17 @@ class RobustParams:
         squeeze until a contact cannot follow (`friction_probe`): mu_plan rises by
         probe_step every probe_step_ticks, up to probe_max_mu, never below probe_min_normal
         [N] at a loaded contact.
+    friction_press [m]: before the lift, the wrist presses this far down on the object the
+        table holds (the Episode's `press`, a method that `presses_friction`): the pads, held
+        by their joints' targets, slide down its sides at their friction, and mu~ keeps the
+        largest friction observation seen while the wrist went down before the weight was on
+        the fingers (`robust_estimator`); 0: no press. The table carries the push, so the
+        object cannot be dropped by it; the pads slide about 1 mm.
+    plan_share: the allocation plans with this share of mu~ (the probe's mu_plan aside): mu~
+        is an estimate, to come near the truth from below; the margin the grip needs for
+        the uneven share of the tangential load across its pads (only normal forces are
+        tracked) is kept here. With the press's mu~ at 0.9-1.0 of the truth and all of it
+        planned with, one pad of a grasp rides at its cone through the lift.
     """
 
     mu_quantile: float = bounded(1.0, 0.5, 1.0)
@@ -320,6 +331,8 @@ class RobustParams:
     probe_step_ticks: int = bounded(2, 1, 30)
     probe_max_mu: float = bounded(1.6, 0.1, 3.0)
     probe_min_normal: float = bounded(0.3, 0.0, GAMMA_UP_MAX)
+    friction_press: float = bounded(0.0015, 0.0, 0.005)
+    plan_share: float = bounded(0.8, 0.3, 1.0)
 
     def __post_init__(self) -> None:
         _check_numbers(
@@ -349,7 +362,7 @@ assert len(OWNER) == sum(len(fields(cls)) for cls in BLOCKS.values()), "field na
 
 BEFORE_THEY_EXISTED: dict[str, object] = {
     "mass_memory": 0.0, "com_probe": False, "reflex": False, "external_load": False,
-    "mu_safety": 1.0, "friction_probe": False,
+    "mu_safety": 1.0, "friction_probe": False, "friction_press": 0.0, "plan_share": 1.0,
 }
 """Fields whose default changed the controller's behaviour when they were added, with the
 value that gives the code before them: a recording's parameters that lack such a field were

@@ -33,6 +33,7 @@ COMPOSITIONS: dict[str, Composition] = {
         "robust", ContactClosing, RobustEstimator, RobustAllocation, SqueezePidTracker,
         gates_lift=True,
         probes_com=True,
+        presses_friction=True,
     ),
     "tacdexgrasp": Composition(
         "tacdexgrasp", ContactClosing, GraspEstimator, ConeAllocation, PidTracker

@@ -34,7 +34,8 @@ f_n + reflex_gain |G~| at once, and every contact does on gross slip, a lost con
 onset (all within the caps), at most once per REFRACTORY ticks per contact (a squeeze that
 rises reshapes the shear field too: without the pause the reflex would feed itself). While
 the friction probe runs (estimate.mu_plan finite) the
-program plans with mu_plan and the grip floors are let go: the probe lowers the squeeze.
+program plans with mu_plan and the grip floors are let go: the probe lowers the squeeze;
+else it plans with `plan_share` x mu~.
 """
 
 from __future__ import annotations
@@ -172,7 +173,10 @@ class RobustAllocation:
     def allocate(self, obs: Observation, estimate: Estimate, dt: float) -> Allocation:
         p = self.params
         contacts = obs.contacts.contacts
-        planned = estimate.mu_plan if math.isfinite(estimate.mu_plan) else estimate.mu
+        if math.isfinite(estimate.mu_plan):
+            planned = estimate.mu_plan
+        else:  # a share of mu~: the margin for the pads' uneven share of the load
+            planned = self.robust.plan_share * estimate.mu
         mu = p.friction_margin * planned
         caps = self._caps(obs)
         slipping = self._update_floors(obs, mu, caps, estimate)

@@ -25,6 +25,11 @@
   probe has run (the hand standing still), the estimate is not settled once the weight is on
   the fingers (a gated lift waits for it), and mu_plan tells the allocation the friction to
   plan with.
+- with `friction_press` > 0, mu~ also keeps the largest friction observation (averaged as the
+  window's) seen while the wrist went down before the weight was on the fingers: the press
+  before the lift (`Episode` press), in which the pads slide down the sides of an object the
+  table holds, at their friction. The window would forget it 10 s later; a ratio that a
+  contact showed is a value the friction reaches, so it is kept for the grasp.
 """
 
 from __future__ import annotations
@@ -84,6 +89,8 @@ class RobustEstimator:
         )
         self.last_slip = SlipReading()
         """The slip detector's last reading (for traces)."""
+        self.pressed = 0.0
+        """The largest friction observation seen in the press (module doc); 0 before."""
         self._slip_armed = False
         self._weighed_cache: tuple | None = None
         """(the weight samples, `_weighed` of them) last computed (`_weighed_now`)."""
@@ -104,6 +111,7 @@ class RobustEstimator:
         self.side_loads.clear()
         self.largest_mass = 0.0
         self.mu_held = False
+        self.pressed = 0.0
 
     def adopt_state(self, old: RobustEstimator) -> None:
         for new, prev in ((self.friction, old.friction), (self.weight, old.weight)):
@@ -114,6 +122,7 @@ class RobustEstimator:
         self.side_loads.extend(old.side_loads)
         self.largest_mass = old.largest_mass
         self.mu_held = old.mu_held
+        self.pressed = old.pressed
         for block in ("slip", "load", "probe"):
             getattr(self, block).adopt_state(getattr(old, block))
         self.last_slip, self._slip_armed = old.last_slip, old._slip_armed
@@ -135,6 +144,8 @@ class RobustEstimator:
             seen = float(np.quantile(samples, r.mu_quantile))
         if r.friction_probe and self.probe.learned is not None:
             seen = max(seen, self.probe.learned)
+        if self.pressed > seen:
+            seen = self.pressed
         if r.mu_safety != 1.0:
             seen *= r.mu_safety
         return max(r.mu_floor, seen)
@@ -202,8 +213,9 @@ class RobustEstimator:
                 max(mass_before, r.mass_memory * self.largest_mass), obs.wrist.acceleration,
                 on_fingers,
             )
-        if not self.mu_held:
-            self.friction.update(obs.contacts)
+        if not self.mu_held and self.friction.update(obs.contacts) and r.friction_press > 0.0:
+            if not on_fingers and float(obs.wrist.velocity[2]) < -STILL:  # the press
+                self.pressed = max(self.pressed, float(self.friction._obs[-1]))
         if r.external_load and self.load.settling:
             weighed = False  # a load acts (or just ended): G~ stays the weight
         else:

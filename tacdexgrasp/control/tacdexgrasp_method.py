@@ -51,6 +51,9 @@ class Composition:
     probes_com: bool = False
     """Whether the Episode probes the lift of an elongated object for its centre of mass and
     grasps it again over it (`com_regrasp`; `robust.com_probe` switches it off)."""
+    presses_friction: bool = False
+    """Whether the Episode presses the wrist down on the object before the lift, so that the
+    pads slide at their friction (`robust.friction_press` [m] deep; 0 switches it off)."""
 
     def reads(self, block: str) -> tuple[str, ...]:
         """The parameter blocks that `block` ("closing", "estimator", ...) reads."""

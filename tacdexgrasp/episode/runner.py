@@ -97,6 +97,8 @@ class Episode(OperatorActions, GraspStages, TransportStage):
         self._transport_t0 = 0.0
         self.disturbances = Disturbances(self.truth, self.metrics, self.note_event)
         self._trajectory = None
+        self._pressing = False
+        """The wrist presses down before the lift (`TransportStage.transport`)."""
         self._estop = False
         self.health = SensorHealth(config.health)
         self.metrics.faults = self.health.faults
@@ -254,6 +256,8 @@ class Episode(OperatorActions, GraspStages, TransportStage):
             return report
         if stage == Stage.REGRASP:
             return self.com.regrasp_step(obs)
+        if stage == Stage.TRANSPORT and self._pressing:
+            return self._press_step(obs)
         if stage in (Stage.GRASPED, Stage.TRANSPORT, Stage.DONE):
             if stage == Stage.TRANSPORT:
                 self._run_events()

@@ -1,4 +1,5 @@
-"""The transport stage: its start (`transport`: the wrist follows the scenario), the gate of
+"""The transport stage: its start (`transport`: for a method that `presses_friction`, the
+wrist first presses down on the object the table holds, then follows the scenario), the gate of
 the lift (a method that gates the lift holds the wrist after the gentle first centimetre until
 its grip is ready) and the centre-of-mass probe during the lift with its regrasps
 (`com_regrasp.ComStage`, which calls back `lift_start_pose`, `open_hand` and
@@ -10,19 +11,64 @@ Episode's rig, method, plan, metrics and transport trajectory.
 
 from __future__ import annotations
 
+import numpy as np
+
 from tacdexgrasp.control.method import Observation, TickReport
-from tacdexgrasp.core.trajectories import Pausable, Pose
+from tacdexgrasp.core.trajectories import Pausable, Pose, Waypoints
 from tacdexgrasp.episode.com_regrasp import ComStage
 from tacdexgrasp.episode.stages import GRASP_STAGE_TIMEOUT, Stage
 from tacdexgrasp.planning.grasp_planner import GraspPlan
+from tacdexgrasp.runtime.scenarios import GENTLE_HEIGHT, GENTLE_TIME
+
+PRESS_SPEED = GENTLE_HEIGHT / GENTLE_TIME
+"""[m/s] of the press down: the gentle lift's speed (4 mm/s), slow enough for the 30 Hz
+frames to see the pads' ratios level off where they slide."""
+
+PRESS_HOLD = 0.2
+"""[s] the wrist stays at the bottom of the press before the lift (six frames: the ratios'
+average settles at the sliding value)."""
 
 
 class TransportStage:
     """The transport stage of `Episode` (module doc)."""
 
     def transport(self) -> None:
-        """Transport stage: the wrist follows the scenario while the method holds the object."""
+        """Transport stage: the wrist follows the scenario while the method holds the object;
+        first, for a method that presses for friction, the press (`_press_depth`)."""
         self._require("transport")
+        depth = self._press_depth()
+        if depth <= 0.0:
+            self._begin_lift()
+            return
+        here = self.rig.wrist.commanded_pose()
+        pressed = Pose(here.position - np.array([0.0, 0.0, depth]), here.rotation)
+        self.rig.wrist.follow(Waypoints([here, pressed, pressed],
+                                        [depth / PRESS_SPEED, PRESS_HOLD]))
+        self._pressing = True
+        self.note_event(f"the wrist presses {depth * 1000:.1f} mm down before the lift "
+                        "(the pads slide at their friction)")
+        self._set_stage(Stage.TRANSPORT)
+
+    def _press_depth(self) -> float:
+        """[m] how far the wrist presses down before this lift: `robust.friction_press` for a
+        method that presses (`Composition.presses_friction`), on the first grasp only (a
+        regrasp's lift starts at once: the probe's time budget), else 0."""
+        if not self.method.composition.presses_friction:
+            return 0.0
+        if self.com is not None and self.com.regrasps > 0:
+            return 0.0
+        return float(self.config.params.robust.friction_press)
+
+    def _press_step(self, obs: Observation) -> TickReport:
+        """One tick of the press: the method holds the object; the lift begins at its end."""
+        report = self.method.transport_step(obs)
+        if not self.rig.wrist.busy:
+            self._pressing = False
+            self._begin_lift()
+        return report
+
+    def _begin_lift(self) -> None:
+        """The lift and the scenario's motion from where the wrist is."""
         start = self.rig.wrist.commanded_pose()
         self._trajectory = Pausable(self.scenario.trajectory(start))
         self.rig.wrist.follow(self._trajectory)

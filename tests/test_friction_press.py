@@ -16,8 +16,9 @@ from tacdexgrasp.control.registry import COMPOSITIONS
 from tacdexgrasp.control.robust_estimator import RobustEstimator
 from tacdexgrasp.episode import Episode, episode_config
 
-DOWN = replace(WRIST, velocity=np.array([0.0, 0.0, -0.004]))
-UP = replace(WRIST, velocity=np.array([0.0, 0.0, 0.004]))
+def _moving(wrist, k: int, speed: float):
+    """The wrist at frame k moving vertically at `speed` [m/s] (30 Hz frames)."""
+    return replace(wrist, position=wrist.position + np.array([0.0, 0.0, speed * k / 30]))
 
 
 def _estimator(**changes) -> RobustEstimator:
@@ -25,10 +26,10 @@ def _estimator(**changes) -> RobustEstimator:
     return RobustEstimator(p.estimator, p.robust)
 
 
-def _feed(est: RobustEstimator, wrist, ratio: float, frames: int, start: int) -> None:
+def _feed(est: RobustEstimator, speed: float, ratio: float, frames: int, start: int) -> None:
     for k in range(frames):
         obs = observe(frame(start + k, fn=1.0, ft=(ratio, 0.0)))
-        est.observe(replace(obs, wrist=wrist))
+        est.observe(replace(obs, wrist=_moving(WRIST, start + k if speed else 0, speed)))
 
 
 def test_what_the_pads_showed_in_the_press_outlives_the_window():
@@ -36,9 +37,9 @@ def test_what_the_pads_showed_in_the_press_outlives_the_window():
     forgets the press, mu~ keeps it (times mu_safety); without the press switch, or when the
     wrist went up instead, mu~ falls back to its floor."""
     pressed, plain, lifted = (_estimator(), _estimator(friction_press=0.0), _estimator())
-    for est, wrist in ((pressed, DOWN), (plain, DOWN), (lifted, UP)):
-        _feed(est, wrist, 0.7, 10, 1)
-        _feed(est, WRIST, 0.1, 20, 11)
+    for est, speed in ((pressed, -0.004), (plain, -0.004), (lifted, 0.004)):
+        _feed(est, speed, 0.7, 10, 1)
+        _feed(est, 0.0, 0.1, 20, 11)
     r = pressed.robust
     assert pressed.pressed == pytest.approx(0.7, rel=0.05)
     assert pressed.mu == pytest.approx(r.mu_safety * pressed.pressed)

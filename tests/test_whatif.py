@@ -20,10 +20,11 @@ from tacdexgrasp.whatif.stream import load_stream
 
 pytestmark = pytest.mark.xdist_group("whatif")  # module fixtures, tests in order
 
-PUSH = (1.2, (0.0, 0.5, 0.0), 0.3)
-"""(time after the transport starts [s], force (3,) [N], duration [s]): the push the improved
+PUSH = (1.2, (0.0, 0.8, 0.0), 0.3)
+"""(time after the lift starts [s], force (3,) [N], duration [s]): the push the improved
 method's recording takes, so that its taxel slip reflex and external load estimate act in
-the recording the faithfulness checks replay (the `push` scenario's event)."""
+the recording the faithfulness checks replay (the `push` scenario's event; 1.8 x the box's
+weight: with the plan's share of mu~ the box takes its weight's push without a slip)."""
 
 TRANSPORT_S = 2.5
 """[s] of the transport stage recorded (after the grasp): the lift's first part."""
@@ -53,7 +54,8 @@ def _record(directory, method: str) -> tuple:
         start = episode.rig.time
         pushed = method != "robust"
         while episode.stage == Stage.TRANSPORT and episode.rig.time < start + TRANSPORT_S:
-            if not pushed and episode.rig.time >= start + PUSH[0]:
+            lift = episode.transport_started  # after the improved method's press
+            if not pushed and lift is not None and episode.rig.time >= lift + PUSH[0]:
                 episode.push(np.array(PUSH[1]), PUSH[2])
                 pushed = True
             tick()

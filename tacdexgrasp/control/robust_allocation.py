@@ -173,13 +173,14 @@ class RobustAllocation:
     def allocate(self, obs: Observation, estimate: Estimate, dt: float) -> Allocation:
         p = self.params
         contacts = obs.contacts.contacts
-        if math.isfinite(estimate.mu_plan):
-            planned = estimate.mu_plan
-        else:  # a share of mu~: the margin for the pads' uneven share of the load
-            planned = self.robust.plan_share * estimate.mu
-        mu = p.friction_margin * planned
+        probing = math.isfinite(estimate.mu_plan)
+        planned = estimate.mu_plan if probing else estimate.mu
         caps = self._caps(obs)
-        slipping = self._update_floors(obs, mu, caps, estimate)
+        # a pad counts as at its cone against the friction believed (mu~, or the probe's)
+        slipping = self._update_floors(obs, p.friction_margin * planned, caps, estimate)
+        if not probing:  # plan with a share of mu~: the margin for the pads' uneven load
+            planned = self.robust.plan_share * planned
+        mu = p.friction_margin * planned
         # max(floor, gamma_low), at most max(cap - BOUND_GAP, 0) (Python's min and max of
         # finite floats are np.minimum's and np.maximum's)
         gamma_low = np.array([

@@ -52,6 +52,11 @@ UP = np.array([0.0, 0.0, 1.0])
 
 STILL = 0.002
 """[m/s] below this wrist speed the hand stands still (the friction probe may run)."""
+
+PRESS_STEP = 5e-5
+"""[m] the wrist goes down (the press) when it is this much lower than at the last observed
+frame: the press's 4 mm/s is 0.13 mm a 30 Hz frame. Read from the measured positions, which
+a recording keeps as they were (its replay has no wrist velocity)."""
 _HORIZONTAL = np.array([1.0, 1.0, 0.0])
 
 
@@ -91,6 +96,8 @@ class RobustEstimator:
         """The slip detector's last reading (for traces)."""
         self.pressed = 0.0
         """The largest friction observation seen in the press (module doc); 0 before."""
+        self._last_z: float | None = None
+        """[m] the wrist's height at the last observed frame."""
         self._slip_armed = False
         self._weighed_cache: tuple | None = None
         """(the weight samples, `_weighed` of them) last computed (`_weighed_now`)."""
@@ -112,6 +119,7 @@ class RobustEstimator:
         self.largest_mass = 0.0
         self.mu_held = False
         self.pressed = 0.0
+        self._last_z = None
 
     def adopt_state(self, old: RobustEstimator) -> None:
         for new, prev in ((self.friction, old.friction), (self.weight, old.weight)):
@@ -122,7 +130,7 @@ class RobustEstimator:
         self.side_loads.extend(old.side_loads)
         self.largest_mass = old.largest_mass
         self.mu_held = old.mu_held
-        self.pressed = old.pressed
+        self.pressed, self._last_z = old.pressed, old._last_z
         for block in ("slip", "load", "probe"):
             getattr(self, block).adopt_state(getattr(old, block))
         self.last_slip, self._slip_armed = old.last_slip, old._slip_armed
@@ -213,8 +221,10 @@ class RobustEstimator:
                 max(mass_before, r.mass_memory * self.largest_mass), obs.wrist.acceleration,
                 on_fingers,
             )
+        z, last_z = float(obs.wrist.position[2]), self._last_z
+        self._last_z = z
         if not self.mu_held and self.friction.update(obs.contacts) and r.friction_press > 0.0:
-            if not on_fingers and float(obs.wrist.velocity[2]) < -STILL:  # the press
+            if not on_fingers and last_z is not None and z - last_z < -PRESS_STEP:  # the press
                 self.pressed = max(self.pressed, float(self.friction._obs[-1]))
         if r.external_load and self.load.settling:
             weighed = False  # a load acts (or just ended): G~ stays the weight

@@ -16,6 +16,7 @@ from tacdexgrasp.control.registry import COMPOSITIONS
 from tacdexgrasp.control.robust_estimator import RobustEstimator
 from tacdexgrasp.episode import Episode, episode_config
 
+
 def _moving(wrist, k: int, speed: float):
     """The wrist at frame k moving vertically at `speed` [m/s] (30 Hz frames)."""
     return replace(wrist, position=wrist.position + np.array([0.0, 0.0, speed * k / 30]))

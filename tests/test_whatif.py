@@ -20,14 +20,15 @@ from tacdexgrasp.whatif.stream import load_stream
 
 pytestmark = pytest.mark.xdist_group("whatif")  # module fixtures, tests in order
 
-PUSH = (1.2, (0.0, 0.8, 0.0), 0.3)
+PUSH = (1.2, (0.0, 1.0, 0.0), 0.3)
 """(time after the lift starts [s], force (3,) [N], duration [s]): the push the improved
 method's recording takes, so that its taxel slip reflex and external load estimate act in
-the recording the faithfulness checks replay (the `push` scenario's event; 1.8 x the box's
-weight: with the plan's share of mu~ the box takes its weight's push without a slip)."""
+the recording the faithfulness checks replay (the `push` scenario's event; 2.2 x the box's
+weight: with the plan's share of mu~ the box takes a push of its weight without a slip)."""
 
-TRANSPORT_S = 2.5
-"""[s] of the transport stage recorded (after the grasp): the lift's first part."""
+TRANSPORT_S = 3.1
+"""[s] of the transport stage recorded (after the grasp): the improved method's press
+(0.6 s), then the lift's first part."""
 
 
 def _record(directory, method: str) -> tuple:

@@ -29,7 +29,9 @@ class Estimate:
     the contacts must supply beyond G~ (a push; zeros: none); mu_plan, the friction the
     allocation plans with while the friction probe lowers the squeeze (NaN: plan with mu);
     slipping / slip_all: the fingers whose pads show slip this frame, and whether the whole
-    grip should tighten (gross slip, a lost contact, a load's onset)."""
+    grip should tighten (gross slip, a lost contact, a load's onset); pressing: the wrist
+    presses down on the object the table holds (`robust.friction_press`): the pads slide on
+    purpose, so the allocation's grip floors let go."""
 
     mu: float = float("nan")
     mass: float = float("nan")
@@ -39,6 +41,7 @@ class Estimate:
     mu_plan: float = float("nan")
     slipping: tuple[str, ...] = ()
     slip_all: bool = False
+    pressing: bool = False
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,10 @@ onset (all within the caps), at most once per REFRACTORY ticks per contact (a sq
 rises reshapes the shear field too: without the pause the reflex would feed itself). While
 the friction probe runs (estimate.mu_plan finite) the
 program plans with mu_plan and the grip floors are let go: the probe lowers the squeeze;
-else it plans with `plan_share` x mu~.
+else it plans with `plan_share` x mu~. While the wrist presses down before the lift
+(estimate.pressing) the floors are let go too: the pads slide at their friction on purpose,
+and a floor that held each normal force the sliding showed would ratchet the squeeze up as
+the object is pressed into the table.
 """
 
 from __future__ import annotations
@@ -142,7 +145,8 @@ class RobustAllocation:
         tangential = np.hypot(local[:, 1], local[:, 2]).tolist()
         slipping = []
         fingers = cset.fingers
-        probing = estimate is not None and math.isfinite(estimate.mu_plan)
+        probing = estimate is not None and (math.isfinite(estimate.mu_plan)
+                                            or estimate.pressing)
         reflex = () if estimate is None else estimate.slipping
         every = estimate is not None and estimate.slip_all
         step = 0.0

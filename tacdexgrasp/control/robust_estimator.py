@@ -29,7 +29,8 @@
   window's) seen while the wrist went down before the weight was on the fingers: the press
   before the lift (`Episode` press), in which the pads slide down the sides of an object the
   table holds, at their friction. The window would forget it 10 s later; a ratio that a
-  contact showed is a value the friction reaches, so it is kept for the grasp.
+  contact showed is a value the friction reaches, so it is kept for the grasp. While it
+  presses, the estimate says so (`Estimate.pressing`): the pads slide on purpose.
 """
 
 from __future__ import annotations
@@ -223,9 +224,10 @@ class RobustEstimator:
             )
         z, last_z = float(obs.wrist.position[2]), self._last_z
         self._last_z = z
-        if not self.mu_held and self.friction.update(obs.contacts) and r.friction_press > 0.0:
-            if not on_fingers and last_z is not None and z - last_z < -PRESS_STEP:  # the press
-                self.pressed = max(self.pressed, float(self.friction._obs[-1]))
+        pressing = (r.friction_press > 0.0 and not on_fingers and last_z is not None
+                    and z - last_z < -PRESS_STEP)
+        if not self.mu_held and self.friction.update(obs.contacts) and pressing:
+            self.pressed = max(self.pressed, float(self.friction._obs[-1]))
         if r.external_load and self.load.settling:
             weighed = False  # a load acts (or just ended): G~ stays the weight
         else:
@@ -240,10 +242,10 @@ class RobustEstimator:
                 self.side_loads.append(obs.contacts.forces_world.sum(axis=0) * _HORIZONTAL)
             if self.side_loads:
                 support = support + np.mean(self.side_loads, axis=0)
-        return self._reflex_estimate(obs, mass, support, weight)
+        return self._reflex_estimate(obs, mass, support, weight, pressing)
 
     def _reflex_estimate(self, obs: Observation, mass: float, support,
-                         weight: tuple[float, bool]) -> Estimate:
+                         weight: tuple[float, bool], pressing: bool = False) -> Estimate:
         """The estimate with the reflex's and the probe's parts (module doc); `weight`:
         (m~, settled) after this tick's sample (`_weighed`)."""
         r, slip = self.robust, self.last_slip
@@ -266,4 +268,4 @@ class RobustEstimator:
             settled = False  # a gated lift waits for the probe (up to its gate_timeout)
         slipping = slip.fingers if r.reflex else ()
         return Estimate(mu, mass, support, settled, external, mu_plan, slipping,
-                        bool(slip_all or ended))
+                        bool(slip_all or ended), pressing)

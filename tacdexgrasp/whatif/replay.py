@@ -136,9 +136,10 @@ class BlockReplay:
         return estimate, step.targets, step.status, step.held
 
 
-UNRECORDED_ESTIMATES = ("reflex", "external_load", "friction_probe")
+UNRECORDED_ESTIMATES = ("reflex", "external_load", "friction_probe", "friction_press")
 """`RobustParams` switches under which the improved method's estimate carries parts the
-recording does not keep (the slip reflex's slip_all, the external load, the probe's mu_plan;
+recording does not keep (the slip reflex's slip_all, the external load, the probe's mu_plan,
+the press's `pressing`;
 the allocator reads them): the recorded mu~, m~ and G~ cannot then stand in for the
 estimator."""
 

@@ -1,6 +1,7 @@
-"""Traces of the improved method's load reflex (one push) and its friction probe, for
-docs/reflex.md: `python3 tools/reflex_traces.py [--out docs]` writes reflex_push.png and
-reflex_probe.png (matplotlib) and prints the figures the doc quotes.
+"""Traces of the improved method's load reflex (one push), its friction press and its friction
+probe, for docs/reflex.md: `python3 tools/reflex_traces.py [--out docs]` writes
+reflex_push.png, reflex_press.png and reflex_probe.png (matplotlib) and prints the figures the
+doc quotes.
 
 Reads the controller's internal state (the estimator block) and, for the plots only, the
 simulation's truth (true mass and friction, the object's pose in the hand).
@@ -25,7 +26,7 @@ def trace(obj: str, scenario: str, seed: int = 0, **changes) -> tuple[dict, obje
                                params=params))
     rows: dict[str, list] = {k: [] for k in (
         "t", "net", "load", "g_est", "g_true", "fn", "slip_mm", "mu_est", "mu_plan",
-        "ratio", "mu_true", "event", "slips")}
+        "ratio", "mu_true", "event", "slips", "wrist_z", "object_z")}
     start: list = []
 
     def on(rec) -> None:
@@ -52,6 +53,8 @@ def trace(obj: str, scenario: str, seed: int = 0, **changes) -> tuple[dict, obje
         rows["mu_true"].append(rec.mu_true)
         rows["event"].append(any(e.startswith("push") for e in rec.events))
         rows["slips"].append(bool(rec.slipping.any()))
+        rows["wrist_z"].append(rec.wrist_position[2])
+        rows["object_z"].append(rec.object_position[2])
 
     result = ep.run(on_tick=on)
     return {k: np.array(v) for k, v in rows.items()}, result
@@ -88,10 +91,37 @@ def plot_push(out: Path) -> None:
     fig.savefig(out / "reflex_push.png", dpi=90)
 
 
+def plot_press(out: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for label, changes, style in (("press", {}, "-"), ("no press", {"friction_press": 0.0}, "--")):
+        tr, res = trace("bottle", "lift_hold", **changes)
+        t = tr["t"] - tr["t"][0]
+        print(f"press, {label}: mu~/mu {res.mu_est_over_mu:.2f} (true mu {res.friction:.2f}), "
+              f"held {res.success}, F_max/G {res.f_max_over_g:.2f}, F_max/floor "
+              f"{res.f_max_over_floor:.2f}")
+        if label == "press":
+            axes[0].plot(t, tr["mu_true"], ":", color="k", label="true mu (analysis only)")
+            axes[0].plot(t, tr["ratio"], style, label="largest measured |f_t| / f_n (press)")
+        axes[0].plot(t, tr["mu_est"], style, label=f"mu~ ({label})")
+        axes[1].plot(t, 1000 * (tr["wrist_z"] - tr["wrist_z"][0]), style,
+                     label=f"wrist height from the grasp [mm] ({label})")
+        axes[1].plot(t, 1000 * (tr["object_z"] - tr["object_z"][0]), style,
+                     label=f"object height from the table [mm] ({label})")
+    axes[1].set_xlabel("time since the transport began [s] (bottle, lift and hold)")
+    axes[0].set_xlim(0.0, 4.0)
+    axes[1].set_ylim(-3.0, 12.0)
+    for ax in axes:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "reflex_press.png", dpi=90)
+
+
 def plot_probe(out: Path) -> None:
     import matplotlib.pyplot as plt
 
-    tr, res = trace("soft_toy", "lift_hold")
+    tr, res = trace("soft_toy", "lift_hold", friction_probe=True, friction_press=0.0)
     print(f"probe: mu~/mu {res.mu_est_over_mu:.2f} (true mu {res.friction:.2f}), held "
           f"{res.success_public}, F_max/G {res.f_max_over_g:.2f}")
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -118,6 +148,7 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plot_push(out)
+    plot_press(out)
     plot_probe(out)
 
 

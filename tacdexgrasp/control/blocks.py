@@ -31,7 +31,8 @@ class Estimate:
     slipping / slip_all: the fingers whose pads show slip this frame, and whether the whole
     grip should tighten (gross slip, a lost contact, a load's onset); pressing: the wrist
     presses down on the object the table holds (`robust.friction_press`): the pads slide on
-    purpose, so the allocation's grip floors let go."""
+    purpose, so the allocation's grip floors let go; mu_window: mu~ without what the press
+    showed (NaN: the same as mu), the part the plan's share applies to is the press's."""
 
     mu: float = float("nan")
     mass: float = float("nan")
@@ -42,6 +43,7 @@ class Estimate:
     slipping: tuple[str, ...] = ()
     slip_all: bool = False
     pressing: bool = False
+    mu_window: float = float("nan")
 
 
 @dataclass(frozen=True)

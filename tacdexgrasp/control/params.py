@@ -289,11 +289,18 @@ class RobustParams:
         largest friction observation seen while the wrist went down before the weight was on
         the fingers (`robust_estimator`); 0: no press. The table carries the push, so the
         object cannot be dropped by it; the pads slide about 1 mm.
-    plan_share: the allocation plans with this share of mu~ (the probe's mu_plan aside): mu~
-        is an estimate, to come near the truth from below; the margin the grip needs for
-        the uneven share of the tangential load across its pads (only normal forces are
-        tracked) is kept here. With the press's mu~ at 0.9-1.0 of the truth and all of it
-        planned with, one pad of a grasp rides at its cone through the lift.
+    plan_share: where the press raised mu~ above what the grasp's own observations show, the
+        allocation plans with this share of mu~, never below those observations' value (the
+        probe's mu_plan aside): mu~ is an estimate, to come near the truth from below; the
+        margin the grip needs for the uneven share of the tangential load across its pads
+        (only normal forces are tracked) is kept here, as an estimate erring low used to
+        keep it. With the press's mu~ at 0.9-1.0 of the truth and all of it planned with, one
+        pad of a grasp rides at its cone through the lift.
+    inertia_window [ticks]: the support G~ also carries m~ times the largest wrist
+        acceleration measured over this many ticks, upward (the load a shake or a quick
+        motion puts on the grasp, known from the arm before the pads feel it; the frame's lag
+        makes the vector's direction a third of a period late at 3 Hz, so its size is taken,
+        along the weight); 0: none.
     """
 
     mu_quantile: float = bounded(1.0, 0.5, 1.0)
@@ -333,12 +340,14 @@ class RobustParams:
     probe_min_normal: float = bounded(0.3, 0.0, GAMMA_UP_MAX)
     friction_press: float = bounded(0.0015, 0.0, 0.005)
     plan_share: float = bounded(0.8, 0.3, 1.0)
+    inertia_window: int = bounded(15, 0, 300)
 
     def __post_init__(self) -> None:
         _check_numbers(
             self,
             ("mu_average", "weight_rise_window", "settle_window", "moment_window",
-             "side_load_window", "load_absorb", "probe_wait", "probe_step_ticks"),
+             "side_load_window", "load_absorb", "probe_wait", "probe_step_ticks",
+             "inertia_window"),
         )
         for name in ("track_squeeze_only", "com_probe", "reflex", "external_load",
                      "friction_probe"):
@@ -363,6 +372,7 @@ assert len(OWNER) == sum(len(fields(cls)) for cls in BLOCKS.values()), "field na
 BEFORE_THEY_EXISTED: dict[str, object] = {
     "mass_memory": 0.0, "com_probe": False, "reflex": False, "external_load": False,
     "mu_safety": 1.0, "friction_probe": False, "friction_press": 0.0, "plan_share": 1.0,
+    "inertia_window": 0,
 }
 """Fields whose default changed the controller's behaviour when they were added, with the
 value that gives the code before them: a recording's parameters that lack such a field were

@@ -35,10 +35,13 @@ onset (all within the caps), at most once per REFRACTORY ticks per contact (a sq
 rises reshapes the shear field too: without the pause the reflex would feed itself). While
 the friction probe runs (estimate.mu_plan finite) the
 program plans with mu_plan and the grip floors are let go: the probe lowers the squeeze;
-else it plans with `plan_share` x mu~. While the wrist presses down before the lift
-(estimate.pressing) the floors are let go too: the pads slide at their friction on purpose,
-and a floor that held each normal force the sliding showed would ratchet the squeeze up as
-the object is pressed into the table.
+else, where the press raised mu~ above what the grasp's own observations show
+(estimate.mu_window), it plans with `plan_share` x mu~, never below mu_window. While the
+wrist presses down before the lift (estimate.pressing) the floors stay as they were and the
+program plans with mu_window, the friction before the press: the pads slide at their
+friction on purpose; a floor that held each normal force the sliding showed ratcheted the
+squeeze up as the object was pressed into the table, and a plan that followed mu~ as it rose
+let a contact go.
 """
 
 from __future__ import annotations
@@ -145,8 +148,8 @@ class RobustAllocation:
         tangential = np.hypot(local[:, 1], local[:, 2]).tolist()
         slipping = []
         fingers = cset.fingers
-        probing = estimate is not None and (math.isfinite(estimate.mu_plan)
-                                            or estimate.pressing)
+        probing = estimate is not None and math.isfinite(estimate.mu_plan)
+        pressing = estimate is not None and estimate.pressing
         reflex = () if estimate is None else estimate.slipping
         every = estimate is not None and estimate.slip_all
         step = 0.0
@@ -155,6 +158,9 @@ class RobustAllocation:
             step = r.reflex_gain * norm(support.ravel())  # np.linalg.norm, exactly
         for finger, fn, ft, cap in zip(fingers, normal, tangential, caps.tolist(), strict=True):
             floor = self.floor.get(finger, 0.0)
+            if pressing:  # the pads slide on purpose: every floor stays as it was
+                self.floor[finger] = floor
+                continue
             if probing:
                 floor = 0.0  # the probe lowers the squeeze
             elif fn > 0 and ft >= r.slip_ratio * mu_plan * fn:
@@ -182,8 +188,13 @@ class RobustAllocation:
         caps = self._caps(obs)
         # a pad counts as at its cone against the friction believed (mu~, or the probe's)
         slipping = self._update_floors(obs, p.friction_margin * planned, caps, estimate)
-        if not probing:  # plan with a share of mu~: the margin for the pads' uneven load
-            planned = self.robust.plan_share * planned
+        window = estimate.mu_window
+        if estimate.pressing:  # the squeeze as before the press: mu~ rises within it
+            planned = window
+        elif not probing and window == window and window < planned:
+            # what the press showed, planned with a share: the margin for the pads' uneven
+            # share of the load that an estimate erring low used to leave
+            planned = max(window, self.robust.plan_share * planned)
         mu = p.friction_margin * planned
         # max(floor, gamma_low), at most max(cap - BOUND_GAP, 0) (Python's min and max of
         # finite floats are np.minimum's and np.maximum's)

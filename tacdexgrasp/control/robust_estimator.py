@@ -10,6 +10,8 @@
   the paper's, floored by mass_init.
 - with `mass_memory` > 0, m~ stays at least that fraction of its largest value since the
   grasp began.
+- with `inertia_window` > 0, G~ also holds m~ times the largest wrist acceleration of that
+  window, upward: the load a shake puts on the grasp, from the arm's measurement.
 - with `side_load_window` > 0, G~ also holds the horizontal part of the measured net
   contact force (averaged): the load a push or the carry puts on the grasp sideways.
 - G~ is settled when the last `settle_window` mass samples stay within +-settle_tolerance of
@@ -54,6 +56,9 @@ UP = np.array([0.0, 0.0, 1.0])
 STILL = 0.002
 """[m/s] below this wrist speed the hand stands still (the friction probe may run)."""
 
+PRESS_SAMPLES = 300
+"""[samples] the press's observations kept (it lasts about 18 frames)."""
+
 PRESS_STEP = 5e-5
 """[m] the wrist goes down (the press) when it is this much lower than at the last observed
 frame: the press's 4 mm/s is 0.13 mm a 30 Hz frame. Read from the measured positions, which
@@ -83,6 +88,8 @@ class RobustEstimator:
         self.largest_mass = 0.0
         """[kg] the largest m~ since the grasp began (for mass_memory)."""
         self.side_loads: deque[np.ndarray] = deque(maxlen=max(robust.side_load_window, 1))
+        self.accelerations: deque[float] = deque(maxlen=max(robust.inertia_window, 1))
+        """|a| [m/s^2] of the wrist over the last inertia_window ticks."""
         """The last side_load_window horizontal net contact forces (3,) [N] (z = 0)."""
         self.mu_held = False
         """mu~ no longer takes observations (mu_hold_settled, once G~ settled)."""
@@ -95,8 +102,11 @@ class RobustEstimator:
         )
         self.last_slip = SlipReading()
         """The slip detector's last reading (for traces)."""
-        self.pressed = 0.0
-        """The largest friction observation seen in the press (module doc); 0 before."""
+        self.press_friction = FrictionEstimator(
+            PRESS_SAMPLES, mu_init=est.mu_init, force_threshold=est.friction_threshold,
+            smoothing=robust.mu_average,
+        )
+        """The friction observations of the press (module doc), apart from the window's."""
         self._last_z: float | None = None
         """[m] the wrist's height at the last observed frame."""
         self._slip_armed = False
@@ -117,9 +127,10 @@ class RobustEstimator:
         self._slip_armed = False
         self._slip_pads: frozenset[str] | None = None
         self.side_loads.clear()
+        self.accelerations.clear()
         self.largest_mass = 0.0
         self.mu_held = False
-        self.pressed = 0.0
+        self.press_friction.reset()
         self._last_z = None
 
     def adopt_state(self, old: RobustEstimator) -> None:
@@ -129,9 +140,13 @@ class RobustEstimator:
             new.rejected, new.skipped = prev.rejected, prev.skipped
         self.friction._raw.extend(old.friction._raw)
         self.side_loads.extend(old.side_loads)
+        self.accelerations.extend(old.accelerations)
         self.largest_mass = old.largest_mass
         self.mu_held = old.mu_held
-        self.pressed, self._last_z = old.pressed, old._last_z
+        for value in old.press_friction.samples:
+            self.press_friction._obs.append(float(value))
+        self.press_friction._raw.extend(old.press_friction._raw)
+        self._last_z = old._last_z
         for block in ("slip", "load", "probe"):
             getattr(self, block).adopt_state(getattr(old, block))
         self.last_slip, self._slip_armed = old.last_slip, old._slip_armed
@@ -139,8 +154,22 @@ class RobustEstimator:
 
     @property
     def mu(self) -> float:
-        """mu~: the window quantile of averaged observations, at least mu_floor (mu_init
-        before the first observation)."""
+        """mu~: the window quantile of averaged observations (or the probe's or the press's
+        value, the largest), at least mu_floor (mu_init before the first observation)."""
+        return self._mu(self.pressed)
+
+    @property
+    def mu_window(self) -> float:
+        """mu~ without the press's value: what the grasp's own observations show."""
+        return self._mu(0.0)
+
+    @property
+    def pressed(self) -> float:
+        """The largest friction observation of the press (averaged as the window's); 0
+        before one."""
+        return self.press_friction.largest() or 0.0
+
+    def _mu(self, pressed: float) -> float:
         r = self.robust
         if r.mu_quantile == 1.0:  # np.quantile's value at 1.0, without its cost
             seen = self.friction.largest()
@@ -153,8 +182,8 @@ class RobustEstimator:
             seen = float(np.quantile(samples, r.mu_quantile))
         if r.friction_probe and self.probe.learned is not None:
             seen = max(seen, self.probe.learned)
-        if self.pressed > seen:
-            seen = self.pressed
+        if pressed > seen:
+            seen = pressed
         if r.mu_safety != 1.0:
             seen *= r.mu_safety
         return max(r.mu_floor, seen)
@@ -226,8 +255,10 @@ class RobustEstimator:
         self._last_z = z
         pressing = (r.friction_press > 0.0 and not on_fingers and last_z is not None
                     and z - last_z < -PRESS_STEP)
-        if not self.mu_held and self.friction.update(obs.contacts) and pressing:
-            self.pressed = max(self.pressed, float(self.friction._obs[-1]))
+        if pressing:  # the press's ratios are kept apart: the plan's share applies to them
+            self.press_friction.update(obs.contacts)
+        elif not self.mu_held:
+            self.friction.update(obs.contacts)
         if r.external_load and self.load.settling:
             weighed = False  # a load acts (or just ended): G~ stays the weight
         else:
@@ -237,6 +268,13 @@ class RobustEstimator:
             self.mu_held = True  # settled with a load on the fingers, not at the empty floor
         mass = self._remembered(weight[0])
         support = mass * GRAVITY * UP
+        if r.inertia_window > 0:  # the wrist's recent motion's load, before the pads feel it
+            a = norm(np.asarray(obs.wrist.acceleration, float).ravel())
+            if a == a:  # a rig without an accelerometer's reading (NaN) adds nothing
+                self.accelerations.append(a)
+            peak = max(self.accelerations, default=0.0)
+            if peak > 0.0:
+                support = support + (mass * peak) * UP
         if r.side_load_window > 0:
             if weighed:
                 self.side_loads.append(obs.contacts.forces_world.sum(axis=0) * _HORIZONTAL)
@@ -267,5 +305,6 @@ class RobustEstimator:
         if r.friction_probe and self.probe.state != "done" and raw_mass > self.params.mass_init:
             settled = False  # a gated lift waits for the probe (up to its gate_timeout)
         slipping = slip.fingers if r.reflex else ()
+        window = self.mu_window if r.friction_press > 0.0 else float("nan")
         return Estimate(mu, mass, support, settled, external, mu_plan, slipping,
-                        bool(slip_all or ended), pressing)
+                        bool(slip_all or ended), pressing, window)

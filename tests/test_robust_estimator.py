@@ -1,6 +1,7 @@
 """The improved method's estimator: mu~ as a window quantile, and the side load in G~."""
 
 import numpy as np
+import pytest
 from test_methods import frame, observe
 
 from tacdexgrasp.control.estimators import mean
@@ -117,3 +118,31 @@ def test_mu_is_not_held_at_the_empty_floor():
         holding.observe(obs)
     assert holding.settled and holding.mass == ControllerParams().estimator.mass_init
     assert not holding.mu_held
+
+
+def test_the_wrists_recent_acceleration_is_carried_in_the_support():
+    """G~ holds m~ times the largest wrist acceleration of the last inertia_window ticks,
+    upward: a shake's load is known from the arm before the pads feel it; once the window has
+    passed, the support is the weight again; a rig without an accelerometer (NaN) adds none."""
+    from dataclasses import replace
+
+    from test_methods import WRIST
+
+    def step(est, k, a):
+        obs = observe(frame(k))
+        return est.observe(replace(obs, wrist=replace(WRIST, acceleration=np.array(a))))
+
+    est = _estimator(inertia_window=3, side_load_window=0)
+    for k, a in enumerate(([0.0, 0.0, 6.0], [3.0, 0.0, 0.0], [0.0, -2.0, 0.0])):
+        out = step(est, k + 1, a)  # the largest |a| of the window: 6 m/s^2 each time
+        assert out.gravity_support[2] == pytest.approx(out.mass * (GRAVITY + 6.0))
+        assert out.gravity_support[:2].tolist() == [0.0, 0.0]
+    plain = step(_estimator(inertia_window=0, side_load_window=0), 1, [0.0, 0.0, 6.0])
+    assert plain.gravity_support[2] == pytest.approx(plain.mass * GRAVITY)
+    for k in range(3, 6):
+        out = step(est, k, [0.0, 0.0, 0.0])
+    assert out.gravity_support[2] == pytest.approx(out.mass * GRAVITY)
+    blind = _estimator(inertia_window=3, side_load_window=0)
+    out = step(blind, 1, [np.nan, np.nan, np.nan])
+    assert np.all(np.isfinite(out.gravity_support))
+    assert out.gravity_support[2] == pytest.approx(out.mass * GRAVITY)

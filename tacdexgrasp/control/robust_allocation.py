@@ -34,7 +34,14 @@ f_n + reflex_gain |G~| at once, and every contact does on gross slip, a lost con
 onset (all within the caps), at most once per REFRACTORY ticks per contact (a squeeze that
 rises reshapes the shear field too: without the pause the reflex would feed itself). While
 the friction probe runs (estimate.mu_plan finite) the
-program plans with mu_plan and the grip floors are let go: the probe lowers the squeeze.
+program plans with mu_plan and the grip floors are let go: the probe lowers the squeeze;
+else, where the press raised mu~ above what the grasp's own observations show
+(estimate.mu_window), it plans with `plan_share` x mu~, never below mu_window. While the
+wrist presses down before the lift (estimate.pressing) the floors stay as they were and the
+program plans with mu_window, the friction before the press: the pads slide at their
+friction on purpose; a floor that held each normal force the sliding showed ratcheted the
+squeeze up as the object was pressed into the table, and a plan that followed mu~ as it rose
+let a contact go.
 """
 
 from __future__ import annotations
@@ -154,6 +161,7 @@ class RobustAllocation:
         slipping = []
         fingers = cset.fingers
         probing = estimate is not None and math.isfinite(estimate.mu_plan)
+        pressing = estimate is not None and estimate.pressing
         reflex = () if estimate is None else estimate.slipping
         every = estimate is not None and estimate.slip_all
         step = 0.0
@@ -162,6 +170,9 @@ class RobustAllocation:
             step = r.reflex_gain * norm(support.ravel())  # np.linalg.norm, exactly
         for finger, fn, ft, cap in zip(fingers, normal, tangential, caps.tolist(), strict=True):
             floor = self.floor.get(finger, 0.0)
+            if pressing:  # the pads slide on purpose: every floor stays as it was
+                self.floor[finger] = floor
+                continue
             if probing:
                 floor = 0.0  # the probe lowers the squeeze
             elif fn > 0 and ft >= r.slip_ratio * mu_plan * fn:
@@ -192,10 +203,19 @@ class RobustAllocation:
     def allocate(self, obs: Observation, estimate: Estimate, dt: float) -> Allocation:
         p = self.params
         contacts = obs.contacts.contacts
-        planned = estimate.mu_plan if math.isfinite(estimate.mu_plan) else estimate.mu
-        mu = p.friction_margin * planned
+        probing = math.isfinite(estimate.mu_plan)
+        planned = estimate.mu_plan if probing else estimate.mu
         caps = self._caps(obs)
-        slipping = self._update_floors(obs, mu, caps, estimate)
+        # a pad counts as at its cone against the friction believed (mu~, or the probe's)
+        slipping = self._update_floors(obs, p.friction_margin * planned, caps, estimate)
+        window = estimate.mu_window
+        if estimate.pressing:  # the squeeze as before the press: mu~ rises within it
+            planned = window
+        elif not probing and window == window and window < planned:
+            # what the press showed, planned with a share: the margin for the pads' uneven
+            # share of the load that an estimate erring low used to leave
+            planned = max(window, self.robust.plan_share * planned)
+        mu = p.friction_margin * planned
         # max(floor, gamma_low), at most max(cap - BOUND_GAP, 0) (Python's min and max of
         # finite floats are np.minimum's and np.maximum's)
         gamma_low = np.array([

@@ -285,8 +285,12 @@ def test_operator_runs_a_grasp_in_the_browser(tmp_path):
             assert loop.episode.method.params.get("beta1") >= beta1
 
             # disturbance: pour once the lift is over (a gating method may pause it)
-            def lifted() -> bool:
-                return loop.episode.commanded_wrist_pose().position[2] >= z0 + LIFT_HEIGHT - 1e-3
+            def lifted() -> bool:  # from where the lift began (after the improved method's press)
+                ep = loop.episode
+                if ep.transport_started is None:
+                    return False
+                start = ep.lift_start_pose().position[2]
+                return ep.commanded_wrist_pose().position[2] >= start + LIFT_HEIGHT - 1e-3
 
             timings["lift"] = wait_until(
                 lifted, 120, f"the end of the lift from z = {z0:.4f} m (now {loop.episode.stage})"

@@ -121,8 +121,9 @@ def test_mu_is_not_held_at_the_empty_floor():
 
 
 def test_the_wrists_recent_acceleration_is_carried_in_the_support():
-    """G~ holds m~ times the largest wrist acceleration of the last inertia_window ticks,
-    upward: a shake's load is known from the arm before the pads feel it; once the window has
+    """G~ holds m~ times the largest wrist acceleration of the last inertia_window ticks
+    beyond the load margin's share of g, upward: a shake's load is known from the arm before
+    the pads feel it (a gentle motion's is within the margin: nothing); once the window has
     passed, the support is the weight again; a rig without an accelerometer (NaN) adds none."""
     from dataclasses import replace
 
@@ -133,12 +134,15 @@ def test_the_wrists_recent_acceleration_is_carried_in_the_support():
         return est.observe(replace(obs, wrist=replace(WRIST, acceleration=np.array(a))))
 
     est = _estimator(inertia_window=3, side_load_window=0)
+    covered = est.robust.load_margin * GRAVITY  # what the plan's margin carries already
     for k, a in enumerate(([0.0, 0.0, 6.0], [3.0, 0.0, 0.0], [0.0, -2.0, 0.0])):
         out = step(est, k + 1, a)  # the largest |a| of the window: 6 m/s^2 each time
-        assert out.gravity_support[2] == pytest.approx(out.mass * (GRAVITY + 6.0))
+        assert out.gravity_support[2] == pytest.approx(out.mass * (GRAVITY + 6.0 - covered))
         assert out.gravity_support[:2].tolist() == [0.0, 0.0]
     plain = step(_estimator(inertia_window=0, side_load_window=0), 1, [0.0, 0.0, 6.0])
     assert plain.gravity_support[2] == pytest.approx(plain.mass * GRAVITY)
+    gentle = step(_estimator(inertia_window=3, side_load_window=0), 1, [0.0, 0.0, 1.5])
+    assert gentle.gravity_support[2] == pytest.approx(gentle.mass * GRAVITY)
     for k in range(3, 6):
         out = step(est, k, [0.0, 0.0, 0.0])
     assert out.gravity_support[2] == pytest.approx(out.mass * GRAVITY)

@@ -297,7 +297,8 @@ class RobustParams:
         keep it. With the press's mu~ at 0.9-1.0 of the truth and all of it planned with, one
         pad of a grasp rides at its cone through the lift.
     inertia_window [ticks]: the support G~ also carries m~ times the largest wrist
-        acceleration measured over this many ticks, upward (the load a shake or a quick
+        acceleration measured over this many ticks, less the load_margin g the plan's margin
+        already covers, upward (the load a shake or a quick
         motion puts on the grasp, known from the arm before the pads feel it; the frame's lag
         makes the vector's direction a third of a period late at 3 Hz, so its size is taken,
         along the weight); 0: none.

@@ -11,7 +11,8 @@
 - with `mass_memory` > 0, m~ stays at least that fraction of its largest value since the
   grasp began.
 - with `inertia_window` > 0, G~ also holds m~ times the largest wrist acceleration of that
-  window, upward: the load a shake puts on the grasp, from the arm's measurement.
+  window beyond load_margin g (which the plan's margin covers), upward: the load a shake
+  puts on the grasp, from the arm's measurement.
 - with `side_load_window` > 0, G~ also holds the horizontal part of the measured net
   contact force (averaged): the load a push or the carry puts on the grasp sideways.
 - G~ is settled when the last `settle_window` mass samples stay within +-settle_tolerance of
@@ -32,7 +33,10 @@
   before the lift (`Episode` press), in which the pads slide down the sides of an object the
   table holds, at their friction. The window would forget it 10 s later; a ratio that a
   contact showed is a value the friction reaches, so it is kept for the grasp. While it
-  presses, the estimate says so (`Estimate.pressing`): the pads slide on purpose.
+  presses, the estimate says so (`Estimate.pressing`): the pads slide on purpose. While a
+  pad that read in the grasp's first frame is missing, mu~ is the window's alone: the
+  finger of a pad out of use holds still and takes no share the plan can count on, so the
+  grip goes back to the margin of an estimate that errs low.
 """
 
 from __future__ import annotations
@@ -109,6 +113,8 @@ class RobustEstimator:
         """The friction observations of the press (module doc), apart from the window's."""
         self._last_z: float | None = None
         """[m] the wrist's height at the last observed frame."""
+        self._whole = True
+        """Every pad that read in the grasp's first frame reads (the reflex's view)."""
         self._slip_armed = False
         self._weighed_cache: tuple | None = None
         """(the weight samples, `_weighed` of them) last computed (`_weighed_now`)."""
@@ -132,6 +138,7 @@ class RobustEstimator:
         self.mu_held = False
         self.press_friction.reset()
         self._last_z = None
+        self._whole = True
 
     def adopt_state(self, old: RobustEstimator) -> None:
         for new, prev in ((self.friction, old.friction), (self.weight, old.weight)):
@@ -146,7 +153,7 @@ class RobustEstimator:
         for value in old.press_friction.samples:
             self.press_friction._obs.append(float(value))
         self.press_friction._raw.extend(old.press_friction._raw)
-        self._last_z = old._last_z
+        self._last_z, self._whole = old._last_z, old._whole
         for block in ("slip", "load", "probe"):
             getattr(self, block).adopt_state(getattr(old, block))
         self.last_slip, self._slip_armed = old.last_slip, old._slip_armed
@@ -243,6 +250,7 @@ class RobustEstimator:
                 self._slip_pads = frozenset(obs.frame.pads)
             self._slip_armed |= on_fingers
             whole = self._slip_pads <= obs.frame.pads.keys()
+            self._whole = whole
             quiet = not (whole and self._slip_armed)
             self.last_slip = SlipReading(signals=reading.signals) if quiet else reading
         if r.external_load and len(obs.contacts):  # before the weight takes this frame
@@ -272,9 +280,10 @@ class RobustEstimator:
             a = norm(np.asarray(obs.wrist.acceleration, float).ravel())
             if a == a:  # a rig without an accelerometer's reading (NaN) adds nothing
                 self.accelerations.append(a)
-            peak = max(self.accelerations, default=0.0)
-            if peak > 0.0:
-                support = support + (mass * peak) * UP
+            # the load margin already covers load_margin g; the support takes the excess
+            extra = max(self.accelerations, default=0.0) - r.load_margin * GRAVITY
+            if extra > 0.0:
+                support = support + (mass * extra) * UP
         if r.side_load_window > 0:
             if weighed:
                 self.side_loads.append(obs.contacts.forces_world.sum(axis=0) * _HORIZONTAL)
@@ -300,6 +309,8 @@ class RobustEstimator:
                                          disturbed, still)
             ended = was and not self.probe.probing and self.probe.reason in ("slip", "stall")
             mu = self.mu  # the probe may have learned a value
+        if not self._whole and self.pressed > 0.0:
+            mu = self.mu_window  # a pad out of use: its finger holds still, the margin is gone
         slip_all = r.reflex and (slip.any_gross or (load_on and self.load.onset))
         external = self.load.load.copy() if load_on else np.zeros(3)
         if r.friction_probe and self.probe.state != "done" and raw_mass > self.params.mass_init:

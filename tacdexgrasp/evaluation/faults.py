@@ -321,8 +321,9 @@ def faulty_episode(config, specs, rig=None, on_tick=None, seed: int | None = Non
         episode.method.allocator = FailingAllocator(episode.method.allocator, injector, faulty)
 
     def tick(record) -> None:
-        if record.stage == "transport" and injector.t0 is None:
-            injector.arm(episode.transport_started)
+        started = episode.transport_started  # None through the improved method's press
+        if record.stage == "transport" and injector.t0 is None and started is not None:
+            injector.arm(started)
         if on_tick is not None:
             on_tick(record)
 

@@ -41,6 +41,18 @@ class ContactClosing:
         self.touched: set[str] = set()
         self.done = False
 
+    def start_at(self, progress: float) -> None:
+        """Begin `progress` (0 to 1) of the way along dq_grasp: the hand is already there (a
+        regrasp closes the fingers part of the way while the wrist moves to the grasp). The
+        steps to there count as taken, so the closing's reach and step budget, and each
+        step's size, are those of a closing from the pregrasp."""
+        if not 0.0 <= progress < 1.0:
+            raise ValueError(f"start_at: progress must be in [0, 1), got {progress}")
+        if self.steps:
+            raise RuntimeError("start_at: only before the closing's first step")
+        self.progress = {f: float(progress) for f in self.fingers}
+        self.steps = int(np.floor(progress * self.n1))
+
     def step(self, in_contact: set[str]) -> np.ndarray:
         """Advance the fingers not in `in_contact` (finger names); return joint targets [rad]."""
         self.steps += 1

@@ -50,11 +50,15 @@ class ComProbeParams:
     `plateau` of its mean over the last `plateau_time` [s]: the load the table leaves to the
     grip); min_force: least vertical grip force for a reading; min_length: least long
     extent / narrow extent for the probe to run (round and square objects are not probed);
-    max_regrasps: most regrasps per episode (one fits the 5 s the probe may add: it fires
-    about 1 s into the lift, the regrasp takes 2.6 s); alpha: the first guess's share of the
-    way from the grip's lever to the resting end (`weight_prior`); end_tolerance: how far
-    below the top's highest point the top of an end may be and still rest on the table;
-    deadband: a regrasp shift smaller than this is not made.
+    max_regrasps: most regrasps per episode (two: a second one moves the grasp onto the
+    second probe's estimate, nearer the mass; both fit in `time_budget`, docs/com_probe.md);
+    time_budget [s]: the most the probe and its regrasps may add to an episode (the issue's
+    5 s; `ComStage.time_added`): a regrasp is begun only when the rig time since the first
+    probed lift began plus the regrasp's longest expected duration (descent, OPEN_TIME, the
+    planned move, the closing's whole step budget) stays within it; alpha: the first guess's
+    share of the way from the grip's lever to the resting end (`weight_prior`); end_tolerance:
+    how far below the top's highest point the top of an end may be and still rest on the
+    table; deadband: a regrasp shift smaller than this is not made.
     """
 
     tilt: float = float(np.radians(0.5))
@@ -67,14 +71,15 @@ class ComProbeParams:
     plateau_time: float = 0.3
     min_force: float = 0.2
     min_length: float = 2.0
-    max_regrasps: int = 1
+    max_regrasps: int = 2
+    time_budget: float = 5.0
     alpha: float = 0.4
     end_tolerance: float = 0.0015
     deadband: float = 0.006
 
     def __post_init__(self) -> None:
         for name in ("tilt", "tilt_lever", "lever", "min_rise", "min_force", "min_length",
-                     "end_tolerance", "plateau", "plateau_time"):
+                     "end_tolerance", "plateau", "plateau_time", "time_budget"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"ComProbeParams.{name} must be > 0, got {getattr(self, name)}")
         if not 0 < self.alpha < 1:

@@ -7,9 +7,15 @@ its `regrasp` stage (`regrasp_step`); the estimate itself is `com_probe`'s. Noth
 the simulation's truth: the Episode hands the metrics each estimate and scores it there.
 
 The regrasp, as a person would do it: the wrist goes straight back down to where the lift began
-(`DOWN_SPEED`), the hand opens to its pregrasp, the wrist moves over the new grasp (a short hop
-`HOP` high when the hand keeps its yaw, else the approach from above), and the closing begins
-again with the new plan; after it the lift starts over, probed again.
+(`DOWN_SPEED`), the hand opens to its pregrasp until the pads have let go (`released`), the
+wrist moves over the new grasp with the fingers already partly closed (`regrasp_path`: a slide
+along the object or a short hop, checked against the cloud's hull, when the hand keeps its
+yaw; else the approach from above), and the closing begins again with the new plan from that
+posture; after it the lift starts over, probed again.
+
+Phase times of one regrasp (realistic rig, 5 seeds of the shampoo, the long handle and the
+offset bar; docs/com_probe.md): down 0.13-0.40 s, open 0.32 s, move 0.67-1.15 s, closing
+1.09-1.42 s before (2.6-3.1 s); after it see the doc's table.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from tacdexgrasp.core.trajectories import Pose, Waypoints, approach
+from tacdexgrasp.episode import regrasp_path
 from tacdexgrasp.episode.com_probe import (
     ComProbeParams,
     ProbeReading,
@@ -28,22 +35,33 @@ from tacdexgrasp.episode.com_probe import (
     resting_ends,
     solve_com,
 )
+from tacdexgrasp.episode.regrasp_path import RegraspPath
+from tacdexgrasp.planning.collision import HandPoints
 from tacdexgrasp.planning.grasp_planner import GraspPlan, GraspPlanningError, plan_grasp
 
 if TYPE_CHECKING:
     from tacdexgrasp.control.method import Observation
 
 DOWN_SPEED = 0.02
-"""[m/s] of the wrist going back down to the grasp height before a regrasp."""
+"""[m/s] mean speed of the wrist going back down to the grasp height before a regrasp. Kept
+at 0.02: the probe fires 2-4 mm into the lift, so the descent takes 0.1-0.2 s; at 0.04 the
+light end met the table fast enough to rock the object back into the opening thumb (the
+offset bar, seed 0: pushed 4 mm and turned 2 deg, the regrasp then missed a finger and
+misread the grip by 15 mm)."""
 
-OPEN_TIME = 0.3
-"""[s] the hand is given to open before the wrist moves to the new grasp."""
+DOWN_MIN = 0.1
+"""[s] shortest descent."""
 
-HOP = 0.012
-"""[m] how high above the grasp height the open hand moves to the new grasp."""
+OPEN_TIME = 0.2
+"""[s] the most the hand is given to open before the wrist moves to the new grasp (was a fixed
+0.3 s wait): the pads let go about 0.06 s after the open command, the move then waits
+RELEASE_FRAMES more (0.09-0.17 s in all, 5 seeds of three objects); a pad that goes on
+reading contact (a stuck finger, a pad fault) is waited for this long and no longer."""
 
-HOP_SPEED = 0.08
-"""[m/s] of that move."""
+RELEASE_FRAMES = 2
+"""Good frames in a row without any pad in contact after which the hand has let go and the
+wrist may move (the pads' contacts end about 2 frames, 60 ms, after the open command; the
+fingers go on opening during the move, whose first millimetres are slow)."""
 
 SAME_YAW = np.radians(10.0)
 """The new grasp keeps the hand's yaw when its rotation is within this of the old one [rad]."""
@@ -154,6 +172,14 @@ class ComStage:
         self.phase = ""
         self._since = 0.0
         self._new_plan: GraspPlan | None = None
+        self._move: RegraspPath | None = None
+        self._free = 0  # good frames in a row without contact while opening
+        self.moves: list[RegraspPath] = []
+        """Each regrasp's move (way, the fingers' preclose), for the reports."""
+        self.phase_log: list[tuple[str, float]] = []
+        """(phase, rig time [s] it began) of every regrasp phase, for the reports."""
+        self.lift_starts: list[float] = []
+        """[s] rig time at which each probed lift began."""
         self.regrasp_time = 0.0
         """[s] rig time spent from the first regrasp's probe firing to the last closing's end."""
         self._fired_at: float | None = None
@@ -172,9 +198,17 @@ class ComStage:
         """The latest estimate (None before any probe concluded)."""
         return self.estimates[-1] if self.estimates else None
 
+    @property
+    def time_added(self) -> float:
+        """[s] rig time the probe and regrasps added to the episode: from the first probed
+        lift's start to the last lift's start (the final lift then runs as a lift that needed
+        no regrasp would; 0 without a regrasp)."""
+        return self.lift_starts[-1] - self.lift_starts[0] if self.lift_starts else 0.0
+
     def start_lift(self, plan: GraspPlan) -> None:
         """A lift begins from `plan`'s grasp: probe it."""
         self.probe = ComProbe(plan, self.params)
+        self.lift_starts.append(self.episode.rig.time)
         if self._fired_at is not None:  # the closing of a regrasp has ended
             self.regrasp_time = self.episode.rig.time - self._fired_at
 
@@ -207,15 +241,26 @@ class ComStage:
                 f"(planned {plan.off_center * 1000:+.0f} mm)"
             )
             return False
-        self._new_plan = plan
-        self.regrasps += 1
-        if self._fired_at is None:
-            self._fired_at = ep.rig.time
         here = ep.rig.wrist.commanded_pose()
         down = ep.lift_start_pose()
         drop = float(np.linalg.norm(here.position - down.position))
-        ep.rig.wrist.follow(Waypoints([here, down], [max(drop / DOWN_SPEED, 0.1)]))
-        self.phase = "down"
+        t_down = max(drop / DOWN_SPEED, DOWN_MIN)
+        move = self._plan_move(down, plan)
+        expected = t_down + OPEN_TIME + move.path.duration + self._closing_bound(move.preclose)
+        spent = ep.rig.time - self.lift_starts[0] if self.lift_starts else 0.0
+        if spent + expected > self.params.time_budget:
+            ep.note_event(
+                f"centre of mass {s_c * 1000:+.0f} mm: no regrasp (it would take up to "
+                f"{expected:.2f} s after {spent:.2f} s, past the {self.params.time_budget:.1f} s "
+                f"budget)"
+            )
+            return False
+        self._new_plan, self._move = plan, move
+        self.regrasps += 1
+        if self._fired_at is None:
+            self._fired_at = ep.rig.time
+        ep.rig.wrist.follow(Waypoints([here, down], [t_down]))
+        self._set_phase("down")
         ep.note_event(
             f"the object pivots (tilt {np.degrees(reading.tilt):+.1f} deg): centre of mass "
             f"estimated at {s_c * 1000:+.0f} mm, regrasp {self.regrasps} at "
@@ -233,30 +278,50 @@ class ComStage:
             if ep.rig.wrist.busy:
                 return ep.method.transport_step(obs)
             ep.open_hand()
-            self.phase, self._since = "open", t
+            self._set_phase("open")
+            self._since, self._free = t, 0
             return None
         if self.phase == "open":
-            if t - self._since < OPEN_TIME:
+            self._free = self._free + 1 if len(obs.contacts.contacts) == 0 else 0
+            if self._free < RELEASE_FRAMES and t - self._since < OPEN_TIME:
                 return None
-            plan = self._new_plan
-            ep.rig.hand.command(plan.q_pregrasp)
-            ep.rig.wrist.follow(_move(ep.rig.wrist.commanded_pose(), plan.wrist, plan.approach))
-            self.phase = "move"
+            move = self._move
+            self.moves.append(move)
+            ep.rig.hand.command(move.q)
+            ep.rig.wrist.follow(move.path)
+            self._set_phase("move")
             return None
         if self.phase == "move" and not ep.rig.wrist.busy:
-            self.phase = ""
-            ep.begin_closing(self._new_plan)
+            self._set_phase("")
+            ep.begin_closing(self._new_plan, start=self._move.preclose)
         return None
 
+    def _set_phase(self, phase: str) -> None:
+        self.phase = phase
+        self.phase_log.append((phase or "closing", self.episode.rig.time))
 
-def _move(here: Pose, target: Pose, direction=(0.0, 0.0, -1.0)):
-    """The open hand's path to a new grasp: a low hop when the yaw is kept, else along the
-    plan's approach `direction` (from above, or from the side for a lateral grasp)."""
-    c = (np.trace(here.rotation.T @ target.rotation) - 1.0) / 2.0
-    if np.arccos(np.clip(c, -1.0, 1.0)) > SAME_YAW:
-        return approach(here, target, clearance=0.10, duration=2.0, direction=direction)
-    up = np.array([0.0, 0.0, HOP])
-    a, b = Pose(here.position + up, here.rotation), Pose(target.position + up, target.rotation)
-    across = float(np.linalg.norm(b.position - a.position))
-    t_hop = max(HOP / HOP_SPEED, 0.15)
-    return Waypoints([here, a, b, target], [t_hop, max(across / HOP_SPEED, 0.2), t_hop])
+    def _closing_bound(self, preclose: float) -> float:
+        """[s] the longest the closing can take from `preclose` of dq_grasp: the steps left
+        of its budget at the tactile frame rate (a closing ends at its budget's end when a
+        finger finds no contact)."""
+        closing = self.episode.method.closing
+        n1 = getattr(closing, "n1", 0)
+        budget = int(np.ceil(n1 * getattr(closing, "max_progress", 1.0)))
+        return (budget - int(np.floor(preclose * n1))) / float(self.episode.rig.tactile_rate_hz)
+
+    def _plan_move(self, here: Pose, plan: GraspPlan) -> RegraspPath:
+        """The open hand's path to the new grasp (`regrasp_path.plan_move`) when the hand
+        keeps its yaw (within SAME_YAW), else the plan's approach (from above, or from the
+        side for a lateral grasp) with the fingers at its pregrasp."""
+        c = (np.trace(here.rotation.T @ plan.wrist.rotation) - 1.0) / 2.0
+        closing = self.episode.method.closing
+        preclose = regrasp_path.PRECLOSE if hasattr(closing, "start_at") else ()
+        if np.arccos(np.clip(c, -1.0, 1.0)) > SAME_YAW:
+            path = approach(here, plan.wrist, clearance=0.10, duration=2.0,
+                            direction=plan.approach)
+            return RegraspPath(path, plan.q_pregrasp.copy(), 0.0, "approach")
+        ep = self.episode
+        return regrasp_path.plan_move(
+            HandPoints(ep.kin), self.cloud, here, plan.wrist, plan.q_pregrasp, plan.dq_grasp,
+            ep._planner_options(), preclose,
+        )

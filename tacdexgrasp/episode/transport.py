@@ -82,14 +82,17 @@ class TransportStage:
         self.rig.hand.command(self.plan.q_pregrasp)
         self.last_report = TickReport(self.rig.hand.target)
 
-    def begin_closing(self, plan: GraspPlan) -> None:
+    def begin_closing(self, plan: GraspPlan, start: float = 0.0) -> None:
         """Close again with `plan` from its pregrasp, the wrist at its grasp (a regrasp); the
-        lift follows the closing at once."""
+        lift follows the closing at once. start: the share of dq_grasp the fingers are
+        already closed (the regrasp's move pre-closed them; `ContactClosing.start_at`)."""
         self.plan = plan
         self.safety.frozen.clear()
         self._measure_capacity(plan)
         self.metrics.grasp_family = plan.family
         self.method.begin(plan.q_pregrasp, plan.dq_grasp, plan.fingers)
+        if start > 0:
+            self.method.closing.start_at(start)
         self.metrics.start_grasp(self.rig.time)
         self._grasp_limit = self.rig.time + GRASP_STAGE_TIMEOUT
         self._set_stage(Stage.CLOSING)

@@ -45,6 +45,7 @@ class TransportStage:
         if ComStage.applies(self.plan, self.com.params):
             self.com.start_lift(self.plan)
             self._com_truth = float("nan")
+            self.metrics.com_time_added = self.com.time_added
 
     def _probe_com(self, obs: Observation) -> bool:
         """One tick of the probe during the lift; True when it has sent the episode back to

@@ -225,9 +225,9 @@ EPISODE_CSV_FIELDS = ("scenario", "seed", "object", "category", "method", "rig",
                       "mu_est_over_mu", "max_slip", "max_rotation_deg", "lifted", "mass",
                       "friction", "failure_reason", "failure_reason_public",
                       "grip_capacity_over_g", "force_floor_over_g", "f_max_over_floor",
-                      "com_estimate", "com_error", "regrasps")
+                      "com_estimate", "com_error", "regrasps", "com_time_added")
 """Columns of episodes.csv: one row per episode (max_slip [m], max_rotation_deg [deg],
-mass [kg], com_estimate and com_error [m])."""
+mass [kg], com_estimate and com_error [m], com_time_added [s])."""
 
 
 def markdown(rows: list[list[str]]) -> str:

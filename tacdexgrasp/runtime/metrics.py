@@ -84,6 +84,9 @@ class EpisodeResult:
         from its centre (`com_regrasp`); com_error: that estimate minus the truth [m], both
         taken from the grip at the probe (analysis only); NaN where no probe concluded.
     regrasps: how many times the probe sent the episode back to grasp.
+    com_time_added: [s] the rig time the probe and its regrasps added to the episode: from the
+        first probed lift's start to the last lift's start (`ComStage.time_added`; the last
+        lift then runs as a lift that needed no regrasp would); 0 without a regrasp.
     grasp_family: the planned grasp's family (`planning.families.FAMILIES`; "" without a
         planned grasp, e.g. a grasp file or a failed plan).
 
@@ -122,6 +125,7 @@ class EpisodeResult:
     com_estimate: float = float("nan")
     com_error: float = float("nan")
     regrasps: int = 0
+    com_time_added: float = 0.0
     grasp_family: str = ""
 
     @property
@@ -197,6 +201,7 @@ class MetricsTracker:
         """The plan's force floor over the true weight (EpisodeResult.force_floor_over_g)."""
         self.com_estimate = self.com_error = float("nan")
         self.regrasps = 0
+        self.com_time_added = 0.0
         self.grasp_family = ""
         """The planned grasp's family (EpisodeResult.grasp_family)."""
         keys = ("time", "stage", "target_normal", "measured_normal", "mu_est", "mass_est",
@@ -363,5 +368,6 @@ class MetricsTracker:
             com_estimate=float(self.com_estimate),
             com_error=float(self.com_error),
             regrasps=int(self.regrasps),
+            com_time_added=float(self.com_time_added),
             grasp_family=str(self.grasp_family),
         )

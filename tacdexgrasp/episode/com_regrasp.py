@@ -58,6 +58,18 @@ OPEN_TIME = 0.2
 RELEASE_FRAMES more (0.09-0.17 s in all, 5 seeds of three objects); a pad that goes on
 reading contact (a stuck finger, a pad fault) is waited for this long and no longer."""
 
+MIN_REACH = 1.5
+"""[share of dq_grasp] the least reach of a regrasp's closing cut short to fit the time budget
+(`ComProbeParams.time_budget`): in the shampoo's closings (seed 0) the first pad touched at
+1.2-1.65 and the last of four at 1.65-1.85 of commanded progress (the servos lag, and a pad
+presses before it senses); a regrasp whose closing could not get this far within the budget
+is not begun. A finger a cut closing leaves without contact goes on closing in the lift
+(`ContactClosing.keep_closing`)."""
+
+DEADLINE_FRAMES = 2
+"""Frames before the end of the time budget at which a regrasp's closing is ended (the lift
+then starts on that tick; frames come 25-55 ms apart at the nominal 30 Hz)."""
+
 RELEASE_FRAMES = 2
 """Good frames in a row without any pad in contact after which the hand has let go and the
 wrist may move (the pads' contacts end about 2 frames, 60 ms, after the open command; the
@@ -173,6 +185,7 @@ class ComStage:
         self._since = 0.0
         self._new_plan: GraspPlan | None = None
         self._move: RegraspPath | None = None
+        self._deadline: float | None = None  # [s] rig time by which a regrasp's closing ends
         self._free = 0  # good frames in a row without contact while opening
         self.moves: list[RegraspPath] = []
         """Each regrasp's move (way, the fingers' preclose), for the reports."""
@@ -209,6 +222,7 @@ class ComStage:
         """A lift begins from `plan`'s grasp: probe it."""
         self.probe = ComProbe(plan, self.params)
         self.lift_starts.append(self.episode.rig.time)
+        self._deadline = None
         if self._fired_at is not None:  # the closing of a regrasp has ended
             self.regrasp_time = self.episode.rig.time - self._fired_at
 
@@ -246,13 +260,19 @@ class ComStage:
         drop = float(np.linalg.norm(here.position - down.position))
         t_down = max(drop / DOWN_SPEED, DOWN_MIN)
         move = self._plan_move(down, plan)
-        expected = t_down + OPEN_TIME + move.path.duration + self._closing_bound(move.preclose)
+        if not hasattr(ep.method.closing, "start_at"):
+            ep.note_event("no regrasp: the method's closing cannot be bounded in time")
+            return False
+        fixed = t_down + OPEN_TIME + move.path.duration  # the most before the closing
         spent = ep.rig.time - self.lift_starts[0] if self.lift_starts else 0.0
-        if spent + expected > self.params.time_budget:
+        least = self._least_closing_steps(move.preclose)
+        rate = float(ep.rig.tactile_rate_hz)
+        left = int(np.floor((self.params.time_budget - spent - fixed) * rate)) - DEADLINE_FRAMES
+        if left < least:
             ep.note_event(
-                f"centre of mass {s_c * 1000:+.0f} mm: no regrasp (it would take up to "
-                f"{expected:.2f} s after {spent:.2f} s, past the {self.params.time_budget:.1f} s "
-                f"budget)"
+                f"centre of mass {s_c * 1000:+.0f} mm: no regrasp (it would take at least "
+                f"{fixed + least / rate:.2f} s after {spent:.2f} s, past the "
+                f"{self.params.time_budget:.1f} s budget)"
             )
             return False
         self._new_plan, self._move = plan, move
@@ -294,20 +314,33 @@ class ComStage:
         if self.phase == "move" and not ep.rig.wrist.busy:
             self._set_phase("")
             ep.begin_closing(self._new_plan, start=self._move.preclose)
+            self._deadline = self.lift_starts[0] + self.params.time_budget - DEADLINE_FRAMES / (
+                float(ep.rig.tactile_rate_hz))
         return None
 
     def _set_phase(self, phase: str) -> None:
         self.phase = phase
         self.phase_log.append((phase or "closing", self.episode.rig.time))
 
-    def _closing_bound(self, preclose: float) -> float:
-        """[s] the longest the closing can take from `preclose` of dq_grasp: the steps left
-        of its budget at the tactile frame rate (a closing ends at its budget's end when a
-        finger finds no contact)."""
-        closing = self.episode.method.closing
-        n1 = getattr(closing, "n1", 0)
-        budget = int(np.ceil(n1 * getattr(closing, "max_progress", 1.0)))
-        return (budget - int(np.floor(preclose * n1))) / float(self.episode.rig.tactile_rate_hz)
+    def closing_due(self) -> bool:
+        """Whether a regrasp's closing must end now to keep the time budget (it then ends as
+        at the end of its step budget: the lift begins, a finger without contact goes on
+        closing in it); False outside a regrasp's closing."""
+        if self._deadline is None or self.episode.stage.value != "closing":
+            return False
+        if self.episode.rig.time < self._deadline:
+            return False
+        self.episode.note_event("the regrasp's closing ends at the time budget")
+        self._deadline = None
+        return True
+
+    def _least_closing_steps(self, preclose: float) -> int:
+        """The closing steps from `preclose` of dq_grasp to MIN_REACH (at most the rest of the
+        closing's own budget): the least a regrasp's closing is given."""
+        closing = self.episode.method.closing  # the probing method's ContactClosing
+        n1 = int(closing.n1)
+        budget = int(np.ceil(n1 * closing.max_progress)) - int(np.floor(preclose * n1))
+        return min(int(np.ceil((MIN_REACH - preclose) * n1)), budget)
 
     def _plan_move(self, here: Pose, plan: GraspPlan) -> RegraspPath:
         """The open hand's path to the new grasp (`regrasp_path.plan_move`) when the hand

@@ -242,7 +242,7 @@ class Episode(OperatorActions, GraspStages, TransportStage):
             return None
         if stage == Stage.CLOSING:
             report = self.method.closing_step(obs)
-            if self.method.closing_done:
+            if self.method.closing_done or (self.com is not None and self.com.closing_due()):
                 if len(obs.contacts) == 0:
                     self._fail("no finger sensed the object after closing")
                 else:

@@ -164,3 +164,18 @@ def test_a_regrasp_that_would_pass_the_budget_is_not_begun():
     ep, res, targets, _, events = _run_shampoo(budget=1.0)
     assert res.regrasps == 0 and not targets and res.com_time_added == 0.0
     assert any("past the 1.0 s budget" in e for e in events)
+
+
+def test_a_regrasp_closing_is_ended_at_the_budget(monkeypatch):
+    """A budget that leaves the regrasp's closing less than its own step budget: the regrasp
+    is begun (its closing can reach MIN_REACH, lowered here to 1.3 dq_grasp to widen the
+    window: the shampoo's regrasp, seed 0, would end 3.11 s after the first lift's start)
+    and its closing ends before the budget does, the pads in contact."""
+    from tacdexgrasp.episode import com_regrasp
+
+    monkeypatch.setattr(com_regrasp, "MIN_REACH", 1.3)
+    ep, res, targets, _, events = _run_shampoo(budget=3.05)
+    assert res.regrasps == 1 and targets
+    assert any("closing ends at the time budget" in e for e in events)
+    assert 0.0 < res.com_time_added <= 3.05
+    assert not res.failure_reason.startswith("no finger sensed")

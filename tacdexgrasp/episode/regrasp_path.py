@@ -2,14 +2,13 @@
 already be closed on it, checked against the object's estimate (its cloud's convex hull down
 to the table, the planner's `collision.ObjectHull`) with the planner's margins.
 
-Three ways over, tried in this order, each with the fingers closed part of the way from the
-new plan's pregrasp towards its grasp (`PRECLOSE`, most first): a straight slide at the grasp
-height (a hand that keeps its yaw moves along the object's side: nothing is in the way of the
-open fingers there on a prism or a lying cylinder), a hop `HOP` high, and, when neither is
-clear, the hop with the fingers at the pregrasp (the planner's pregrasp, as before any
-check). The fingers' posture on the way is the new plan's pregrasp moved `k` of the way along
-its dq_grasp: the closing then starts there (`ContactClosing.start_at`), fewer free-space
-steps before the pads touch.
+Two ways over, tried in this order: a straight slide at the grasp height (a hand that keeps
+its yaw moves along the object's side: nothing is in the way of the open fingers there on a
+prism or a lying cylinder), then a hop `HOP` high; on each, the fingers closed part of the way
+from the new plan's pregrasp towards its grasp (`PRECLOSE`, most first), then at the pregrasp.
+The first (way, posture) that is clear is taken; when none is, the hop with the fingers at the
+pregrasp, unchecked (the regrasp as it was before any check). The closing then starts from
+that posture (`ContactClosing.start_at`): fewer free-space steps before the pads touch.
 
 A path is clear when the hand at that posture, sampled every `STEP` along it (and at its
 ends), keeps `collision_margin` from the hull and `table_clearance` above the table

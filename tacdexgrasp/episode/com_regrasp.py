@@ -7,15 +7,17 @@ its `regrasp` stage (`regrasp_step`); the estimate itself is `com_probe`'s. Noth
 the simulation's truth: the Episode hands the metrics each estimate and scores it there.
 
 The regrasp, as a person would do it: the wrist goes straight back down to where the lift began
-(`DOWN_SPEED`), the hand opens to its pregrasp until the pads have let go (`released`), the
+(`DOWN_SPEED`), the hand opens to its pregrasp until the pads have let go (`RELEASE_FRAMES`), the
 wrist moves over the new grasp with the fingers already partly closed (`regrasp_path`: a slide
 along the object or a short hop, checked against the cloud's hull, when the hand keeps its
 yaw; else the approach from above), and the closing begins again with the new plan from that
 posture; after it the lift starts over, probed again.
 
-Phase times of one regrasp (realistic rig, 5 seeds of the shampoo, the long handle and the
-offset bar; docs/com_probe.md): down 0.13-0.40 s, open 0.32 s, move 0.67-1.15 s, closing
-1.09-1.42 s before (2.6-3.1 s); after it see the doc's table.
+A regrasp begins only when it fits in what is left of `ComProbeParams.time_budget`, and its
+closing is ended at the budget (`closing_due`). Phase times of one regrasp, median (realistic
+rig, 10 seeds of the shampoo, the long handle and the offset bar; docs/com_probe.md): down
+0.15 s, open 0.12 s (was 0.32), move 0.36 s (0.98), closing 0.87 s (1.28); 1.5 s in all
+(2.8).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ if TYPE_CHECKING:
 
 DOWN_SPEED = 0.02
 """[m/s] mean speed of the wrist going back down to the grasp height before a regrasp. Kept
-at 0.02: the probe fires 2-4 mm into the lift, so the descent takes 0.1-0.2 s; at 0.04 the
+at 0.02: the probe fires 2-7 mm into the lift, so the descent takes 0.1-0.4 s; at 0.04 the
 light end met the table fast enough to rock the object back into the opening thumb (the
 offset bar, seed 0: pushed 4 mm and turned 2 deg, the regrasp then missed a finger and
 misread the grip by 15 mm)."""
@@ -55,7 +57,7 @@ DOWN_MIN = 0.1
 OPEN_TIME = 0.2
 """[s] the most the hand is given to open before the wrist moves to the new grasp (was a fixed
 0.3 s wait): the pads let go about 0.06 s after the open command, the move then waits
-RELEASE_FRAMES more (0.09-0.17 s in all, 5 seeds of three objects); a pad that goes on
+RELEASE_FRAMES more (0.09-0.18 s in all, 10 seeds of three objects); a pad that goes on
 reading contact (a stuck finger, a pad fault) is waited for this long and no longer."""
 
 MIN_REACH = 1.5

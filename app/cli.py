@@ -295,6 +295,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.faults is not None:
         if args.goal_current is not None:
             raise ValueError("--goal-current: not used by the fault bench (--faults)")
+        if args.params is not None:
+            raise ValueError("--params: not used by the fault bench (--faults), which runs "
+                             "the default parameters")
         return cmd_fault_bench(args)
     args.seeds = 5 if args.seeds is None else args.seeds
     if args.objects is None:

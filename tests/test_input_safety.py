@@ -464,3 +464,16 @@ def test_a_flat_mesh_is_one_line_without_warnings(tmp_path):
                           text=True, timeout=120)
     line = one_line(proc.stderr, "run")
     assert proc.returncode == 2 and "flat.stl' encloses no volume" in line
+
+
+def test_the_fault_bench_refuses_a_preset_it_would_not_use(tmp_path, capsys):
+    """`bench --faults` runs the default parameters: a --params given with it was silently
+    ignored (two fault benches, with and without a preset, came out the same to the bit)."""
+    from app.cli import main
+
+    preset = tmp_path / "p.json"
+    preset.write_text('{"robust": {"friction_press": 0.0}}')
+    assert main(["bench", "--faults", "dead_pad", "--params", str(preset),
+                 "--out", str(tmp_path / "out")]) == 2
+    assert "--params: not used by the fault bench" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

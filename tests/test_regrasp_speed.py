@@ -169,13 +169,16 @@ def test_a_regrasp_that_would_pass_the_budget_is_not_begun():
 def test_a_regrasp_closing_is_ended_at_the_budget(monkeypatch):
     """A budget that leaves the regrasp's closing less than its own step budget: the regrasp
     is begun (its closing can reach MIN_REACH, lowered here to 1.3 dq_grasp to widen the
-    window: the shampoo's regrasp, seed 0, would end 3.11 s after the first lift's start)
-    and its closing ends before the budget does, the pads in contact."""
+    window) and its closing ends before the budget does, the pads in contact. The budget is
+    set 0.06 s (two frames) short of where the shampoo's regrasp (seed 0) ends without one."""
     from tacdexgrasp.episode import com_regrasp
 
     monkeypatch.setattr(com_regrasp, "MIN_REACH", 1.3)
-    ep, res, targets, _, events = _run_shampoo(budget=3.05)
+    _, free, _, _, _ = _run_shampoo()
+    budget = free.com_time_added - 0.06
+    assert free.regrasps >= 1 and budget > 2.0
+    ep, res, targets, _, events = _run_shampoo(budget=budget)
     assert res.regrasps == 1 and targets
     assert any("closing ends at the time budget" in e for e in events)
-    assert 0.0 < res.com_time_added <= 3.05
+    assert 0.0 < res.com_time_added <= budget
     assert not res.failure_reason.startswith("no finger sensed")

@@ -64,8 +64,11 @@ def plot_push(out: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    for label, changes, style in (("reflex on", {}, "-"),
-                                  ("load estimate off", {"external_load": False}, "--")):
+    # without the press, as tests/test_slip_reflex.py's push: with it this one episode turns
+    # the box 16.6 deg in the push (docs/reflex.md)
+    for label, changes, style in (("reflex on", {"friction_press": 0.0}, "-"),
+                                  ("load estimate off", {"external_load": False,
+                                                         "friction_press": 0.0}, "--")):
         tr, res = trace("white_box", "disturb-z", **changes)
         t0 = tr["t"][np.argmax(tr["event"])]
         t = tr["t"] - t0

@@ -24,6 +24,10 @@ PRESS_SPEED = GENTLE_HEIGHT / GENTLE_TIME
 """[m/s] of the press down: the gentle lift's speed (4 mm/s), slow enough for the 30 Hz
 frames to see the pads' ratios level off where they slide."""
 
+PRESS_ROOM = 0.75
+"""The press goes at most this share of the planner's `table_clearance` down (the lowest hand
+point stays that far above the table in a planned grasp: 2 mm, so 1.5 mm at most)."""
+
 PRESS_HOLD = 0.2
 """[s] the wrist stays at the bottom of the press before the lift (six frames: the ratios'
 average settles at the sliding value)."""
@@ -51,13 +55,16 @@ class TransportStage:
 
     def _press_depth(self) -> float:
         """[m] how far the wrist presses down before this lift: `robust.friction_press` for a
-        method that presses (`Composition.presses_friction`), on the first grasp only (a
-        regrasp's lift starts at once: the probe's time budget), else 0."""
+        method that presses (`Composition.presses_friction`), at most PRESS_ROOM of the
+        planner's table clearance, on the first grasp only (a regrasp's lift starts at once:
+        the probe's time budget), else 0."""
         if not self.method.composition.presses_friction:
             return 0.0
         if self.com is not None and self.com.regrasps > 0:
             return 0.0
-        return float(self.config.params.robust.friction_press)
+        # never deeper than 3/4 of the room the planner leaves under the hand's lowest point
+        room = PRESS_ROOM * float(self.config.planner.table_clearance)
+        return min(float(self.config.params.robust.friction_press), room)
 
     def _press_step(self, obs: Observation) -> TickReport:
         """One tick of the press: the method holds the object; the lift begins at its end."""

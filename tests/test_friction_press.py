@@ -1,7 +1,8 @@
 """Friction learned from below by a press: before the lift the improved method's wrist presses
 down on the object the table holds, the pads slide at their friction, and mu~ keeps what they
 showed (`robust.friction_press`, `robust_estimator`, `episode.transport`); the allocation plans
-with `robust.plan_share` of mu~."""
+with `robust.plan_share` of what it added. Off by default (docs/reflex.md: the robustness
+tests lose with it); PRESS switches it on as measured."""
 
 from __future__ import annotations
 
@@ -22,8 +23,13 @@ def _moving(wrist, k: int, speed: float):
     return replace(wrist, position=wrist.position + np.array([0.0, 0.0, speed * k / 30]))
 
 
+PRESS = {"friction_press": 0.0015, "inertia_window": 15}
+"""The press as docs/reflex.md measured it (with the inertial load)."""
+
+
 def _estimator(**changes) -> RobustEstimator:
-    p = ControllerParams().with_changes(mu_window=5, friction_probe=False, **changes)
+    p = ControllerParams().with_changes(mu_window=5, friction_probe=False,
+                                        **{**PRESS, **changes})
     return RobustEstimator(p.estimator, p.robust)
 
 
@@ -50,13 +56,14 @@ def test_what_the_pads_showed_in_the_press_outlives_the_window():
     assert pressed.pressed == 0.0 and pressed.mu == pressed.params.mu_init
 
 
-def test_only_the_improved_method_presses():
+def test_only_the_improved_method_presses_and_not_by_default():
+    assert ControllerParams().robust.friction_press == 0.0
     assert COMPOSITIONS["robust"].presses_friction
     assert not any(c.presses_friction for name, c in COMPOSITIONS.items() if name != "robust")
 
 
 def _lift_hold(**changes):
-    params = ControllerParams().with_changes(**changes)
+    params = ControllerParams().with_changes(**{**PRESS, **changes})
     ep = Episode(episode_config("bottle", "robust", "lift_hold", 0, params=params))
     records = []
     result = ep.run(on_tick=records.append)
@@ -67,7 +74,7 @@ def test_the_press_brings_mu_near_the_truth_from_below_and_the_bottle_is_held():
     """The bottle (true mu 0.78): its hold alone leaves mu~ at 0.64 of the truth; the press
     brings it within 0.8-1.0 of it. The wrist goes down by the press's depth (the table holds
     the bottle: it does not move down) before the lift, and the bottle is held."""
-    depth = ControllerParams().robust.friction_press
+    depth = PRESS["friction_press"]
     pressed, rec = _lift_hold()
     plain, rec_plain = _lift_hold(friction_press=0.0)
     assert pressed.success and plain.success

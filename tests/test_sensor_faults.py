@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from tacdexgrasp.control.params import ControllerParams
 from tacdexgrasp.control.registry import DEFAULT_METHOD
 from tacdexgrasp.control.sensor_health import SensorHealth, SensorHealthParams
 from tacdexgrasp.core.types import FINGERS, PadReading, TactileFrame
@@ -216,15 +215,10 @@ def _run(*faults, onset=1.0):
 
 
 def test_with_a_dead_pad_the_object_is_held_and_the_fault_reported():
-    """Without the friction press (`robust.friction_press` 0): with it, this one episode (the
-    white box from its grasp file, the ideal rig) slips out at the end of the hold, 14.9 s,
-    while over the 32 dead and NaN pad faults of the four rigid objects at this onset (seed 0,
-    realistic rig) the press holds 26 (public criteria 30) against 23 (26) without it. The
-    fault path itself is the same with or without the press."""
-    records = []
-    spec = FaultSpec.parse("dead_pad:index", 1.0)
-    config = _config(params=ControllerParams().with_changes(friction_press=0.0))
-    result, report = run_with_faults(config, [spec], on_tick=records.append)
+    """(With the friction press on, off by default, this one episode slips out at the end
+    of the hold, 14.9 s, while over the 32 dead and NaN pad faults of the four rigid objects
+    at this onset, seed 0, realistic rig, the press holds 26 against 23 without it.)"""
+    result, report, records = _run("dead_pad:index")
     assert result.success, result.failure_reason
     assert report["reported"] == {"dead_pad:index": True}
     assert [f["kind"] for f in result.faults] == ["dead_pad"] and report["nonfinite_commands"] == 0

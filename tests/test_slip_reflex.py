@@ -133,12 +133,11 @@ def test_a_push_down_does_not_leak_into_the_weight():
     """disturb-z pushes down with the object's weight: without the load estimate the weight
     estimate reads the push (G~ doubles) and the box falls; with it G~ stays the weight and
     the box is held (public criteria). After the push the squeeze stays higher, and the pads'
-    calibration then reads the box up to 20% heavy: a known remainder, not the push. Both runs
-    without the friction press: with it this one episode turns the box 15 deg in the push
-    (public criteria lost; G~ stays the weight as here), while over the 72 pushes of seed 0 it
-    holds 53 against 52 before it."""
-    with_load, rec_on = _run("white_box", "disturb-z", friction_press=0.0)
-    without, rec_off = _run("white_box", "disturb-z", external_load=False, friction_press=0.0)
+    calibration then reads the box up to 20% heavy: a known remainder, not the push. (With the
+    friction press on, off by default, this one episode turns the box 15 deg in the push while
+    G~ stays the weight; the 360 pushes of 5 seeds hold 284 with it.)"""
+    with_load, rec_on = _run("white_box", "disturb-z")
+    without, rec_off = _run("white_box", "disturb-z", external_load=False)
     t_push = next(r.time for r in rec_on if any(e.startswith("push") for e in r.events))
     truth = rec_on[-1].mass_true
     during_on = _mass_during(rec_on, t_push + 0.3, t_push + 1.9)

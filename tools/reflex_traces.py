@@ -64,8 +64,8 @@ def plot_push(out: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    # without the press, as tests/test_slip_reflex.py's push: with it this one episode turns
-    # the box 16.6 deg in the push (docs/reflex.md)
+    # without the press (the default), as tests/test_slip_reflex.py's push: with it this one
+    # episode turns the box 16.6 deg in the push (docs/reflex.md)
     for label, changes, style in (("reflex on", {"friction_press": 0.0}, "-"),
                                   ("load estimate off", {"external_load": False,
                                                          "friction_press": 0.0}, "--")):
@@ -98,7 +98,8 @@ def plot_press(out: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for label, changes, style in (("press", {}, "-"), ("no press", {"friction_press": 0.0}, "--")):
+    press = {"friction_press": 0.0015, "inertia_window": 15}  # as measured (off by default)
+    for label, changes, style in (("press", press, "-"), ("no press", {}, "--")):
         tr, res = trace("bottle", "lift_hold", **changes)
         t = tr["t"] - tr["t"][0]
         print(f"press, {label}: mu~/mu {res.mu_est_over_mu:.2f} (true mu {res.friction:.2f}), "

@@ -287,8 +287,11 @@ class RobustParams:
         table holds (the Episode's `press`, a method that `presses_friction`): the pads, held
         by their joints' targets, slide down its sides at their friction, and mu~ keeps the
         largest friction observation seen while the wrist went down before the weight was on
-        the fingers (`robust_estimator`); 0: no press. The table carries the push, so the
-        object cannot be dropped by it; the pads slide about 1 mm.
+        the fingers (`robust_estimator`); 0: no press (the default: on, 1.5 mm, with
+        inertia_window 15, it brings mu~ within 0.8-1.0 of the truth on 97 of 110 transport
+        episodes against 49, the same transport success, but 158/180 of the robustness tests
+        against 168; docs/reflex.md). The table carries the push, so the object cannot be
+        dropped by it; the pads slide about 1 mm.
     plan_share: where the press raised mu~ above what the grasp's own observations show, the
         allocation plans with this share of mu~, never below those observations' value (the
         probe's mu_plan aside): mu~ is an estimate, to come near the truth from below; the
@@ -301,7 +304,7 @@ class RobustParams:
         already covers, upward (the load a shake or a quick
         motion puts on the grasp, known from the arm before the pads feel it; the frame's lag
         makes the vector's direction a third of a period late at 3 Hz, so its size is taken,
-        along the weight); 0: none.
+        along the weight); 0: none (the default; measured with the press only).
     """
 
     mu_quantile: float = bounded(1.0, 0.5, 1.0)
@@ -339,9 +342,9 @@ class RobustParams:
     probe_step_ticks: int = bounded(2, 1, 30)
     probe_max_mu: float = bounded(1.6, 0.1, 3.0)
     probe_min_normal: float = bounded(0.3, 0.0, GAMMA_UP_MAX)
-    friction_press: float = bounded(0.0015, 0.0, 0.005)
+    friction_press: float = bounded(0.0, 0.0, 0.005)
     plan_share: float = bounded(0.8, 0.3, 1.0)
-    inertia_window: int = bounded(15, 0, 300)
+    inertia_window: int = bounded(0, 0, 300)
 
     def __post_init__(self) -> None:
         _check_numbers(
